@@ -1,0 +1,2 @@
+# mugshot::client - placeholder until the client library lands.
+add_subdirectory(cli)

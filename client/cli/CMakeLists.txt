@@ -1,0 +1,1 @@
+# mugshot CLI - placeholder

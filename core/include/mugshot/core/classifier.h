@@ -1,0 +1,96 @@
+// The paper's meta-classifier: VFH kNN, then geometry, then colour.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mugshot/core/descriptor.h"
+#include "mugshot/core/metrics.h"
+#include "mugshot/core/status.h"
+
+namespace mugshot {
+
+enum class Stages { kVfh, kVfhGeometry, kVfhGeometryColor };
+// "vfh", "vfh+geometry", "vfh+geometry+color".
+const char* StagesName(Stages s);
+bool ParseStages(const std::string& name, Stages* out);
+
+inline constexpr const char* kUnknownLabel = "unknown";
+
+struct ClassifyOptions {
+  Metric metric = Metric::kChi2;
+  Stages stages = Stages::kVfhGeometryColor;
+  int k = 10;  // VFH candidates passed to the later stages
+  // When false, the best label is always returned, never "unknown".
+  bool allow_unknown = true;
+};
+
+// Evidence about one VFH candidate view.
+struct Candidate {
+  int64_t view_id = 0;
+  std::string label;
+  float vfh_distance = 0.0f;
+  // Query minus model, millimetres (0 when the stage is off).
+  float height_diff_mm = 0.0f;
+  float major_diff_mm = 0.0f;
+  float minor_diff_mm = 0.0f;
+  // Noise-normalised geometry distance (dimensionless, ~1 = one sigma).
+  float geometry_distance = 0.0f;
+  float color_distance = 0.0f;  // Bhattacharyya over the colour blocks
+  float score = 0.0f;           // combined; lower is better
+};
+
+struct Recognition {
+  std::string label;        // an object name or kUnknownLabel
+  std::string best_label;   // best object even when label is "unknown"
+  float confidence = 0.0f;  // in [0, 1]
+  std::string unknown_reason;  // why it was rejected, empty otherwise
+  std::vector<Candidate> candidates;  // best first
+};
+
+// The in-memory model database: every training view with its descriptors,
+// plus the VFH index over them.
+//
+// Ownership: stores copies of everything added.
+// Thread-safety: all methods may be called concurrently. Classify holds a
+// shared lock for its whole run, Add/Remove an exclusive one: a Classify sees
+// the model set wholly before or wholly after a change, never torn.
+// Unknown-rejection thresholds are derived from the stored views themselves
+// (leave-one-out distances) and recomputed lazily after a change.
+class ModelSet {
+ public:
+  struct View {
+    int64_t id = 0;
+    std::string object;
+    ViewDescriptor descriptor;
+  };
+
+  ModelSet();
+  ~ModelSet();
+  ModelSet(const ModelSet&) = delete;
+  ModelSet& operator=(const ModelSet&) = delete;
+
+  // kInvalidArgument: bad descriptor lengths or an empty object name.
+  // kAlreadyExists: the id is taken.
+  Status Add(View view);
+  // kNotFound when absent.
+  Status RemoveView(int64_t id);
+  // Returns the number of views removed (0 when the object is unknown).
+  std::size_t RemoveObject(const std::string& object);
+
+  // kFailedPrecondition when the set is empty; kInvalidArgument for a bad
+  // query descriptor or options (k < 1).
+  StatusOr<Recognition> Classify(const ViewDescriptor& query,
+                                 const ClassifyOptions& options) const;
+
+  std::size_t size() const;
+  std::vector<std::string> Objects() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mugshot

@@ -1,0 +1,82 @@
+// End-to-end recognition: cloud in, recognised objects out.
+#pragma once
+
+#include <Eigen/Core>
+#include <optional>
+#include <vector>
+
+#include "mugshot/core/classifier.h"
+#include "mugshot/core/cloud.h"
+#include "mugshot/core/descriptors.h"
+#include "mugshot/core/segmentation.h"
+#include "mugshot/core/status.h"
+
+namespace mugshot {
+
+struct PipelineOptions {
+  SegmentationOptions segmentation;
+  DescriptorOptions descriptors;
+  ClassifyOptions classify;
+  int max_objects = 16;  // largest clusters first; 0 = no limit
+};
+
+// Axis-aligned box in the camera frame, metres.
+struct CameraBox {
+  Eigen::Vector3f min = Eigen::Vector3f::Zero();
+  Eigen::Vector3f max = Eigen::Vector3f::Zero();
+};
+// Oriented box in the plane frame: centre on the plane (metres, camera
+// coordinates), yaw of the major side about the plane normal (radians), and
+// extents major, minor, height (metres).
+struct PlaneBox {
+  Eigen::Vector3f base_center = Eigen::Vector3f::Zero();
+  float yaw_rad = 0.0f;
+  Eigen::Vector3f extents = Eigen::Vector3f::Zero();
+};
+
+struct ObjectResult {
+  Recognition recognition;
+  ViewDescriptor descriptor;
+  std::vector<int> indices;  // into the input cloud
+  CameraBox camera_box;
+  PlaneBox plane_box;
+};
+
+struct Timings {
+  double segmentation_ms = 0.0;
+  double descriptors_ms = 0.0;
+  double matching_ms = 0.0;
+  double total_ms = 0.0;
+};
+
+struct SceneResult {
+  std::optional<Plane> plane;
+  std::vector<ObjectResult> objects;  // largest first
+  Timings timings;
+};
+
+enum class InputKind { kScene, kCluster };
+
+// Organized clouds are scenes. An unorganized cloud is a scene when RANSAC
+// finds a plane holding a large share of its points with clusters above it,
+// otherwise a single cluster.
+InputKind DetectInputKind(const Cloud& cloud);
+
+// Segments a scene and classifies every object. An empty scene (a plane with
+// nothing on it) gives zero objects, not an error.
+StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
+                                     const PipelineOptions& options);
+
+// Classifies one pre-segmented cluster; plane optional (see descriptors.h).
+StatusOr<SceneResult> RecognizeCluster(
+    const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
+    const ModelSet& models, const PipelineOptions& options);
+
+// Descriptors of a training view. A scene contributes its largest object.
+// kNotFound when a scene holds no object.
+StatusOr<ViewDescriptor> DescribeView(
+    const Cloud& cloud, InputKind kind,
+    const std::optional<Eigen::Vector4f>& plane,
+    const PipelineOptions& options);
+
+}  // namespace mugshot

@@ -1,0 +1,61 @@
+// Scene segmentation: the supporting plane and the objects standing on it.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "mugshot/core/cloud.h"
+#include "mugshot/core/status.h"
+
+namespace mugshot {
+
+// A plane n.x + d = 0 with |n| = 1, oriented so that the sensor (the origin)
+// lies on the positive side: d > 0. "Above the plane" means positive signed
+// distance n.x + d, i.e. towards the sensor.
+struct Plane {
+  Eigen::Vector4f coefficients = Eigen::Vector4f::Zero();
+  int inlier_count = 0;
+};
+
+// Tuning of SegmentScene. Lengths in metres. The defaults suit Kinect-class
+// sensors at 0.5-2 m.
+struct SegmentationOptions {
+  // Leaf of the voxel grid used for plane fitting and clustering (0 = none).
+  float voxel_leaf_m = 0.005f;
+  // Points farther than this from the sensor are ignored (walls, far floor).
+  float max_range_m = 3.0f;
+  float plane_distance_threshold_m = 0.01f;
+  int plane_max_iterations = 500;
+  // Object points lie between these heights above the plane.
+  float min_object_height_m = 0.008f;
+  float max_object_height_m = 0.6f;
+  float cluster_tolerance_m = 0.015f;
+  // Cluster size limits, counted in full-resolution input points.
+  int min_cluster_points = 150;
+  int max_cluster_points = 250000;
+};
+
+// One object standing on the plane.
+// indices: positions in the *input* cloud (full resolution, so an organized
+// input's index is v * width + u). cloud: those points, finite only.
+struct ObjectCluster {
+  std::vector<int> indices;
+  Cloud::Ptr cloud;
+};
+
+struct SceneSegmentation {
+  Plane plane;
+  // Every object cluster found, largest (most points) first.
+  std::vector<ObjectCluster> objects;
+};
+
+// Finds the dominant supporting plane with RANSAC and every cluster above it
+// and inside its extent.
+// Errors: kInvalidArgument if the cloud is empty or has fewer than
+// min_cluster_points finite points; kNotFound if no plane is found. A plane
+// with no objects on it is not an error: objects is then empty.
+// Thread-safe: each call uses its own PCL estimators.
+StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene,
+                                         const SegmentationOptions& options);
+
+}  // namespace mugshot

@@ -1,0 +1,1 @@
+// TODO: implemented by its owner

@@ -1,0 +1,11 @@
+# mugshot::db - the SQLite model store. SQLite is PRIVATE: database.h hides it.
+add_library(mugshot_db
+  src/database.cc
+)
+add_library(mugshot::db ALIAS mugshot_db)
+target_include_directories(mugshot_db PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/core/include>)
+target_link_libraries(mugshot_db
+  PRIVATE PkgConfig::SQLITE3 nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_options(mugshot_db PRIVATE -Wall -Wextra)

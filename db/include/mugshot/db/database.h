@@ -1,0 +1,99 @@
+// The persistent model store: SQLite (WAL mode) holding objects, their views
+// and the descriptor settings. No SQLite types leak out of this header.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "mugshot/core/descriptor.h"
+#include "mugshot/core/status.h"
+
+namespace mugshot::db {
+
+// One stored training view.
+// cluster_blob: the packed cluster (mugshot::wire) the descriptors were
+// computed from, so they can be recomputed when settings change.
+// plane: the supporting plane of the cluster (empty if unknown).
+// content_hash: identifies the content; (object, content_hash) is unique.
+struct StoredView {
+  int64_t id = 0;
+  std::string object;
+  ViewDescriptor descriptor;
+  std::string cluster_blob;
+  uint32_t cluster_points = 0;
+  float cluster_quantum_m = 0.001f;
+  std::vector<float> plane;
+  std::string content_hash;
+  std::map<std::string, std::string> metadata;
+  int64_t created_unix_ms = 0;
+};
+
+struct ObjectSummary {
+  std::string name;
+  int64_t view_count = 0;
+  Geometry mean, min, max;
+  int64_t created_unix_ms = 0;
+};
+
+struct AddResult {
+  int64_t view_id = 0;
+  bool created = false;  // false: (object, content_hash) was already stored
+};
+
+// Ownership: owns one SQLite connection, closed by the destructor.
+// Thread-safety: all methods are thread-safe (calls are serialised on an
+// internal mutex). Each write is its own transaction and is durable
+// (synchronous=FULL in WAL mode) when the method returns OK.
+// Errors: kInvalidArgument for bad arguments (empty name, wrong descriptor
+// length), kNotFound for missing objects/views, kUnavailable when SQLite is
+// busy, kDataLoss/kInternal when the file is corrupt or unreadable.
+class Database {
+ public:
+  // Opens or creates the file, enables WAL and applies schema migrations
+  // (kept in code, recorded in PRAGMA user_version). ":memory:" is allowed.
+  static StatusOr<std::unique_ptr<Database>> Open(const std::string& path);
+  ~Database();
+  Database(const Database&) = delete;
+  Database& operator=(const Database&) = delete;
+
+  StatusOr<std::optional<std::string>> GetSetting(const std::string& key);
+  Status PutSetting(const std::string& key, const std::string& value);
+
+  // Creates the object on first use. The view is stored once per
+  // (object, content_hash); a repeat returns the existing id, created=false.
+  StatusOr<AddResult> AddView(const StoredView& view);
+  // Replaces the descriptors of an existing view (used by reindexing).
+  Status UpdateDescriptor(int64_t view_id, const ViewDescriptor& descriptor);
+
+  // Deletes the object and all its views; returns how many views went.
+  StatusOr<int64_t> DeleteObject(const std::string& name);
+  Status DeleteView(int64_t view_id);
+
+  StatusOr<std::vector<ObjectSummary>> ListObjects();
+  // Calls fn for every view in id order. with_blobs=false skips the cluster
+  // blob (cheaper for loading the index at startup).
+  Status ForEachView(bool with_blobs,
+                     const std::function<void(StoredView&&)>& fn);
+  StatusOr<std::optional<StoredView>> GetView(int64_t view_id, bool with_blob);
+
+  StatusOr<int64_t> ViewCount();
+  StatusOr<int64_t> ObjectCount();
+  // Bytes of the database file plus its WAL.
+  int64_t SizeBytes() const;
+  const std::string& path() const;
+  // OK when PRAGMA integrity_check says "ok".
+  Status IntegrityCheck();
+
+ private:
+  struct Impl;
+  explicit Database(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mugshot::db

@@ -1,0 +1,1 @@
+# mugshotd - placeholder

@@ -1,0 +1,1 @@
+# Tests for core (owned by its implementer).

@@ -1,0 +1,1 @@
+# Tests for db (owned by its implementer).

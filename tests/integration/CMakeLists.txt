@@ -1,0 +1,1 @@
+# Tests for integration (owned by its implementer).

@@ -1,0 +1,1 @@
+# Tests for wire (owned by its implementer).
