@@ -19,8 +19,14 @@ namespace mugshot::db {
 // One stored training view.
 // cluster_blob: the packed cluster (mugshot::wire) the descriptors were
 // computed from, so they can be recomputed when settings change.
-// plane: the supporting plane of the cluster (empty if unknown).
+// plane: the supporting plane of the cluster, 4 coefficients (a, b, c, d) of
+//   a x + b y + c z + d = 0 in metres, or empty if unknown.
 // content_hash: identifies the content; (object, content_hash) is unique.
+//   Left empty, AddView derives one from cluster_blob, vfh and color.
+// object: opaque bytes to the store (stored and compared byte for byte);
+//   validating UTF-8 and length is the service's job.
+// created_unix_ms: 0 on AddView means "now".
+// Floats must be finite; the store rejects NaN/Inf with kInvalidArgument.
 struct StoredView {
   int64_t id = 0;
   std::string object;
@@ -34,6 +40,9 @@ struct StoredView {
   int64_t created_unix_ms = 0;
 };
 
+// Geometry aggregates over the object's views, per component (so min.major_m
+// and min.minor_m may come from different views). plane_known: mean and min
+// are true when every view knew its plane, max when any view did.
 struct ObjectSummary {
   std::string name;
   int64_t view_count = 0;
@@ -48,15 +57,22 @@ struct AddResult {
 
 // Ownership: owns one SQLite connection, closed by the destructor.
 // Thread-safety: all methods are thread-safe (calls are serialised on an
-// internal mutex). Each write is its own transaction and is durable
+// internal mutex; one connection, so calls do not run in parallel). Several
+// processes may open the same file; SQLite's locks plus a 5 s busy timeout
+// arbitrate, then kUnavailable.
+// Durability: each write is its own transaction and is durable
 // (synchronous=FULL in WAL mode) when the method returns OK.
 // Errors: kInvalidArgument for bad arguments (empty name, wrong descriptor
-// length), kNotFound for missing objects/views, kUnavailable when SQLite is
-// busy, kDataLoss/kInternal when the file is corrupt or unreadable.
+// length, NaN), kNotFound for missing objects/views, kUnavailable when SQLite
+// is busy, kDataLoss when the file or a stored row is corrupt (a row whose
+// blobs have impossible lengths names the view id), kInternal otherwise.
 class Database {
  public:
   // Opens or creates the file, enables WAL and applies schema migrations
   // (kept in code, recorded in PRAGMA user_version). ":memory:" is allowed.
+  // A file written by a newer schema, or another program's SQLite file, is
+  // kFailedPrecondition; a file that is not SQLite at all is kDataLoss; a path
+  // in a missing directory is kInvalidArgument.
   static StatusOr<std::unique_ptr<Database>> Open(const std::string& path);
   ~Database();
   Database(const Database&) = delete;
@@ -73,13 +89,18 @@ class Database {
 
   // Deletes the object and all its views; returns how many views went.
   StatusOr<int64_t> DeleteObject(const std::string& name);
+  // Deleting an object's last view deletes the object too.
   Status DeleteView(int64_t view_id);
 
   StatusOr<std::vector<ObjectSummary>> ListObjects();
   // Calls fn for every view in id order. with_blobs=false skips the cluster
-  // blob (cheaper for loading the index at startup).
+  // blob (cheaper for loading the index at startup). fn runs with the
+  // internal lock held: it must not call back into this Database (deadlock).
+  // A corrupt row stops the walk with kDataLoss (earlier views were
+  // delivered).
   Status ForEachView(bool with_blobs,
                      const std::function<void(StoredView&&)>& fn);
+  // nullopt when there is no such view.
   StatusOr<std::optional<StoredView>> GetView(int64_t view_id, bool with_blob);
 
   StatusOr<int64_t> ViewCount();
@@ -87,7 +108,8 @@ class Database {
   // Bytes of the database file plus its WAL.
   int64_t SizeBytes() const;
   const std::string& path() const;
-  // OK when PRAGMA integrity_check says "ok".
+  // OK when PRAGMA integrity_check says "ok" and foreign_key_check finds
+  // nothing; kDataLoss listing the first problems otherwise.
   Status IntegrityCheck();
 
  private:

@@ -1,0 +1,796 @@
+// Tests for mugshot::db::Database. A raw sqlite3 connection is used as an
+// independent observer of what actually reached the file.
+#include "mugshot/db/database.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace mugshot::db {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A second, raw connection to the same file.
+class RawDb {
+ public:
+  explicit RawDb(const std::string& path) {
+    rc_ = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE, nullptr);
+  }
+  ~RawDb() { sqlite3_close(db_); }
+  bool ok() const { return rc_ == SQLITE_OK; }
+  sqlite3* get() const { return db_; }
+
+  // First column of the first row, as text ("" when there is no row).
+  std::string QueryText(const std::string& sql) {
+    sqlite3_stmt* st = nullptr;
+    std::string out;
+    if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &st, nullptr) != SQLITE_OK) {
+      ADD_FAILURE() << "prepare " << sql << ": " << sqlite3_errmsg(db_);
+      return out;
+    }
+    if (sqlite3_step(st) == SQLITE_ROW) {
+      const unsigned char* p = sqlite3_column_text(st, 0);
+      if (p != nullptr) out.assign(reinterpret_cast<const char*>(p));
+    }
+    sqlite3_finalize(st);
+    return out;
+  }
+  int64_t QueryInt(const std::string& sql) {
+    return std::stoll("0" + QueryText(sql));
+  }
+  int Exec(const std::string& sql) {
+    return sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, nullptr);
+  }
+
+ private:
+  sqlite3* db_ = nullptr;
+  int rc_ = SQLITE_ERROR;
+};
+
+// A view whose every field depends on `seed`, with no clock or randomness.
+StoredView MakeView(const std::string& object, int seed) {
+  StoredView v;
+  v.object = object;
+  v.descriptor.vfh.resize(kVfhBins);
+  for (int i = 0; i < kVfhBins; ++i) {
+    v.descriptor.vfh[i] = static_cast<float>((i * 7 + seed) % 101 + 1) / 4096.f;
+  }
+  v.descriptor.vfh[0] = 1e-38f;  // denormal-adjacent: must survive exactly
+  v.descriptor.color.resize(3 * 8);
+  for (size_t i = 0; i < v.descriptor.color.size(); ++i) {
+    v.descriptor.color[i] = 0.125f * static_cast<float>((i + seed) % 8);
+  }
+  v.descriptor.geometry = {0.1f + 0.01f * seed, 0.2f + 0.01f * seed,
+                           0.05f + 0.001f * seed, seed % 2 == 0};
+  v.descriptor.range_m = 0.75f + 0.1f * seed;
+  v.descriptor.num_points = 1000 + seed;
+  v.cluster_blob = std::string("\x00\x01packed\xff", 9) + std::to_string(seed);
+  v.cluster_points = 500u + static_cast<uint32_t>(seed);
+  v.cluster_quantum_m = 0.002f;
+  v.plane = {0.0f, -1.0f, 0.0f, 0.7f + 0.01f * seed};
+  v.content_hash = "hash-" + std::to_string(seed);
+  v.metadata = {{"sensor", "kinect"}, {"seed", std::to_string(seed)}};
+  v.created_unix_ms = 1700000000000 + seed;
+  return v;
+}
+
+void ExpectSameView(const StoredView& want, const StoredView& got,
+                    bool with_blob) {
+  EXPECT_EQ(got.object, want.object);
+  EXPECT_EQ(got.descriptor.vfh, want.descriptor.vfh);  // bitwise-equal floats
+  EXPECT_EQ(got.descriptor.color, want.descriptor.color);
+  EXPECT_EQ(got.descriptor.geometry.height_m,
+            want.descriptor.geometry.height_m);
+  EXPECT_EQ(got.descriptor.geometry.major_m, want.descriptor.geometry.major_m);
+  EXPECT_EQ(got.descriptor.geometry.minor_m, want.descriptor.geometry.minor_m);
+  EXPECT_EQ(got.descriptor.geometry.plane_known,
+            want.descriptor.geometry.plane_known);
+  EXPECT_EQ(got.descriptor.range_m, want.descriptor.range_m);
+  EXPECT_EQ(got.descriptor.num_points, want.descriptor.num_points);
+  EXPECT_EQ(got.cluster_blob, with_blob ? want.cluster_blob : std::string());
+  EXPECT_EQ(got.cluster_points, want.cluster_points);
+  EXPECT_EQ(got.cluster_quantum_m, want.cluster_quantum_m);
+  EXPECT_EQ(got.plane, want.plane);
+  EXPECT_EQ(got.content_hash, want.content_hash);
+  EXPECT_EQ(got.metadata, want.metadata);
+  EXPECT_EQ(got.created_unix_ms, want.created_unix_ms);
+}
+
+class DatabaseTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = (fs::path(::testing::TempDir()) / "mugshot_db_XXXXXX");
+    ASSERT_NE(mkdtemp(tmpl.data()), nullptr);
+    dir_ = tmpl;
+    path_ = (dir_ / "models.db").string();
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  std::unique_ptr<Database> OpenOrDie() {
+    auto db = Database::Open(path_);
+    EXPECT_TRUE(db.ok()) << db.status();
+    return db.ok() ? std::move(db).value() : nullptr;
+  }
+
+  fs::path dir_;
+  std::string path_;
+};
+
+TEST_F(DatabaseTest, OpenCreatesSchemaInWalMode) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(db->path(), path_);
+  EXPECT_TRUE(fs::exists(path_));
+
+  RawDb raw(path_);
+  ASSERT_TRUE(raw.ok());
+  EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 1);
+  EXPECT_EQ(raw.QueryInt("PRAGMA application_id"), 0x4D554753);
+  for (const char* table : {"objects", "views", "settings"}) {
+    EXPECT_EQ(raw.QueryInt(std::string("SELECT COUNT(*) FROM sqlite_schema "
+                                       "WHERE type='table' AND name='") +
+                           table + "'"),
+              1)
+        << table;
+  }
+  // ON DELETE CASCADE is declared on views.object_id.
+  EXPECT_EQ(raw.QueryText("SELECT on_delete FROM pragma_foreign_key_list("
+                          "'views')"),
+            "CASCADE");
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+  EXPECT_EQ(*db->ViewCount(), 0);
+  EXPECT_EQ(*db->ObjectCount(), 0);
+}
+
+TEST_F(DatabaseTest, ReopenIsIdempotentAndKeepsEverything) {
+  StoredView a = MakeView("mug", 1);
+  StoredView b = MakeView("bowl", 2);
+  int64_t id_a = 0, id_b = 0;
+  {
+    auto db = OpenOrDie();
+    ASSERT_NE(db, nullptr);
+    id_a = db->AddView(a)->view_id;
+    id_b = db->AddView(b)->view_id;
+    ASSERT_TRUE(db->PutSetting("vfh.radius", "0.03").ok());
+  }
+  int64_t schema_rows = 0;
+  {
+    RawDb raw(path_);
+    schema_rows = raw.QueryInt("SELECT COUNT(*) FROM sqlite_schema");
+  }
+  for (int round = 0; round < 2; ++round) {
+    auto db = OpenOrDie();
+    ASSERT_NE(db, nullptr);
+    EXPECT_EQ(*db->ViewCount(), 2);
+    EXPECT_EQ(*db->ObjectCount(), 2);
+    auto got_a = db->GetView(id_a, true);
+    ASSERT_TRUE(got_a.ok()) << got_a.status();
+    ASSERT_TRUE(got_a->has_value());
+    ExpectSameView(a, **got_a, true);
+    auto got_b = db->GetView(id_b, true);
+    ASSERT_TRUE(got_b.ok() && got_b->has_value());
+    ExpectSameView(b, **got_b, true);
+    EXPECT_EQ(db->GetSetting("vfh.radius")->value_or("absent"), "0.03");
+  }
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 1);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM sqlite_schema"), schema_rows);
+}
+
+TEST_F(DatabaseTest, AddAndGetRoundTripExactValues) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("mug", 3);
+  auto added = db->AddView(v);
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_TRUE(added->created);
+  EXPECT_GT(added->view_id, 0);
+
+  auto with = db->GetView(added->view_id, true);
+  ASSERT_TRUE(with.ok()) << with.status();
+  ASSERT_TRUE(with->has_value());
+  EXPECT_EQ((*with)->id, added->view_id);
+  ExpectSameView(v, **with, true);
+
+  auto without = db->GetView(added->view_id, false);
+  ASSERT_TRUE(without.ok() && without->has_value());
+  ExpectSameView(v, **without, false);
+
+  // The blob columns hold float32 little-endian: 308 * 4 bytes of vfh.
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT length(vfh) FROM views"), kVfhBins * 4);
+  EXPECT_EQ(raw.QueryInt("SELECT length(color) FROM views"), 24 * 4);
+  EXPECT_EQ(raw.QueryInt("SELECT length(plane) FROM views"), 16);
+  // 0.125f * 3 = 0.375f = 0x3EC00000 -> bytes 00 00 C0 3E.
+  EXPECT_EQ(raw.QueryText("SELECT hex(substr(color, 1, 4)) FROM views"),
+            "0000C03E");
+}
+
+TEST_F(DatabaseTest, EmptyOptionalFieldsRoundTrip) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("plain", 4);
+  v.descriptor.color.clear();
+  v.plane.clear();
+  v.cluster_blob.clear();
+  v.metadata.clear();
+  auto added = db->AddView(v);
+  ASSERT_TRUE(added.ok()) << added.status();
+  auto got = db->GetView(added->view_id, true);
+  ASSERT_TRUE(got.ok() && got->has_value()) << got.status();
+  ExpectSameView(v, **got, true);
+}
+
+TEST_F(DatabaseTest, CreatedTimeDefaultsToNow) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("mug", 5);
+  v.created_unix_ms = 0;
+  auto added = db->AddView(v);
+  ASSERT_TRUE(added.ok()) << added.status();
+  auto got = db->GetView(added->view_id, false);
+  ASSERT_TRUE(got.ok() && got->has_value());
+  // After 2023-01-01: a timestamp was filled in, in milliseconds.
+  EXPECT_GT((*got)->created_unix_ms, int64_t{1672531200000});
+}
+
+TEST_F(DatabaseTest, DuplicateContentIsStoredOnce) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("mug", 6);
+  auto first = db->AddView(v);
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_TRUE(first->created);
+
+  StoredView again = v;
+  again.descriptor.range_m = 9.0f;  // same hash wins: stored value unchanged
+  auto second = db->AddView(again);
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_FALSE(second->created);
+  EXPECT_EQ(second->view_id, first->view_id);
+  EXPECT_EQ(*db->ViewCount(), 1);
+  EXPECT_EQ(*db->ObjectCount(), 1);
+  EXPECT_EQ((*db->GetView(first->view_id, false))->descriptor.range_m,
+            v.descriptor.range_m);
+
+  // The same hash under another object is a different view.
+  StoredView other = v;
+  other.object = "cup";
+  auto third = db->AddView(other);
+  ASSERT_TRUE(third.ok()) << third.status();
+  EXPECT_TRUE(third->created);
+  EXPECT_NE(third->view_id, first->view_id);
+  EXPECT_EQ(*db->ViewCount(), 2);
+}
+
+TEST_F(DatabaseTest, EmptyContentHashIsDerivedFromContent) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("mug", 7);
+  v.content_hash.clear();
+  auto first = db->AddView(v);
+  ASSERT_TRUE(first.ok()) << first.status();
+  auto second = db->AddView(v);
+  ASSERT_TRUE(second.ok());
+  EXPECT_FALSE(second->created);
+  EXPECT_EQ(second->view_id, first->view_id);
+  auto got = db->GetView(first->view_id, false);
+  EXPECT_EQ((*got)->content_hash.rfind("fnv1a64:", 0), 0u)
+      << (*got)->content_hash;
+
+  StoredView changed = v;
+  changed.descriptor.vfh[10] += 0.5f;
+  auto third = db->AddView(changed);
+  ASSERT_TRUE(third.ok());
+  EXPECT_TRUE(third->created);
+  EXPECT_EQ(*db->ViewCount(), 2);
+}
+
+TEST_F(DatabaseTest, ListObjectsAggregatesGeometry) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView m1 = MakeView("mug", 1);
+  m1.descriptor.geometry = {0.10f, 0.30f, 0.20f, true};
+  m1.created_unix_ms = 1000;
+  StoredView m2 = MakeView("mug", 2);
+  m2.descriptor.geometry = {0.30f, 0.10f, 0.04f, false};
+  m2.created_unix_ms = 2000;
+  StoredView b1 = MakeView("bowl", 3);
+  b1.descriptor.geometry = {0.05f, 0.15f, 0.15f, true};
+  b1.created_unix_ms = 3000;
+  for (const auto* v : {&m1, &m2, &b1}) ASSERT_TRUE(db->AddView(*v).ok());
+
+  auto list = db->ListObjects();
+  ASSERT_TRUE(list.ok()) << list.status();
+  ASSERT_EQ(list->size(), 2u);
+  const ObjectSummary& bowl = (*list)[0];  // ordered by name
+  const ObjectSummary& mug = (*list)[1];
+  EXPECT_EQ(bowl.name, "bowl");
+  EXPECT_EQ(bowl.view_count, 1);
+  EXPECT_FLOAT_EQ(bowl.mean.height_m, 0.05f);
+  EXPECT_FLOAT_EQ(bowl.min.major_m, 0.15f);
+  EXPECT_TRUE(bowl.mean.plane_known);
+  EXPECT_EQ(bowl.created_unix_ms, 3000);
+
+  EXPECT_EQ(mug.name, "mug");
+  EXPECT_EQ(mug.view_count, 2);
+  EXPECT_FLOAT_EQ(mug.mean.height_m, 0.20f);
+  EXPECT_FLOAT_EQ(mug.mean.major_m, 0.20f);
+  EXPECT_FLOAT_EQ(mug.mean.minor_m, 0.12f);
+  EXPECT_FLOAT_EQ(mug.min.height_m, 0.10f);
+  EXPECT_FLOAT_EQ(mug.min.major_m, 0.10f);
+  EXPECT_FLOAT_EQ(mug.min.minor_m, 0.04f);
+  EXPECT_FLOAT_EQ(mug.max.height_m, 0.30f);
+  EXPECT_FLOAT_EQ(mug.max.major_m, 0.30f);
+  EXPECT_FLOAT_EQ(mug.max.minor_m, 0.20f);
+  EXPECT_FALSE(mug.mean.plane_known);  // not every view knew its plane
+  EXPECT_FALSE(mug.min.plane_known);
+  EXPECT_TRUE(mug.max.plane_known);
+  EXPECT_EQ(mug.created_unix_ms, 1000);  // the first view created the object
+}
+
+TEST_F(DatabaseTest, DeleteObjectCascadesToViews) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  ASSERT_TRUE(db->AddView(MakeView("mug", 1)).ok());
+  ASSERT_TRUE(db->AddView(MakeView("mug", 2)).ok());
+  auto keep = db->AddView(MakeView("bowl", 3));
+  ASSERT_TRUE(keep.ok());
+
+  auto deleted = db->DeleteObject("mug");
+  ASSERT_TRUE(deleted.ok()) << deleted.status();
+  EXPECT_EQ(*deleted, 2);
+  EXPECT_EQ(*db->ViewCount(), 1);
+  EXPECT_EQ(*db->ObjectCount(), 1);
+  {
+    RawDb raw(path_);
+    EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM views"), 1);
+    EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM objects WHERE name='mug'"), 0);
+  }
+  EXPECT_TRUE(db->GetView(keep->view_id, false)->has_value());
+
+  auto again = db->DeleteObject("mug");
+  EXPECT_EQ(again.status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(db->DeleteObject("").status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, DeleteViewAndNotFoundCases) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  auto v1 = db->AddView(MakeView("mug", 1));
+  auto v2 = db->AddView(MakeView("mug", 2));
+  ASSERT_TRUE(v1.ok() && v2.ok());
+
+  ASSERT_TRUE(db->DeleteView(v1->view_id).ok());
+  EXPECT_EQ(*db->ViewCount(), 1);
+  EXPECT_EQ(db->DeleteView(v1->view_id).code(), StatusCode::kNotFound);
+  EXPECT_EQ(db->DeleteView(424242).code(), StatusCode::kNotFound);
+  auto missing = db->GetView(v1->view_id, true);
+  ASSERT_TRUE(missing.ok());
+  EXPECT_FALSE(missing->has_value());
+  EXPECT_EQ(
+      db->UpdateDescriptor(v1->view_id, MakeView("mug", 9).descriptor).code(),
+      StatusCode::kNotFound);
+
+  // The object goes with its last view.
+  EXPECT_EQ(*db->ObjectCount(), 1);
+  ASSERT_TRUE(db->DeleteView(v2->view_id).ok());
+  EXPECT_EQ(*db->ObjectCount(), 0);
+  EXPECT_TRUE(db->ListObjects()->empty());
+
+  // Ids of deleted views are never handed out again.
+  auto v3 = db->AddView(MakeView("mug", 3));
+  ASSERT_TRUE(v3.ok());
+  EXPECT_GT(v3->view_id, v2->view_id);
+}
+
+TEST_F(DatabaseTest, UpdateDescriptorReplacesDescriptorOnly) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView v = MakeView("mug", 1);
+  auto added = db->AddView(v);
+  ASSERT_TRUE(added.ok());
+  ViewDescriptor d = MakeView("other", 8).descriptor;
+  d.color.clear();
+  ASSERT_TRUE(db->UpdateDescriptor(added->view_id, d).ok());
+  StoredView want = v;
+  want.descriptor = d;
+  auto got = db->GetView(added->view_id, true);
+  ASSERT_TRUE(got.ok() && got->has_value());
+  ExpectSameView(want, **got, true);
+
+  ViewDescriptor bad = d;
+  bad.vfh.pop_back();
+  EXPECT_EQ(db->UpdateDescriptor(added->view_id, bad).code(),
+            StatusCode::kInvalidArgument);
+  ExpectSameView(want, **db->GetView(added->view_id, true), true);
+}
+
+TEST_F(DatabaseTest, ForEachViewInIdOrderWithAndWithoutBlobs) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  std::vector<StoredView> views;
+  std::vector<int64_t> ids;
+  // Interleave objects so id order differs from name order.
+  for (int i = 0; i < 6; ++i) {
+    views.push_back(MakeView(i % 2 ? "alpha" : "zulu", i));
+    auto r = db->AddView(views.back());
+    ASSERT_TRUE(r.ok());
+    ids.push_back(r->view_id);
+  }
+  for (bool with_blobs : {true, false}) {
+    std::vector<StoredView> seen;
+    ASSERT_TRUE(db->ForEachView(with_blobs, [&](StoredView&& v) {
+                    seen.push_back(std::move(v));
+                  }).ok());
+    ASSERT_EQ(seen.size(), views.size());
+    for (size_t i = 0; i < seen.size(); ++i) {
+      EXPECT_EQ(seen[i].id, ids[i]);
+      ExpectSameView(views[i], seen[i], with_blobs);
+    }
+  }
+}
+
+TEST_F(DatabaseTest, SqlLookingAndNonAsciiNamesRoundTripVerbatim) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  const std::vector<std::string> names = {
+      "x'); DROP TABLE views;--",
+      "Robert\"); DELETE FROM objects; --",
+      "Tasse \xE2\x98\x95 \xE6\x97\xA5\xE6\x9C\xAC",  // "Tasse ☕ 日本"
+      std::string("raw\xFF\xFE bytes"),               // not UTF-8
+      std::string("nul\0inside", 10),
+      "%_*?",
+  };
+  std::vector<int64_t> ids;
+  for (size_t i = 0; i < names.size(); ++i) {
+    StoredView v = MakeView(names[i], static_cast<int>(i));
+    v.metadata = {{"note", "'; DROP TABLE settings; --"},
+                  {"\xC3\xA9t\xC3\xA9", "\xE2\x82\xAC"}};
+    auto r = db->AddView(v);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ids.push_back(r->view_id);
+  }
+  ASSERT_TRUE(db->PutSetting("k'); DROP TABLE objects;--", "v'--").ok());
+
+  EXPECT_EQ(*db->ObjectCount(), static_cast<int64_t>(names.size()));
+  for (size_t i = 0; i < names.size(); ++i) {
+    auto got = db->GetView(ids[i], false);
+    ASSERT_TRUE(got.ok() && got->has_value()) << got.status();
+    EXPECT_EQ((*got)->object, names[i]);
+    EXPECT_EQ((*got)->metadata.at("note"), "'; DROP TABLE settings; --");
+    EXPECT_EQ((*got)->metadata.at("\xC3\xA9t\xC3\xA9"), "\xE2\x82\xAC");
+  }
+  auto list = db->ListObjects();
+  ASSERT_TRUE(list.ok());
+  std::vector<std::string> listed;
+  for (const auto& o : *list) listed.push_back(o.name);
+  std::vector<std::string> sorted = names;
+  std::sort(sorted.begin(), sorted.end());  // byte order == BINARY collation
+  EXPECT_EQ(listed, sorted);
+  EXPECT_EQ(db->GetSetting("k'); DROP TABLE objects;--")->value_or(""), "v'--");
+
+  // The "nul\0inside" object is distinct from "nul".
+  EXPECT_EQ(db->DeleteObject("nul").status().code(), StatusCode::kNotFound);
+  auto del = db->DeleteObject(std::string("nul\0inside", 10));
+  ASSERT_TRUE(del.ok()) << del.status();
+  EXPECT_EQ(*del, 1);
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, SettingsGetPut) {
+  {
+    auto db = OpenOrDie();
+    ASSERT_NE(db, nullptr);
+    auto missing = db->GetSetting("descriptor.version");
+    ASSERT_TRUE(missing.ok()) << missing.status();
+    EXPECT_FALSE(missing->has_value());
+    ASSERT_TRUE(db->PutSetting("descriptor.version", "1").ok());
+    ASSERT_TRUE(db->PutSetting("descriptor.version", "2").ok());
+    ASSERT_TRUE(db->PutSetting("empty", "").ok());
+    EXPECT_EQ(db->GetSetting("descriptor.version")->value_or(""), "2");
+    auto empty = db->GetSetting("empty");
+    ASSERT_TRUE(empty.ok() && empty->has_value());
+    EXPECT_EQ(**empty, "");
+    EXPECT_EQ(db->PutSetting("", "x").code(), StatusCode::kInvalidArgument);
+  }
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(db->GetSetting("descriptor.version")->value_or(""), "2");
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM settings"), 2);
+}
+
+TEST_F(DatabaseTest, InvalidViewsAreRejectedAndLeaveDbUnchanged) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  std::vector<std::pair<const char*, StoredView>> bad;
+  auto with = [&](const char* what, auto mutate) {
+    StoredView v = MakeView("mug", 1);
+    mutate(v);
+    bad.emplace_back(what, std::move(v));
+  };
+  with("short vfh", [](StoredView& v) { v.descriptor.vfh.pop_back(); });
+  with("long vfh", [](StoredView& v) { v.descriptor.vfh.push_back(0.f); });
+  with("empty vfh", [](StoredView& v) { v.descriptor.vfh.clear(); });
+  with("nan vfh", [&](StoredView& v) { v.descriptor.vfh[5] = nan; });
+  with("inf color", [&](StoredView& v) { v.descriptor.color[0] = inf; });
+  with("color not 3n", [](StoredView& v) { v.descriptor.color.pop_back(); });
+  with("nan height",
+       [&](StoredView& v) { v.descriptor.geometry.height_m = nan; });
+  with("inf range", [&](StoredView& v) { v.descriptor.range_m = -inf; });
+  with("empty name", [](StoredView& v) { v.object.clear(); });
+  with("plane of 3", [](StoredView& v) { v.plane.pop_back(); });
+  with("nan plane", [&](StoredView& v) { v.plane[3] = nan; });
+  with("nan quantum", [&](StoredView& v) { v.cluster_quantum_m = nan; });
+  with("negative points", [](StoredView& v) { v.descriptor.num_points = -1; });
+  with("non-utf8 metadata",
+       [](StoredView& v) { v.metadata["k"] = std::string("\xFF", 1); });
+  for (const auto& [what, v] : bad) {
+    auto r = db->AddView(v);
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << what;
+  }
+  EXPECT_EQ(*db->ViewCount(), 0);
+  EXPECT_EQ(*db->ObjectCount(), 0);
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM views"), 0);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM objects"), 0);
+}
+
+TEST_F(DatabaseTest, FileThatIsNotADatabaseIsDataLoss) {
+  const std::string junk(8192, 'J');
+  {
+    std::ofstream out(path_, std::ios::binary);
+    out << "this is not an sqlite file\n" << junk;
+  }
+  auto db = Database::Open(path_);
+  ASSERT_FALSE(db.ok());
+  EXPECT_EQ(db.status().code(), StatusCode::kDataLoss) << db.status();
+  EXPECT_NE(db.status().message().find(path_), std::string::npos)
+      << db.status();
+  // The file was not touched.
+  std::ifstream in(path_, std::ios::binary);
+  std::string content((std::istreambuf_iterator<char>(in)),
+                      std::istreambuf_iterator<char>());
+  EXPECT_EQ(content, "this is not an sqlite file\n" + junk);
+}
+
+TEST_F(DatabaseTest, NewerSchemaVersionIsFailedPrecondition) {
+  { ASSERT_NE(OpenOrDie(), nullptr); }
+  {
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("PRAGMA user_version=7"), SQLITE_OK);
+  }
+  auto db = Database::Open(path_);
+  ASSERT_FALSE(db.ok());
+  EXPECT_EQ(db.status().code(), StatusCode::kFailedPrecondition) << db.status();
+  EXPECT_NE(db.status().message().find("7"), std::string::npos);
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 7);  // left alone
+}
+
+TEST_F(DatabaseTest, ForeignSqliteDatabaseIsRefused) {
+  {
+    sqlite3* raw = nullptr;
+    ASSERT_EQ(sqlite3_open(path_.c_str(), &raw), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(raw, "CREATE TABLE invoices(id INTEGER)", nullptr,
+                           nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(raw);
+  }
+  auto db = Database::Open(path_);
+  EXPECT_EQ(db.status().code(), StatusCode::kFailedPrecondition) << db.status();
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM sqlite_schema"), 1);
+}
+
+TEST_F(DatabaseTest, MissingDirectoryIsInvalidArgumentWithPath) {
+  const std::string bad = (dir_ / "no" / "such" / "dir" / "m.db").string();
+  auto db = Database::Open(bad);
+  ASSERT_FALSE(db.ok());
+  EXPECT_EQ(db.status().code(), StatusCode::kInvalidArgument) << db.status();
+  EXPECT_NE(db.status().message().find(bad), std::string::npos);
+  EXPECT_EQ(Database::Open("").status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Database::Open(dir_.string()).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST_F(DatabaseTest, CorruptRowIsDataLossNamingTheView) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  auto good = db->AddView(MakeView("mug", 1));
+  auto broken = db->AddView(MakeView("mug", 2));
+  ASSERT_TRUE(good.ok() && broken.ok());
+  {
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("UPDATE views SET vfh = x'0001020304' WHERE id = " +
+                       std::to_string(broken->view_id)),
+              SQLITE_OK);
+  }
+  const std::string name = "view " + std::to_string(broken->view_id);
+  auto got = db->GetView(broken->view_id, false);
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(got.status().message().find(name), std::string::npos)
+      << got.status();
+  EXPECT_TRUE(db->GetView(good->view_id, false)->has_value());
+
+  int delivered = 0;
+  Status walk = db->ForEachView(false, [&](StoredView&&) { ++delivered; });
+  EXPECT_EQ(walk.code(), StatusCode::kDataLoss);
+  EXPECT_NE(walk.message().find(name), std::string::npos) << walk;
+  EXPECT_EQ(delivered, 1);
+
+  {
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("UPDATE views SET vfh = zeroblob(1232), metadata = "
+                       "'{not json' WHERE id = " +
+                       std::to_string(broken->view_id)),
+              SQLITE_OK);
+  }
+  got = db->GetView(broken->view_id, false);
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status();
+  // The file itself is sound: the damage is in our data, not SQLite's.
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, IntegrityCheckReportsForeignKeyViolations) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  ASSERT_TRUE(db->AddView(MakeView("mug", 1)).ok());
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+  {
+    // A connection without foreign_keys=ON can orphan a view.
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("DELETE FROM objects"), SQLITE_OK);
+  }
+  Status s = db->IntegrityCheck();
+  EXPECT_EQ(s.code(), StatusCode::kDataLoss) << s;
+  EXPECT_NE(s.message().find("views"), std::string::npos) << s;
+}
+
+TEST_F(DatabaseTest, ConcurrentAddViewFromFourThreadsAllLand) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  constexpr int kThreads = 4;
+  constexpr int kPerThread = 40;
+  std::vector<std::vector<AddResult>> results(kThreads);
+  std::vector<int> failures(kThreads, 0);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < kPerThread; ++i) {
+        // Half go to a shared object, so get-or-create races too.
+        const std::string object =
+            i % 2 ? "shared" : "thread" + std::to_string(t);
+        StoredView v = MakeView(object, t * 1000 + i);
+        auto r = db->AddView(v);
+        if (!r.ok()) {
+          ++failures[t];
+          continue;
+        }
+        results[t].push_back(*r);
+      }
+      // Every thread adds the same content: exactly one creates it.
+      auto r = db->AddView(MakeView("shared", -1));
+      if (r.ok()) {
+        results[t].push_back(*r);
+      } else {
+        ++failures[t];
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+
+  int created = 0;
+  std::vector<int64_t> common_ids;
+  for (int t = 0; t < kThreads; ++t) {
+    EXPECT_EQ(failures[t], 0) << "thread " << t;
+    for (size_t i = 0; i < results[t].size(); ++i) {
+      if (i + 1 == results[t].size()) {
+        common_ids.push_back(results[t][i].view_id);
+        created += results[t][i].created ? 1 : 0;
+      } else {
+        EXPECT_TRUE(results[t][i].created);
+      }
+    }
+  }
+  EXPECT_EQ(created, 1);
+  ASSERT_EQ(common_ids.size(), static_cast<size_t>(kThreads));
+  for (int64_t id : common_ids) EXPECT_EQ(id, common_ids[0]);
+  EXPECT_EQ(*db->ViewCount(), kThreads * kPerThread + 1);
+  EXPECT_EQ(*db->ObjectCount(), kThreads + 1);
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, AcknowledgedWriteSurvivesProcessCrash) {
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    // Child: write, then die without closing (no checkpoint, no destructor).
+    auto db = Database::Open(path_);
+    if (!db.ok()) _exit(2);
+    auto r = (*db)->AddView(MakeView("survivor", 1));
+    _exit(r.ok() && r->created ? 0 : 3);
+  }
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  ASSERT_TRUE(WIFEXITED(wstatus));
+  ASSERT_EQ(WEXITSTATUS(wstatus), 0);
+  // The commit lives only in the WAL: the main file was never checkpointed.
+  EXPECT_TRUE(fs::exists(path_ + "-wal"));
+  EXPECT_GT(fs::file_size(path_ + "-wal"), 0u);
+
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(*db->ViewCount(), 1);
+  auto list = db->ListObjects();
+  ASSERT_TRUE(list.ok() && list->size() == 1);
+  EXPECT_EQ((*list)[0].name, "survivor");
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, WriteLockHeldElsewhereIsUnavailable) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  RawDb raw(path_);
+  ASSERT_EQ(raw.Exec("BEGIN IMMEDIATE"), SQLITE_OK);
+  // Waits out the busy timeout (5 s), then gives up.
+  auto add = db->AddView(MakeView("mug", 1));
+  EXPECT_EQ(add.status().code(), StatusCode::kUnavailable) << add.status();
+  // WAL: readers are not blocked by the writer.
+  EXPECT_EQ(*db->ViewCount(), 0);
+  ASSERT_EQ(raw.Exec("ROLLBACK"), SQLITE_OK);
+  EXPECT_TRUE(db->PutSetting("k", "v").ok());
+  EXPECT_TRUE(db->AddView(MakeView("mug", 1)).ok());
+  EXPECT_EQ(*db->ObjectCount(), 1);
+}
+
+TEST_F(DatabaseTest, SizeBytesCountsFileAndWal) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  for (int i = 0; i < 20; ++i)
+    ASSERT_TRUE(db->AddView(MakeView("mug", i)).ok());
+  const int64_t want =
+      static_cast<int64_t>(fs::file_size(path_)) +
+      (fs::exists(path_ + "-wal")
+           ? static_cast<int64_t>(fs::file_size(path_ + "-wal"))
+           : 0);
+  EXPECT_EQ(db->SizeBytes(), want);
+  // 20 views carry at least their vfh blobs.
+  EXPECT_GT(db->SizeBytes(), 20 * kVfhBins * 4);
+  std::printf("[figure] db size with 20 views: %lld bytes\n",
+              static_cast<long long>(db->SizeBytes()));
+}
+
+TEST(DatabaseMemoryTest, InMemoryDatabaseWorks) {
+  auto db = Database::Open(":memory:");
+  ASSERT_TRUE(db.ok()) << db.status();
+  auto r = (*db)->AddView(MakeView("mug", 1));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(*(*db)->ViewCount(), 1);
+  EXPECT_GT((*db)->SizeBytes(), 0);
+  EXPECT_TRUE((*db)->IntegrityCheck().ok());
+}
+
+}  // namespace
+}  // namespace mugshot::db
