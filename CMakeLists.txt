@@ -37,7 +37,6 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io features filters
              segmentation search kdtree sample_consensus surface)
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(FLANN REQUIRED IMPORTED_TARGET flann)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
@@ -57,6 +56,19 @@ target_include_directories(mugshot_pcl SYSTEM INTERFACE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mugshot_pcl INTERFACE ${PCL_DEFINITIONS})
 target_link_libraries(mugshot_pcl INTERFACE ${PCL_LIBRARIES})
 add_library(mugshot::pcl ALIAS mugshot_pcl)
+
+# FLANN: use the FLANN::FLANN target PCL's config defines. Debian's flann.pc
+# "Requires: hdf5", which drags in an OpenMPI hdf5 that is not on the linker
+# path; mugshot never uses FLANN's HDF5 I/O.
+if(NOT TARGET FLANN::FLANN)
+  message(FATAL_ERROR "PCL did not define FLANN::FLANN")
+endif()
+add_library(mugshot_flann INTERFACE)
+target_link_libraries(mugshot_flann INTERFACE FLANN::FLANN)
+add_library(mugshot::flann ALIAS mugshot_flann)
+# Old spelling, kept so in-flight CMakeLists keep configuring.
+add_library(PkgConfig::FLANN INTERFACE IMPORTED)
+target_link_libraries(PkgConfig::FLANN INTERFACE FLANN::FLANN)
 
 add_subdirectory(proto)
 add_subdirectory(core)

@@ -14,7 +14,7 @@ target_include_directories(mugshot_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(mugshot_core
   PUBLIC mugshot::pcl Eigen3::Eigen
-  PRIVATE PkgConfig::FLANN nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE mugshot::flann nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 
 add_subdirectory(wire)
