@@ -1,1 +1,476 @@
-// TODO: implemented by its owner
+#include "mugshot/core/descriptors.h"
+
+#include <pcl/features/normal_3d.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/search/kdtree.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <exception>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace mugshot {
+namespace {
+
+// Bumped whenever the descriptor computation changes in a way that makes
+// stored views incomparable with new ones although the options are equal.
+constexpr int kDescriptorVersion = 1;
+
+bool IsFinite(const Point& p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
+
+bool IsFinite(const pcl::Normal& n) {
+  return std::isfinite(n.normal_x) && std::isfinite(n.normal_y) &&
+         std::isfinite(n.normal_z);
+}
+
+Cloud::Ptr FiniteCopy(const Cloud& in) {
+  auto out = std::make_shared<Cloud>();
+  out->reserve(in.size());
+  for (const auto& p : in) {
+    if (IsFinite(p)) out->push_back(p);
+  }
+  out->width = static_cast<std::uint32_t>(out->size());
+  out->height = 1;
+  out->is_dense = true;
+  return out;
+}
+
+// A float as the shortest decimal that reads back to it, so that 0.005f is
+// written "0.005" rather than 0.004999999888241291 in the fingerprint.
+double ShortestDouble(float v) {
+  char buf[64];
+  auto res = std::to_chars(buf, buf + sizeof(buf), v);
+  *res.ptr = '\0';
+  return std::strtod(buf, nullptr);
+}
+
+// Normalised plane with the sensor on its positive side, or nullopt when the
+// coefficients cannot describe a plane.
+std::optional<Eigen::Vector4d> NormalisePlane(const Eigen::Vector4f& plane) {
+  const Eigen::Vector4d p = plane.cast<double>();
+  if (!p.allFinite()) return std::nullopt;
+  const double norm = p.head<3>().norm();
+  if (norm < 1e-9) return std::nullopt;
+  Eigen::Vector4d out = p / norm;
+  // segmentation.h promises d > 0; a caller handing in the opposite sign
+  // means the same plane, and "above" must still point at the sensor.
+  if (out[3] < 0.0) out = -out;
+  return out;
+}
+
+using Vec2 = Eigen::Vector2d;
+
+double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+// Andrew's monotone chain; counter-clockwise, no collinear vertices.
+std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
+  std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  if (pts.size() < 3) return pts;
+  std::vector<Vec2> hull(2 * pts.size());
+  std::size_t k = 0;
+  for (const auto& p : pts) {  // lower hull
+    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], p) <= 0.0) --k;
+    hull[k++] = p;
+  }
+  for (std::size_t i = pts.size() - 1, lower = k + 1; i-- > 0;) {  // upper
+    while (k >= lower && Cross(hull[k - 2], hull[k - 1], pts[i]) <= 0.0) --k;
+    hull[k++] = pts[i];
+  }
+  hull.resize(k - 1);  // the last point repeats the first
+  return hull;
+}
+
+struct Rectangle {
+  double along = 0.0;   // side length along the chosen hull edge
+  double across = 0.0;  // side length perpendicular to it
+};
+
+// Minimum-area enclosing rectangle. One side of the optimum is collinear with
+// a hull edge (Freeman & Shapira 1975), so trying every edge direction is
+// exact; the O(h^2) scan is cheaper than bookkeeping the four calipers for the
+// few hundred hull vertices a cluster has.
+Rectangle MinAreaRectangle(const std::vector<Vec2>& hull) {
+  Rectangle best;
+  if (hull.size() < 2) return best;
+  double best_area = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < hull.size(); ++i) {
+    const Vec2 edge = hull[(i + 1) % hull.size()] - hull[i];
+    const double len = edge.norm();
+    if (len <= 0.0) continue;
+    const Vec2 u = edge / len;
+    const Vec2 v(-u.y(), u.x());
+    double umin = std::numeric_limits<double>::infinity(), umax = -umin;
+    double vmin = umin, vmax = -umin;
+    for (const auto& p : hull) {
+      const double a = p.dot(u), b = p.dot(v);
+      umin = std::min(umin, a);
+      umax = std::max(umax, a);
+      vmin = std::min(vmin, b);
+      vmax = std::max(vmax, b);
+    }
+    const double area = (umax - umin) * (vmax - vmin);
+    // Ties (a collinear hull has area 0 for every edge) keep the longest
+    // extent so that a segment reports its length.
+    if (area < best_area ||
+        (area == best_area && umax - umin > best.along)) {
+      best_area = area;
+      best.along = umax - umin;
+      best.across = vmax - vmin;
+    }
+  }
+  return best;
+}
+
+// Pair features of Rusu et al. between the centroid frame (p1, n1) and a
+// point (p2, n2), as PCL computed them when VFH was published: the Darboux
+// frame always sits at the centroid (no swap of the pair, which PCL later
+// added for PFH's symmetric pairs), n1 is used as given.
+bool CentroidPairFeatures(const Eigen::Vector3f& p1, const Eigen::Vector3f& n1,
+                          const Eigen::Vector3f& p2, const Eigen::Vector3f& n2,
+                          float& f1, float& f2, float& f3, float& f4) {
+  const Eigen::Vector3f dp = p2 - p1;
+  f4 = dp.norm();
+  if (f4 == 0.0f) return false;
+  f3 = n1.dot(dp) / f4;
+  Eigen::Vector3f v = dp.cross(n1);
+  const float v_norm = v.norm();
+  if (v_norm == 0.0f) return false;
+  v /= v_norm;
+  const Eigen::Vector3f w = n1.cross(v);
+  f2 = v.dot(n2);
+  f1 = std::atan2(w.dot(n2), n1.dot(n2));
+  return true;
+}
+
+int Bin(float unit_value, int bins) {
+  // NaN cannot reach here (inputs are finite); clamp the closed upper end.
+  const int i = static_cast<int>(std::floor(static_cast<float>(bins) * unit_value));
+  return std::clamp(i, 0, bins - 1);
+}
+
+// The Viewpoint Feature Histogram of Rusu et al. (IROS 2010) in PCL's
+// VFHSignature308 layout: f1, f2, f3, distance (45 bins each), viewpoint
+// (128). Written out rather than taken from pcl::VFHEstimation because the
+// PCL 1.13 estimator departs from the published descriptor (see
+// descriptors.h); this one reproduces the VFH-tutorial reference data.
+// points/normals: finite, same size >= 2.
+std::vector<float> OriginalVfh(const Cloud& points,
+                               const pcl::PointCloud<pcl::Normal>& normals,
+                               const DescriptorOptions& options) {
+  constexpr int kAngleBins = 45, kDistanceBins = 45, kViewBins = 128;
+  const std::size_t n = points.size();
+  Eigen::Vector3d c_sum = Eigen::Vector3d::Zero(), n_sum = c_sum;
+  for (std::size_t i = 0; i < n; ++i) {
+    c_sum += points[i].getVector3fMap().cast<double>();
+    n_sum += normals[i].getNormalVector3fMap().cast<double>();
+  }
+  const Eigen::Vector3f centroid = (c_sum / static_cast<double>(n)).cast<float>();
+  // The mean normal is deliberately not re-normalised: the published VFH
+  // scales f3 by its length (a flatness cue), and the reference data has it.
+  const Eigen::Vector3f centroid_normal =
+      (n_sum / static_cast<double>(n)).cast<float>();
+
+  double distance_scale = 1.0;
+  if (options.vfh_normalize_distances) {
+    // The farthest point rather than a bounding-box corner: VFH is invariant
+    // to roll about the view axis, an axis-aligned box is not.
+    float max_d = 0.0f;
+    for (const auto& p : points) {
+      max_d = std::max(max_d, (p.getVector3fMap() - centroid).norm());
+    }
+    distance_scale = max_d > 0.0f ? max_d : 1.0;
+  }
+
+  std::vector<float> h(kVfhBins, 0.0f);
+  float* f1_hist = h.data();
+  float* f2_hist = f1_hist + kAngleBins;
+  float* f3_hist = f2_hist + kAngleBins;
+  float* f4_hist = f3_hist + kAngleBins;
+  float* vp_hist = f4_hist + kDistanceBins;
+
+  const float pair_incr =
+      options.vfh_normalize_bins ? 100.0f / static_cast<float>(n - 1) : 1.0f;
+  for (std::size_t i = 0; i < n; ++i) {
+    float f1, f2, f3, f4;
+    if (!CentroidPairFeatures(centroid, centroid_normal,
+                              points[i].getVector3fMap(),
+                              normals[i].getNormalVector3fMap(), f1, f2, f3,
+                              f4)) {
+      continue;
+    }
+    // f1 is an angle in [-pi, pi]; f2 and f3 are cosines in [-1, 1].
+    f1_hist[Bin(static_cast<float>((f1 + M_PI) / (2.0 * M_PI)), kAngleBins)] +=
+        pair_incr;
+    f2_hist[Bin((f2 + 1.0f) * 0.5f, kAngleBins)] += pair_incr;
+    f3_hist[Bin((f3 + 1.0f) * 0.5f, kAngleBins)] += pair_incr;
+    if (options.vfh_size_component) {
+      const int bin =
+          options.vfh_normalize_distances
+              ? Bin(static_cast<float>(f4 / distance_scale), kDistanceBins)
+              // Centimetre bins of the absolute distance, as PCL does.
+              : std::clamp(static_cast<int>(std::lround(f4 * 100.0f)), 0,
+                           kDistanceBins - 1);
+      f4_hist[bin] += pair_incr;
+    }
+  }
+
+  // Viewpoint component: cosine between each normal and the direction from
+  // the centroid to the sensor (origin). A 3-vector on purpose: PCL 1.13
+  // normalises a 4-vector whose w is -1, which shrinks the cosine by
+  // 1/sqrt(1 + range^2) and makes the histogram depend on the range.
+  const Eigen::Vector3f to_viewpoint = (-centroid).normalized();
+  const float vp_incr =
+      options.vfh_normalize_bins ? 100.0f / static_cast<float>(n) : 1.0f;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float alpha =
+        (normals[i].getNormalVector3fMap().dot(to_viewpoint) + 1.0f) * 0.5f;
+    vp_hist[Bin(alpha, kViewBins)] += vp_incr;
+  }
+  return h;
+}
+
+}  // namespace
+
+std::string DescriptorOptions::Fingerprint() const {
+  // nlohmann::json keeps object keys sorted, which makes the dump canonical.
+  nlohmann::json j;
+  j["descriptor_version"] = kDescriptorVersion;
+  j["voxel_leaf_m"] = ShortestDouble(voxel_leaf_m);
+  j["normal_radius_m"] = ShortestDouble(normal_radius_m);
+  j["vfh_normalize_bins"] = vfh_normalize_bins;
+  j["vfh_normalize_distances"] = vfh_normalize_distances;
+  j["vfh_size_component"] = vfh_size_component;
+  j["vfh_epsilon"] = ShortestDouble(vfh_epsilon);
+  j["color_bins"] = color_bins;
+  j["color_space"] =
+      color_space == ColorSpace::kChromaticity ? "chromaticity" : "rgb";
+  return j.dump();
+}
+
+StatusOr<std::vector<float>> ComputeVfh(
+    const Cloud& cluster, const pcl::PointCloud<pcl::Normal>& normals,
+    const DescriptorOptions& options, bool renormalize) {
+  if (normals.size() != cluster.size()) {
+    return InvalidArgumentError("VFH: " + std::to_string(normals.size()) +
+                                " normals for " +
+                                std::to_string(cluster.size()) + " points");
+  }
+  if (!std::isfinite(options.vfh_epsilon) || options.vfh_epsilon < 0.0f) {
+    return InvalidArgumentError("VFH: vfh_epsilon must be finite and >= 0");
+  }
+  // Points without a usable normal (too few neighbours) carry no shape
+  // information; dropping them also keeps NaN out of the bin arithmetic.
+  auto points = std::make_shared<Cloud>();
+  auto point_normals = std::make_shared<pcl::PointCloud<pcl::Normal>>();
+  points->reserve(cluster.size());
+  point_normals->reserve(cluster.size());
+  for (std::size_t i = 0; i < cluster.size(); ++i) {
+    if (!IsFinite(cluster[i]) || !IsFinite(normals[i])) continue;
+    points->push_back(cluster[i]);
+    point_normals->push_back(normals[i]);
+  }
+  if (points->size() < 3) {
+    return InvalidArgumentError(
+        "VFH: fewer than 3 points with a finite position and normal");
+  }
+  points->width = point_normals->width =
+      static_cast<std::uint32_t>(points->size());
+  points->height = point_normals->height = 1;
+  points->is_dense = point_normals->is_dense = true;
+
+  std::vector<float> out = OriginalVfh(*points, *point_normals, options);
+  if (!renormalize) return out;
+
+  // Scale to unit mass first so that epsilon means the same fraction of the
+  // histogram whatever normalize_bins and the point count are.
+  const double mass = std::accumulate(out.begin(), out.end(), 0.0);
+  if (!(mass > 0.0)) return InternalError("VFH: empty histogram");
+  const double eps = options.vfh_epsilon;
+  const double total = 1.0 + eps * kVfhBins;
+  for (float& v : out) {
+    v = static_cast<float>((v / mass + eps) / total);
+  }
+  return out;
+}
+
+Geometry ComputeGeometry(const Cloud& cluster,
+                         const std::optional<Eigen::Vector4f>& plane) {
+  Geometry g;
+  std::vector<Eigen::Vector3d> pts;
+  pts.reserve(cluster.size());
+  for (const auto& p : cluster) {
+    if (IsFinite(p)) pts.emplace_back(p.x, p.y, p.z);
+  }
+  if (pts.empty()) return g;
+
+  std::optional<Eigen::Vector4d> pl;
+  if (plane) pl = NormalisePlane(*plane);
+  g.plane_known = pl.has_value();
+  // Without a plane the camera's -y axis (image up) is the best guess of
+  // "up" for a sensor held level, and the lowest point stands in for the
+  // base.
+  const Eigen::Vector3d up = pl ? Eigen::Vector3d(pl->head<3>())
+                                : Eigen::Vector3d(0.0, -1.0, 0.0);
+  const Eigen::Vector3d e1 = up.unitOrthogonal();
+  const Eigen::Vector3d e2 = up.cross(e1);
+
+  std::vector<double> heights(pts.size());
+  std::vector<Vec2> flat(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    heights[i] = up.dot(pts[i]) + (pl ? (*pl)[3] : 0.0);
+    flat[i] = Vec2(e1.dot(pts[i]), e2.dot(pts[i]));
+  }
+  // Extremes, not percentiles: trimming a fraction of the points cuts
+  // round objects (a disc's 1% quantile lies 2.6 mm inside a 40 mm radius)
+  // and thin tops while still not removing the noise bias on boxes, so the
+  // geometry is the plain envelope and overestimates by roughly 3 sigma of
+  // the sensor noise per side (see descriptors.h).
+  const auto [lowest, highest] =
+      std::minmax_element(heights.begin(), heights.end());
+  const double base = pl ? 0.0 : *lowest;
+  g.height_m = static_cast<float>(std::max(0.0, *highest - base));
+
+  const Rectangle rect = MinAreaRectangle(ConvexHull(flat));
+  g.major_m = static_cast<float>(std::max(rect.along, rect.across));
+  g.minor_m = static_cast<float>(std::min(rect.along, rect.across));
+  return g;
+}
+
+std::vector<float> ComputeColorHistogram(const Cloud& cluster, int bins,
+                                         ColorSpace space) {
+  if (bins <= 0) return {};
+  std::vector<double> counts(3 * static_cast<std::size_t>(bins), 0.0);
+  double n = 0.0;
+  for (const auto& p : cluster) {
+    if (!IsFinite(p)) continue;
+    const int r = p.r, g = p.g, b = p.b;
+    int c[3];
+    if (space == ColorSpace::kRgb) {
+      // [0, 256) split into equal bins; integer maths keeps 255 in the top
+      // bin and 0 in the bottom one exactly.
+      c[0] = r * bins / 256;
+      c[1] = g * bins / 256;
+      c[2] = b * bins / 256;
+    } else {
+      // Integer ratios make the chromaticity bins exactly invariant to a
+      // brightness scale. Black has no chromaticity: count it as neutral.
+      const int sum = r + g + b;
+      const int s = sum > 0 ? sum : 3;
+      const int rr = sum > 0 ? r : 1, gg = sum > 0 ? g : 1;
+      c[0] = std::min(rr * bins / s, bins - 1);
+      c[1] = std::min(gg * bins / s, bins - 1);
+      c[2] = sum * bins / (3 * 256);
+    }
+    for (int k = 0; k < 3; ++k) counts[k * bins + c[k]] += 1.0;
+    n += 1.0;
+  }
+  std::vector<float> out(counts.size(), 0.0f);
+  if (n == 0.0) return out;
+  for (std::size_t i = 0; i < counts.size(); ++i) {
+    out[i] = static_cast<float>(counts[i] / n);
+  }
+  return out;
+}
+
+StatusOr<ViewDescriptor> ComputeDescriptors(
+    const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
+    const DescriptorOptions& options) {
+  if (!std::isfinite(options.voxel_leaf_m) || options.voxel_leaf_m < 0.0f) {
+    return InvalidArgumentError("voxel_leaf_m must be finite and >= 0");
+  }
+  if (!std::isfinite(options.normal_radius_m) ||
+      options.normal_radius_m <= 0.0f) {
+    return InvalidArgumentError("normal_radius_m must be finite and > 0");
+  }
+  if (options.color_bins <= 0 || options.color_bins > 256) {
+    return InvalidArgumentError("color_bins must be in [1, 256]");
+  }
+  if (plane && !NormalisePlane(*plane)) {
+    return InvalidArgumentError("degenerate plane coefficients");
+  }
+  Cloud::Ptr finite = FiniteCopy(cluster);
+  if (finite->size() < static_cast<std::size_t>(kMinClusterPoints)) {
+    return InvalidArgumentError(
+        "cluster has " + std::to_string(finite->size()) +
+        " finite points, need at least " + std::to_string(kMinClusterPoints));
+  }
+
+  ViewDescriptor d;
+  d.num_points = static_cast<std::int32_t>(finite->size());
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const auto& p : *finite) centroid += Eigen::Vector3d(p.x, p.y, p.z);
+  centroid /= static_cast<double>(finite->size());
+  d.range_m = static_cast<float>(centroid.norm());
+
+  try {
+    Cloud::Ptr sampled = finite;
+    if (options.voxel_leaf_m > 0.0f) {
+      auto down = std::make_shared<Cloud>();
+      pcl::VoxelGrid<Point> grid;
+      grid.setInputCloud(finite);
+      grid.setLeafSize(options.voxel_leaf_m, options.voxel_leaf_m,
+                       options.voxel_leaf_m);
+      grid.filter(*down);
+      // A small, distant object can collapse to a handful of voxels; its
+      // descriptor is then better computed from every point than from
+      // almost none.
+      if (down->size() >= static_cast<std::size_t>(kMinClusterPoints)) {
+        sampled = down;
+      }
+    }
+
+    // Normals of the sampled points from the full-resolution neighbourhood:
+    // down-sampling then only thins the VFH's input, not the normals'
+    // support. NormalEstimation flips them towards the viewpoint.
+    pcl::PointCloud<pcl::Normal> normals;
+    pcl::NormalEstimation<Point, pcl::Normal> ne;
+    ne.setInputCloud(sampled);
+    ne.setSearchSurface(finite);
+    ne.setSearchMethod(std::make_shared<pcl::search::KdTree<Point>>());
+    ne.setRadiusSearch(options.normal_radius_m);
+    ne.setViewPoint(0.0f, 0.0f, 0.0f);
+    ne.compute(normals);
+
+    auto vfh = ComputeVfh(*sampled, normals, options, /*renormalize=*/true);
+    if (!vfh.ok()) {
+      if (vfh.status().code() == StatusCode::kInvalidArgument) {
+        return InvalidArgumentError(
+            "cluster too sparse for normal_radius_m: " +
+            vfh.status().message());
+      }
+      return vfh.status();
+    }
+    d.vfh = std::move(vfh).value();
+  } catch (const std::exception& e) {
+    return InternalError(std::string("descriptors: PCL threw: ") + e.what());
+  }
+
+  d.geometry = ComputeGeometry(*finite, plane);
+
+  // PointXYZRGB cannot say "no colour"; clouds loaded from XYZ-only files
+  // come back all black (r = g = b = 0), which no real object produces.
+  const bool has_colour =
+      std::any_of(finite->begin(), finite->end(),
+                  [](const Point& p) { return p.r || p.g || p.b; });
+  if (has_colour) {
+    d.color = ComputeColorHistogram(*finite, options.color_bins,
+                                    options.color_space);
+  }
+  return d;
+}
+
+}  // namespace mugshot

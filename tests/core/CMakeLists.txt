@@ -1,1 +1,7 @@
-# Tests for core (owned by its implementer).
+# Core library tests. Each file is owned by the engineer of the code it tests.
+mugshot_add_test(metrics_test SOURCES metrics_test.cc LIBS mugshot::core)
+mugshot_add_test(descriptors_test SOURCES descriptors_test.cc LIBS mugshot::core)
+mugshot_add_test(segmentation_test SOURCES segmentation_test.cc LIBS mugshot::core)
+mugshot_add_test(index_test SOURCES index_test.cc LIBS mugshot::core)
+mugshot_add_test(classifier_test SOURCES classifier_test.cc LIBS mugshot::core)
+mugshot_add_test(recognition_test SOURCES recognition_test.cc LIBS mugshot::core)

@@ -21,18 +21,51 @@ enum class ColorSpace {
 
 // Descriptor settings. They are recorded in the model database: views
 // computed with different settings must not be mixed (see Fingerprint()).
+//
+// VFH. mugshot computes the Viewpoint Feature Histogram as published (Rusu
+// et al., IROS 2010) and as PCL computed it for its VFH tutorial, not with
+// PCL 1.13's pcl::VFHEstimation, which departs from it in three ways (read
+// from pcl/features/impl/vfh.hpp 1.13 and confirmed against the
+// vfh-kitchen reference descriptors, see descriptors_test.cc):
+//  1. f2 and f3 are cosines in [-1, 1] but are binned with f1's [-pi, pi]
+//     mapping, so only bins 15..29 of their 45 are ever used.
+//  2. The viewpoint direction is normalised as a 4-vector whose w is -1
+//     (compute3DCentroid sets w = 1), which scales every viewpoint cosine by
+//     1/sqrt(1 + range^2): the same view gives a different histogram at
+//     0.7 m and at 1.5 m.
+//  3. normalize_distances divides by |centroid - farthest point| computed
+//     with the same stray w, i.e. by ~sqrt(1 + d_max^2) instead of d_max.
+//  PCL 1.13 also swaps the pair (centroid, point) PFH-style, which the
+//  published VFH does not. Our implementation agrees with the reference
+//  data bin for bin on f1, f2, f3 and the viewpoint block.
+// PCL 1.13 defaults: normalize_bins true, normalize_distances false,
+// size_component false, use_given_normal false, use_given_centroid false.
+// Ours differ on purpose:
+//  - vfh_size_component = true: the published VFH (and the reference data)
+//    fills the 45-bin shape-distribution block; without it those bins are
+//    constant and carry nothing.
+//  - vfh_normalize_distances = true: distances over the farthest point's, so
+//    the block describes shape, not size (the geometry stage measures size,
+//    with range-aware tolerances). The tutorial data used a bounding-box
+//    corner instead, which is not roll-invariant; we do not copy that.
+//  - normalize_bins stays true (each block sums to ~100, as PCL does);
+//    after renormalisation it only matters for renormalize=false.
+//  Centroid and mean normal are always computed from the cloud (PCL's
+//  use_given_centroid / use_given_normal = false); the mean normal is not
+//  re-normalised, as in the published descriptor.
 struct DescriptorOptions {
   // Voxel leaf applied to the cluster before normals and VFH (0 = none).
   float voxel_leaf_m = 0.005f;
   // Radius of the normal-estimation neighbourhood.
   float normal_radius_m = 0.015f;
-  // pcl::VFHEstimation options (PCL defaults: normalize_bins true,
-  // normalize_distances false, size_component false).
+  // VFH options with PCL's meaning (see above for the defaults).
   bool vfh_normalize_bins = true;
-  bool vfh_normalize_distances = false;
-  bool vfh_size_component = false;
+  bool vfh_normalize_distances = true;
+  bool vfh_size_component = true;
   // Added to every VFH bin before renormalising to sum 1 so that KL and
-  // Bhattacharyya stay finite.
+  // Bhattacharyya stay finite: v_i = (h_i + eps) / sum(h + eps), where h is
+  // the raw histogram scaled to sum 1 first, so eps is a fraction of the
+  // total mass whatever normalize_bins and the point count are.
   float vfh_epsilon = 1e-6f;
   int color_bins = 16;
   ColorSpace color_space = ColorSpace::kRgb;
@@ -46,7 +79,12 @@ struct DescriptorOptions {
 // geometry uses "up" = camera -y and the lowest point as the base, and
 // Geometry::plane_known is false.
 // NaN points are dropped first. Errors: kInvalidArgument when fewer than
-// kMinClusterPoints finite points remain or the plane is degenerate.
+// kMinClusterPoints finite points remain, the plane is degenerate, an option
+// is out of range, or no point has enough neighbours for a normal. If the
+// voxel grid leaves fewer than kMinClusterPoints points, the VFH uses every
+// point instead. Normals come from the full-resolution neighbourhood, oriented
+// to the origin. color is empty when every point is black (r = g = b = 0),
+// which is how colourless (XYZ-only) clouds arrive.
 // Thread-safe: one set of PCL estimators per call.
 inline constexpr int kMinClusterPoints = 30;
 StatusOr<ViewDescriptor> ComputeDescriptors(
@@ -54,14 +92,20 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     const DescriptorOptions& options);
 
 // VFH of a cluster with the caller's normals (one per point, same order),
-// viewpoint at the origin. renormalize=false returns PCL's raw histogram;
-// true applies epsilon smoothing and scales to sum 1.
+// viewpoint at the origin. Points with a NaN position or normal are skipped;
+// fewer than 3 usable points -> kInvalidArgument. renormalize=false returns
+// the raw histogram in PCL's VFHSignature308 layout and scale (blocks of
+// ~100 with normalize_bins); true applies epsilon smoothing, sum 1.
 StatusOr<std::vector<float>> ComputeVfh(
     const Cloud& cluster, const pcl::PointCloud<pcl::Normal>& normals,
     const DescriptorOptions& options, bool renormalize);
 
-// Geometry in the plane frame (see descriptor.h). Requires a non-empty,
-// finite cloud.
+// Geometry in the plane frame (see descriptor.h). NaN points are skipped;
+// an empty cloud gives all zeros. A degenerate plane (zero or non-finite
+// normal) is treated as no plane. Height and extents are the envelope of the
+// points (max height, minimum-area rectangle of the projected convex hull),
+// so sensor noise inflates them by roughly 3 sigma per side; without a plane
+// "up" is camera -y and the base is the lowest point.
 Geometry ComputeGeometry(const Cloud& cluster,
                          const std::optional<Eigen::Vector4f>& plane);
 

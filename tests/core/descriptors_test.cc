@@ -1,0 +1,690 @@
+#include "mugshot/core/descriptors.h"
+
+#include <gtest/gtest.h>
+#include <pcl/features/normal_3d.h>
+#include <pcl/features/vfh.h>
+#include <pcl/io/pcd_io.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "test_data.h"
+
+namespace mugshot {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+Point MakePoint(const Eigen::Vector3d& p, std::uint8_t r = 128,
+                std::uint8_t g = 128, std::uint8_t b = 128) {
+  Point q;
+  q.x = static_cast<float>(p.x());
+  q.y = static_cast<float>(p.y());
+  q.z = static_cast<float>(p.z());
+  q.r = r;
+  q.g = g;
+  q.b = b;
+  return q;
+}
+
+// A support plane in the camera frame (x right, y down, z forward), tilted
+// `tilt_deg` towards the camera from a level floor, through `base`.
+struct Scene {
+  Eigen::Vector3d up;
+  Eigen::Vector3d base;
+  Eigen::Vector3d a1, a2;  // in-plane object axes after yaw
+  Eigen::Vector4f Plane() const {
+    return Eigen::Vector4f(static_cast<float>(up.x()),
+                           static_cast<float>(up.y()),
+                           static_cast<float>(up.z()),
+                           static_cast<float>(-up.dot(base)));
+  }
+};
+
+Scene MakeScene(double tilt_deg, double yaw_rad) {
+  Scene s;
+  const double t = tilt_deg * M_PI / 180.0;
+  s.up = Eigen::Vector3d(0.0, -std::cos(t), -std::sin(t));
+  s.base = Eigen::Vector3d(0.03, 0.20, 1.0);
+  const Eigen::Vector3d x0 = Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d y0 = s.up.cross(x0).normalized();
+  s.a1 = std::cos(yaw_rad) * x0 + std::sin(yaw_rad) * y0;
+  s.a2 = s.up.cross(s.a1);
+  return s;
+}
+
+// Per-axis noise: uniform in [-noise, noise], or Gaussian with sigma noise.
+struct Noise {
+  double size = 0.0;
+  bool gaussian = false;
+  Eigen::Vector3d operator()(std::mt19937& rng) const {
+    if (size == 0.0) return Eigen::Vector3d::Zero();
+    if (gaussian) {
+      std::normal_distribution<double> n(0.0, size);
+      return {n(rng), n(rng), n(rng)};
+    }
+    std::uniform_real_distribution<double> u(-size, size);
+    return {u(rng), u(rng), u(rng)};
+  }
+};
+
+// Samples the faces of a box (sides l along a1, w along a2, height h) that
+// face the camera, one point per ~4 mm^2.
+Cloud SampleBox(const Scene& s, double l, double w, double h, Noise noise,
+                std::mt19937& rng) {
+  struct Face {
+    Eigen::Vector3d centre, e1, e2, normal;  // e1, e2: half-side vectors
+  };
+  const Eigen::Vector3d c = s.base + 0.5 * h * s.up;
+  const std::vector<Face> faces = {
+      {c + 0.5 * h * s.up, 0.5 * l * s.a1, 0.5 * w * s.a2, s.up},
+      {c + 0.5 * l * s.a1, 0.5 * w * s.a2, 0.5 * h * s.up, s.a1},
+      {c - 0.5 * l * s.a1, 0.5 * w * s.a2, 0.5 * h * s.up, -s.a1},
+      {c + 0.5 * w * s.a2, 0.5 * l * s.a1, 0.5 * h * s.up, s.a2},
+      {c - 0.5 * w * s.a2, 0.5 * l * s.a1, 0.5 * h * s.up, -s.a2},
+  };
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Cloud cloud;
+  for (const auto& f : faces) {
+    if (f.normal.dot(-f.centre) <= 0.0) continue;  // faces away
+    const double area = 4.0 * f.e1.norm() * f.e2.norm();
+    const int count = static_cast<int>(area / 4e-6);
+    for (int i = 0; i < count; ++i) {
+      const Eigen::Vector3d p =
+          f.centre + u(rng) * f.e1 + u(rng) * f.e2 + noise(rng);
+      cloud.push_back(MakePoint(p));
+    }
+  }
+  return cloud;
+}
+
+// A closed cylinder (radius r, height h) standing on the plane: the half of
+// its side facing the camera and its top disc.
+Cloud SampleCylinder(const Scene& s, double r, double h, Noise noise,
+                     std::mt19937& rng) {
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  Cloud cloud;
+  const int side = static_cast<int>(2.0 * M_PI * r * h / 4e-6);
+  for (int i = 0; i < side; ++i) {
+    const double phi = 2.0 * M_PI * u01(rng);
+    const Eigen::Vector3d radial =
+        std::cos(phi) * s.a1 + std::sin(phi) * s.a2;
+    const Eigen::Vector3d p = s.base + r * radial + h * u01(rng) * s.up;
+    if (radial.dot(-p) <= 0.0) continue;
+    cloud.push_back(MakePoint(p + noise(rng)));
+  }
+  const int top = static_cast<int>(M_PI * r * r / 4e-6);
+  for (int i = 0; i < top; ++i) {
+    const double rho = r * std::sqrt(u01(rng));
+    const double phi = 2.0 * M_PI * u01(rng);
+    const Eigen::Vector3d p = s.base + h * s.up +
+                              rho * (std::cos(phi) * s.a1 +
+                                     std::sin(phi) * s.a2);
+    cloud.push_back(MakePoint(p + noise(rng)));
+  }
+  return cloud;
+}
+
+// ---------------------------------------------------------------- geometry
+
+// Noise of 1 mm peak to peak (uniform +-0.5 mm per axis): the envelope may
+// grow by at most 0.5 mm per side, so 2 mm is a bound the estimator has to
+// earn, not slack.
+TEST(GeometryTest, BoxOnTiltedPlaneGivesTrueSize) {
+  std::mt19937 rng(20240611);
+  std::uniform_real_distribution<double> yaw(0.0, M_PI);
+  for (int trial = 0; trial < 5; ++trial) {
+    const Scene s = MakeScene(25.0, yaw(rng));
+    const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {0.0005}, rng);
+    ASSERT_GT(box.size(), 2000u);
+    const Geometry g = ComputeGeometry(box, s.Plane());
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    EXPECT_TRUE(g.plane_known);
+    EXPECT_NEAR(g.height_m, 0.120, 0.002);
+    EXPECT_NEAR(g.major_m, 0.080, 0.002);
+    EXPECT_NEAR(g.minor_m, 0.050, 0.002);
+    std::printf("[figure] box 80x50x120 mm trial %d: height %.1f major %.1f "
+                "minor %.1f mm\n",
+                trial, g.height_m * 1e3, g.major_m * 1e3, g.minor_m * 1e3);
+  }
+}
+
+// With Gaussian noise (sigma 1 mm per axis, heavier than a Kinect's lateral
+// noise at 1 m) the envelope is biased outwards by the extreme noise of a few
+// thousand points, ~3 sigma per side. Documented, not hidden: the classifier's
+// tolerances must cover it (models are measured the same way).
+TEST(GeometryTest, GaussianNoiseBiasIsBoundedByFourSigmaPerSide) {
+  std::mt19937 rng(77);
+  const Scene s = MakeScene(25.0, 0.9);
+  const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {0.001, true}, rng);
+  const Geometry g = ComputeGeometry(box, s.Plane());
+  EXPECT_GT(g.height_m, 0.120);
+  EXPECT_LT(g.height_m, 0.124);
+  EXPECT_GT(g.major_m, 0.080);
+  EXPECT_LT(g.major_m, 0.088);
+  EXPECT_GT(g.minor_m, 0.050);
+  EXPECT_LT(g.minor_m, 0.058);
+  std::printf("[figure] box 80x50x120 mm, gaussian sigma 1 mm: height %.1f "
+              "major %.1f minor %.1f mm (envelope bias)\n",
+              g.height_m * 1e3, g.major_m * 1e3, g.minor_m * 1e3);
+}
+
+TEST(GeometryTest, NoiseFreeBoxIsExact) {
+  // Without noise the rectangle must be tight to well under a millimetre:
+  // this separates estimator error from noise.
+  std::mt19937 rng(7);
+  const Scene s = MakeScene(25.0, 0.4);
+  const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {}, rng);
+  const Geometry g = ComputeGeometry(box, s.Plane());
+  EXPECT_NEAR(g.height_m, 0.120, 3e-4);
+  EXPECT_NEAR(g.major_m, 0.080, 3e-4);
+  EXPECT_NEAR(g.minor_m, 0.050, 3e-4);
+}
+
+TEST(GeometryTest, CylinderGivesDiameterAndHeight) {
+  std::mt19937 rng(99);
+  const Scene s = MakeScene(25.0, 1.0);
+  const Cloud mug = SampleCylinder(s, 0.040, 0.095, {0.0005}, rng);
+  const Geometry g = ComputeGeometry(mug, s.Plane());
+  EXPECT_TRUE(g.plane_known);
+  EXPECT_NEAR(g.height_m, 0.095, 0.002);
+  EXPECT_NEAR(g.major_m, 0.080, 0.002);
+  EXPECT_NEAR(g.minor_m, 0.080, 0.002);
+  std::printf("[figure] cylinder d80 h95 mm: height %.1f major %.1f minor "
+              "%.1f mm\n",
+              g.height_m * 1e3, g.major_m * 1e3, g.minor_m * 1e3);
+}
+
+TEST(GeometryTest, PlaneSignAndScaleDoNotMatter) {
+  std::mt19937 rng(5);
+  const Scene s = MakeScene(25.0, 0.3);
+  const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {}, rng);
+  const Geometry a = ComputeGeometry(box, s.Plane());
+  const Geometry b = ComputeGeometry(box, Eigen::Vector4f(-3.0f * s.Plane()));
+  EXPECT_NEAR(a.height_m, b.height_m, 1e-6);
+  EXPECT_NEAR(a.major_m, b.major_m, 1e-6);
+  EXPECT_NEAR(a.minor_m, b.minor_m, 1e-6);
+}
+
+TEST(GeometryTest, WithoutPlaneUsesCameraUp) {
+  // Level floor (no tilt): camera -y is the true up, so the fallback must
+  // still measure the box, but it must say the plane was unknown.
+  std::mt19937 rng(3);
+  const Scene s = MakeScene(0.0, 0.5);
+  const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {}, rng);
+  const Geometry g = ComputeGeometry(box, std::nullopt);
+  EXPECT_FALSE(g.plane_known);
+  EXPECT_NEAR(g.height_m, 0.120, 1e-3);
+  EXPECT_NEAR(g.major_m, 0.080, 1e-3);
+  EXPECT_NEAR(g.minor_m, 0.050, 1e-3);
+}
+
+TEST(GeometryTest, DegeneratePlaneFallsBack) {
+  std::mt19937 rng(3);
+  const Scene s = MakeScene(25.0, 0.5);
+  const Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {}, rng);
+  EXPECT_FALSE(ComputeGeometry(box, Eigen::Vector4f::Zero()).plane_known);
+  EXPECT_FALSE(
+      ComputeGeometry(box, Eigen::Vector4f(kNaN, 1.0f, 0.0f, 1.0f))
+          .plane_known);
+}
+
+TEST(GeometryTest, EmptyAndDegenerateClouds) {
+  const Geometry empty = ComputeGeometry(Cloud(), std::nullopt);
+  EXPECT_EQ(empty.height_m, 0.0f);
+  EXPECT_EQ(empty.major_m, 0.0f);
+  // Collinear points: a segment 0.1 m long lying on the plane y = 0.2.
+  Cloud line;
+  for (int i = 0; i <= 10; ++i) {
+    line.push_back(MakePoint(Eigen::Vector3d(0.01 * i, 0.2, 1.0)));
+  }
+  const Geometry g =
+      ComputeGeometry(line, Eigen::Vector4f(0.0f, -1.0f, 0.0f, 0.2f));
+  EXPECT_NEAR(g.major_m, 0.1, 1e-6);
+  EXPECT_NEAR(g.minor_m, 0.0, 1e-6);
+  EXPECT_NEAR(g.height_m, 0.0, 1e-6);
+}
+
+// ------------------------------------------------------------------ colour
+
+Cloud Uniform(int n, std::uint8_t r, std::uint8_t g, std::uint8_t b) {
+  Cloud c;
+  for (int i = 0; i < n; ++i) {
+    c.push_back(MakePoint(Eigen::Vector3d(0.001 * i, 0.0, 1.0), r, g, b));
+  }
+  return c;
+}
+
+float BlockSum(const std::vector<float>& h, int block, int bins) {
+  return std::accumulate(h.begin() + block * bins,
+                         h.begin() + (block + 1) * bins, 0.0f);
+}
+
+TEST(ColorHistogramTest, PureRedFillsTopRedBinAndBottomGreenBlue) {
+  const std::vector<float> h =
+      ComputeColorHistogram(Uniform(50, 255, 0, 0), 16, ColorSpace::kRgb);
+  ASSERT_EQ(h.size(), 48u);
+  EXPECT_FLOAT_EQ(h[15], 1.0f);       // R = 255 -> last R bin
+  EXPECT_FLOAT_EQ(h[16 + 0], 1.0f);   // G = 0 -> first G bin
+  EXPECT_FLOAT_EQ(h[32 + 0], 1.0f);   // B = 0 -> first B bin
+  for (int b = 0; b < 3; ++b) EXPECT_FLOAT_EQ(BlockSum(h, b, 16), 1.0f);
+}
+
+TEST(ColorHistogramTest, BlocksSumToOneForMixedColours) {
+  Cloud c;
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> u(0, 255);
+  for (int i = 0; i < 500; ++i) {
+    c.push_back(MakePoint(Eigen::Vector3d(0.0, 0.0, 1.0), u(rng), u(rng),
+                          u(rng)));
+  }
+  c.push_back(MakePoint(Eigen::Vector3d(kNaN, 0.0, 1.0), 255, 255, 255));
+  for (ColorSpace space : {ColorSpace::kRgb, ColorSpace::kChromaticity}) {
+    const std::vector<float> h = ComputeColorHistogram(c, 8, space);
+    ASSERT_EQ(h.size(), 24u);
+    for (int b = 0; b < 3; ++b) EXPECT_NEAR(BlockSum(h, b, 8), 1.0f, 1e-6);
+    for (float v : h) EXPECT_GE(v, 0.0f);
+  }
+}
+
+TEST(ColorHistogramTest, RgbBinBoundaries) {
+  // 16 bins over [0, 256): 15 -> bin 0, 16 -> bin 1, 128 -> bin 8.
+  Cloud c = Uniform(1, 15, 16, 128);
+  const std::vector<float> h = ComputeColorHistogram(c, 16, ColorSpace::kRgb);
+  EXPECT_FLOAT_EQ(h[0], 1.0f);
+  EXPECT_FLOAT_EQ(h[16 + 1], 1.0f);
+  EXPECT_FLOAT_EQ(h[32 + 8], 1.0f);
+}
+
+TEST(ColorHistogramTest, ChromaticityInvariantToBrightness) {
+  // (200, 100, 50) and its exact half (100, 50, 25): r = 200/350 = 4/7,
+  // g = 2/7 in both. 16 bins: r bin floor(64/7) = 9, g bin floor(32/7) = 4.
+  // Intensity (R+G+B)/3: 350/3 = 116.7 -> bin 7; 175/3 = 58.3 -> bin 3.
+  const auto bright = ComputeColorHistogram(Uniform(20, 200, 100, 50), 16,
+                                            ColorSpace::kChromaticity);
+  const auto dark = ComputeColorHistogram(Uniform(20, 100, 50, 25), 16,
+                                          ColorSpace::kChromaticity);
+  ASSERT_EQ(bright.size(), 48u);
+  for (int i = 0; i < 32; ++i) EXPECT_EQ(bright[i], dark[i]) << "bin " << i;
+  EXPECT_FLOAT_EQ(bright[9], 1.0f);
+  EXPECT_FLOAT_EQ(bright[16 + 4], 1.0f);
+  EXPECT_FLOAT_EQ(bright[32 + 7], 1.0f);
+  EXPECT_FLOAT_EQ(dark[32 + 3], 1.0f);
+  // The RGB histogram, by contrast, moves.
+  EXPECT_NE(ComputeColorHistogram(Uniform(20, 200, 100, 50), 16,
+                                  ColorSpace::kRgb),
+            ComputeColorHistogram(Uniform(20, 100, 50, 25), 16,
+                                  ColorSpace::kRgb));
+}
+
+TEST(ColorHistogramTest, EmptyCloudIsAllZero) {
+  const auto h = ComputeColorHistogram(Cloud(), 16, ColorSpace::kRgb);
+  ASSERT_EQ(h.size(), 48u);
+  for (float v : h) EXPECT_EQ(v, 0.0f);
+}
+
+// ------------------------------------------------------- ComputeDescriptors
+
+Cloud TestBox(std::uint8_t r = 200, std::uint8_t g = 30, std::uint8_t b = 30) {
+  std::mt19937 rng(42);
+  const Scene s = MakeScene(25.0, 0.7);
+  Cloud c = SampleBox(s, 0.080, 0.050, 0.120, {0.0005}, rng);
+  for (auto& p : c) {
+    p.r = r;
+    p.g = g;
+    p.b = b;
+  }
+  return c;
+}
+
+TEST(ComputeDescriptorsTest, RejectsEmptyAllNaNAndTooFewPoints) {
+  const DescriptorOptions o;
+  EXPECT_EQ(ComputeDescriptors(Cloud(), std::nullopt, o).status().code(),
+            StatusCode::kInvalidArgument);
+
+  Cloud nan_cloud;
+  for (int i = 0; i < 1000; ++i) {
+    Point p;
+    p.x = p.y = p.z = kNaN;
+    nan_cloud.push_back(p);
+  }
+  EXPECT_EQ(ComputeDescriptors(nan_cloud, std::nullopt, o).status().code(),
+            StatusCode::kInvalidArgument);
+
+  // kMinClusterPoints - 1 finite points, padded with NaNs that must not
+  // count.
+  Cloud few = TestBox();
+  few.resize(kMinClusterPoints - 1);
+  for (int i = 0; i < 100; ++i) few.push_back(nan_cloud[0]);
+  EXPECT_EQ(ComputeDescriptors(few, std::nullopt, o).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(ComputeDescriptorsTest, RejectsDegeneratePlaneAndBadOptions) {
+  const Cloud box = TestBox();
+  DescriptorOptions o;
+  EXPECT_EQ(
+      ComputeDescriptors(box, Eigen::Vector4f::Zero(), o).status().code(),
+      StatusCode::kInvalidArgument);
+  o.normal_radius_m = 0.0f;
+  EXPECT_EQ(ComputeDescriptors(box, std::nullopt, o).status().code(),
+            StatusCode::kInvalidArgument);
+  o = DescriptorOptions();
+  o.color_bins = 0;
+  EXPECT_EQ(ComputeDescriptors(box, std::nullopt, o).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(ComputeDescriptorsTest, FullDescriptorOfABox) {
+  std::mt19937 rng(42);
+  const Scene s = MakeScene(25.0, 0.7);
+  Cloud box = SampleBox(s, 0.080, 0.050, 0.120, {0.0005}, rng);
+  for (auto& p : box) {
+    p.r = 255;
+    p.g = 0;
+    p.b = 0;
+  }
+  const std::size_t finite = box.size();
+  Point nan_point;
+  nan_point.x = nan_point.y = nan_point.z = kNaN;
+  box.push_back(nan_point);
+
+  const DescriptorOptions o;
+  auto d = ComputeDescriptors(box, s.Plane(), o);
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->num_points, static_cast<int>(finite));
+
+  ASSERT_EQ(d->vfh.size(), static_cast<std::size_t>(kVfhBins));
+  double sum = 0.0;
+  for (float v : d->vfh) {
+    EXPECT_GT(v, 0.0f);
+    sum += v;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+
+  // The centroid of a box resting at base (0.03, 0.2, 1.0): within a box
+  // half-diagonal of the base point.
+  EXPECT_NEAR(d->range_m, s.base.norm(), 0.08);
+
+  EXPECT_TRUE(d->geometry.plane_known);
+  EXPECT_NEAR(d->geometry.height_m, 0.120, 0.002);
+  EXPECT_NEAR(d->geometry.major_m, 0.080, 0.002);
+  EXPECT_NEAR(d->geometry.minor_m, 0.050, 0.002);
+
+  ASSERT_EQ(d->color.size(), 3u * o.color_bins);
+  EXPECT_FLOAT_EQ(d->color[o.color_bins - 1], 1.0f);
+}
+
+TEST(ComputeDescriptorsTest, BlackCloudHasNoColour) {
+  const auto d = ComputeDescriptors(TestBox(0, 0, 0), std::nullopt,
+                                    DescriptorOptions());
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_TRUE(d->color.empty());
+  EXPECT_FALSE(d->geometry.plane_known);
+}
+
+TEST(ComputeDescriptorsTest, RangeIsCentroidDistance) {
+  // A 10 x 10 grid of points 1 cm apart, centred on (0, 0, 2).
+  Cloud c;
+  for (int i = 0; i < 10; ++i) {
+    for (int j = 0; j < 10; ++j) {
+      c.push_back(MakePoint(
+          Eigen::Vector3d(0.01 * (i - 4.5), 0.01 * (j - 4.5), 2.0)));
+    }
+  }
+  DescriptorOptions o;
+  o.voxel_leaf_m = 0.0f;
+  o.normal_radius_m = 0.025f;
+  const auto d = ComputeDescriptors(c, std::nullopt, o);
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_NEAR(d->range_m, 2.0f, 1e-5);
+  EXPECT_EQ(d->num_points, 100);
+}
+
+TEST(FingerprintTest, CanonicalAndSensitiveToEveryField) {
+  const DescriptorOptions a;
+  EXPECT_EQ(a.Fingerprint(), DescriptorOptions().Fingerprint());
+  const std::string f = a.Fingerprint();
+  // Sorted keys, shortest float spelling.
+  EXPECT_NE(f.find("\"voxel_leaf_m\":0.005"), std::string::npos) << f;
+  EXPECT_LT(f.find("\"color_bins\""), f.find("\"voxel_leaf_m\"")) << f;
+  std::vector<DescriptorOptions> changed(8, a);
+  changed[0].voxel_leaf_m = 0.004f;
+  changed[1].normal_radius_m = 0.02f;
+  changed[2].vfh_normalize_bins = !a.vfh_normalize_bins;
+  changed[3].vfh_normalize_distances = !a.vfh_normalize_distances;
+  changed[4].vfh_size_component = !a.vfh_size_component;
+  changed[5].vfh_epsilon = 1e-5f;
+  changed[6].color_bins = 8;
+  changed[7].color_space = ColorSpace::kChromaticity;
+  for (std::size_t i = 0; i < changed.size(); ++i) {
+    EXPECT_NE(changed[i].Fingerprint(), f) << "field " << i;
+  }
+}
+
+// --------------------------------------------------------------------- VFH
+
+// Cluster and normals of one tutorial file.
+struct RefCluster {
+  Cloud cloud;
+  pcl::PointCloud<pcl::Normal> normals;
+  std::vector<float> reference;  // PCL's VFH from the tutorial
+};
+
+bool LoadRefCluster(const std::filesystem::path& path, RefCluster* out) {
+  pcl::PointCloud<pcl::PointXYZRGBNormal> in;
+  if (pcl::io::loadPCDFile(path.string(), in) != 0) return false;
+  std::string ref_path = path.string();
+  ref_path.insert(ref_path.size() - 4, "_vfh");
+  pcl::PointCloud<pcl::VFHSignature308> ref;
+  if (pcl::io::loadPCDFile(ref_path, ref) != 0 || ref.size() != 1) {
+    return false;
+  }
+  for (const auto& p : in) {
+    Point q;
+    q.x = p.x;
+    q.y = p.y;
+    q.z = p.z;
+    out->cloud.push_back(q);
+    pcl::Normal n;
+    n.normal_x = p.normal_x;
+    n.normal_y = p.normal_y;
+    n.normal_z = p.normal_z;
+    out->normals.push_back(n);
+  }
+  out->reference.assign(ref[0].histogram, ref[0].histogram + kVfhBins);
+  return true;
+}
+
+std::vector<std::filesystem::path> RefClusterPaths() {
+  std::vector<std::filesystem::path> paths;
+  for (const auto& dir : std::filesystem::directory_iterator(
+           testing::DataPath("vfh-kitchen"))) {
+    if (!dir.is_directory()) continue;
+    for (const auto& f : std::filesystem::directory_iterator(dir.path())) {
+      const std::string name = f.path().filename().string();
+      if (name.size() > 9 && name.substr(name.size() - 9) == "_nxyz.pcd") {
+        paths.push_back(f.path());
+      }
+    }
+  }
+  std::sort(paths.begin(), paths.end());
+  return paths;
+}
+
+// L1 over the f1, f2, f3 and viewpoint blocks (mass ~400), scaled to
+// unit-mass histograms, and the largest single-bin difference there.
+struct VfhDiff {
+  double l1 = 0.0, max_bin = 0.0, distance_l1 = 0.0;
+};
+VfhDiff Compare(const std::vector<float>& a, const std::vector<float>& b) {
+  VfhDiff d;
+  for (int i = 0; i < kVfhBins; ++i) {
+    const double diff = std::abs(double{a[i]} - b[i]);
+    if (i >= 135 && i < 180) {
+      d.distance_l1 += diff / 100.0;
+      continue;
+    }
+    d.max_bin = std::max(d.max_bin, diff);
+    d.l1 += diff / 400.0;
+  }
+  return d;
+}
+
+// Golden test against the VFH that PCL computed for its tutorial (2009-10).
+// Blocks: f1 [0,45) f2 [45,90) f3 [90,135) distance [135,180) viewpoint
+// [180,308), each summing to ~100. f1, f2, f3 and the viewpoint block must
+// agree bin for bin, up to the input files' precision: the PCDs store
+// coordinates and normals in ASCII with 5 significant digits, while the
+// reference was computed from the full-precision cloud, so a few points in
+// a thousand sit on the other side of a bin edge (one point moves 100/(n-1)
+// = 0.015..0.05 of a bin's 100-scale mass). The test measures that floor
+// itself by re-rounding our own input at the same precision.
+// Tolerance: max bin difference < 0.25, unit-mass L1 < 5e-3; the PCL 1.13
+// estimator misses by 5-90 per bin and L1 ~ 0.3. The distance block is
+// reported only: the tutorial normalised distances by |centroid - bounding-
+// box max corner|, not roll-invariant; we use the farthest point.
+TEST(VfhTest, MatchesPclTutorialReference) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  const auto paths = RefClusterPaths();
+  ASSERT_EQ(paths.size(), 70u);
+  const DescriptorOptions o;
+  std::mt19937 rng(1234);
+  int agree = 0;
+  double worst_bin = 0.0, worst_l1 = 0.0, sum_l1 = 0.0, sum_floor = 0.0;
+  double sum_distance = 0.0;
+  for (const auto& path : paths) {
+    RefCluster c;
+    ASSERT_TRUE(LoadRefCluster(path, &c)) << path;
+    auto vfh = ComputeVfh(c.cloud, c.normals, o, /*renormalize=*/false);
+    ASSERT_TRUE(vfh.ok()) << path << ": " << vfh.status();
+    ASSERT_EQ(vfh->size(), static_cast<std::size_t>(kVfhBins));
+    const VfhDiff d = Compare(*vfh, c.reference);
+    EXPECT_LT(d.max_bin, 0.25) << path;
+    EXPECT_LT(d.l1, 5e-3) << path;
+    if (d.max_bin < 0.25 && d.l1 < 5e-3) ++agree;
+    worst_bin = std::max(worst_bin, d.max_bin);
+    worst_l1 = std::max(worst_l1, d.l1);
+    sum_l1 += d.l1;
+    sum_distance += d.distance_l1;
+
+    // Precision floor: jitter every input value by up to one unit of the
+    // 5th significant digit, as the ASCII export did.
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    auto jitter = [&](float& v) {
+      if (v == 0.0f) return;
+      const double unit = std::pow(10.0, std::floor(std::log10(std::abs(v))) - 4);
+      v = static_cast<float>(v + u(rng) * unit);
+    };
+    for (auto& p : c.cloud) {
+      jitter(p.x);
+      jitter(p.y);
+      jitter(p.z);
+    }
+    for (auto& n : c.normals) {
+      jitter(n.normal_x);
+      jitter(n.normal_y);
+      jitter(n.normal_z);
+    }
+    auto jittered = ComputeVfh(c.cloud, c.normals, o, false);
+    ASSERT_TRUE(jittered.ok());
+    sum_floor += Compare(*jittered, *vfh).l1;
+  }
+  const double n = static_cast<double>(paths.size());
+  std::printf(
+      "[figure] vfh agreement: %d/%zu clusters within tolerance over %zu "
+      "clusters (f1,f2,f3,viewpoint: mean L1 %.2e, worst L1 %.2e, worst bin "
+      "%.3f of 100; input-precision floor mean L1 %.2e); distance block "
+      "(different normaliser by design) mean L1 %.3f\n",
+      agree, paths.size(), paths.size(), sum_l1 / n, worst_l1, worst_bin,
+      sum_floor / n, sum_distance / n);
+}
+
+// Documents why we do not use pcl::VFHEstimation: in PCL 1.13 its f2 block
+// (a cosine) is binned as if it were an angle in [-pi, pi], so bins outside
+// 15..29 stay empty, while the tutorial reference fills them. If this test
+// fails after a PCL upgrade, PCL has changed its estimator: re-run the golden
+// comparison with it before switching back.
+TEST(VfhTest, Pcl113EstimatorStillDeviates) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  RefCluster c;
+  ASSERT_TRUE(LoadRefCluster(RefClusterPaths().front(), &c));
+  pcl::VFHEstimation<Point, pcl::Normal, pcl::VFHSignature308> vfh;
+  vfh.setInputCloud(std::make_shared<Cloud>(c.cloud));
+  vfh.setInputNormals(
+      std::make_shared<pcl::PointCloud<pcl::Normal>>(c.normals));
+  pcl::PointCloud<pcl::VFHSignature308> out;
+  vfh.compute(out);
+  ASSERT_EQ(out.size(), 1u);
+  double pcl_outside = 0.0, ref_outside = 0.0;
+  for (int i = 45; i < 90; ++i) {
+    if (i - 45 >= 15 && i - 45 <= 29) continue;
+    pcl_outside += out[0].histogram[i];
+    ref_outside += c.reference[i];
+  }
+  EXPECT_EQ(pcl_outside, 0.0);
+  EXPECT_GT(ref_outside, 10.0);
+}
+
+TEST(VfhTest, RenormalisedHistogramIsPositiveAndSumsToOne) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  RefCluster c;
+  ASSERT_TRUE(LoadRefCluster(RefClusterPaths().front(), &c));
+  const auto v = ComputeVfh(c.cloud, c.normals, DescriptorOptions(), true);
+  ASSERT_TRUE(v.ok()) << v.status();
+  ASSERT_EQ(v->size(), static_cast<std::size_t>(kVfhBins));
+  double sum = 0.0;
+  for (float x : *v) {
+    EXPECT_GT(x, 0.0f);
+    sum += x;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+}
+
+TEST(VfhTest, IndependentOfRangeAlongTheViewRay) {
+  // Sliding the object along the ray through its centroid changes no angle
+  // the VFH measures; PCL 1.13's viewpoint block would shrink with range.
+  std::mt19937 rng(8);
+  const Scene s = MakeScene(25.0, 0.3);
+  Cloud near_box = SampleBox(s, 0.080, 0.050, 0.120, {}, rng);
+  pcl::PointCloud<pcl::Normal> normals;
+  // Exact face normals, oriented to the camera, from the sampler's geometry:
+  // recompute them with PCL on the near copy and reuse for the far one.
+  auto near_ptr = std::make_shared<Cloud>(near_box);
+  pcl::NormalEstimation<Point, pcl::Normal> ne;
+  ne.setInputCloud(near_ptr);
+  ne.setRadiusSearch(0.01);
+  ne.compute(normals);
+  Eigen::Vector3f centroid = Eigen::Vector3f::Zero();
+  for (const auto& p : near_box) centroid += p.getVector3fMap();
+  centroid /= static_cast<float>(near_box.size());
+  Cloud far_box = near_box;
+  const Eigen::Vector3f shift = centroid.normalized() * 0.8f;
+  for (auto& p : far_box) p.getVector3fMap() += shift;
+  DescriptorOptions o;
+  const auto a = ComputeVfh(near_box, normals, o, false);
+  const auto b = ComputeVfh(far_box, normals, o, false);
+  ASSERT_TRUE(a.ok() && b.ok());
+  double l1 = 0.0;
+  for (int i = 0; i < kVfhBins; ++i) l1 += std::abs((*a)[i] - (*b)[i]);
+  // Float rounding of the shifted coordinates may move a few points.
+  EXPECT_LT(l1 / 500.0, 2e-3);
+}
+
+TEST(VfhTest, RejectsMismatchedNormals) {
+  Cloud c = Uniform(10, 0, 0, 0);
+  pcl::PointCloud<pcl::Normal> n;
+  n.resize(9);
+  EXPECT_EQ(ComputeVfh(c, n, DescriptorOptions(), true).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace mugshot
