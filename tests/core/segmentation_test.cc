@@ -1,0 +1,621 @@
+// Tests of SegmentScene: synthetic scenes with exactly known answers, then the
+// real sensor frames (mOSD with ground-truth labels, two PCL test scenes).
+#include "mugshot/core/segmentation.h"
+
+#include <gtest/gtest.h>
+#include <pcl/common/io.h>
+#include <pcl/io/pcd_io.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "test_data.h"
+
+namespace mugshot {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+Point MakePoint(const Eigen::Vector3f& p) {
+  Point q;
+  q.x = p.x();
+  q.y = p.y();
+  q.z = p.z();
+  q.r = q.g = q.b = 128;
+  return q;
+}
+
+float SignedDistance(const Plane& plane, const Point& p) {
+  return plane.coefficients.head<3>().dot(p.getVector3fMap()) +
+         plane.coefficients[3];
+}
+
+// A plane through `origin` with unit `normal` (pointing at the sensor) and
+// an in-plane frame, for placing patches and boxes in plane coordinates.
+struct PlaneFrame {
+  Eigen::Vector3f origin, normal, a, b;
+  PlaneFrame(const Eigen::Vector3f& o, const Eigen::Vector3f& n)
+      : origin(o), normal(n.normalized()) {
+    a = normal.cross(Eigen::Vector3f::UnitZ()).normalized();
+    if (!a.allFinite() || a.norm() < 0.5f) {
+      a = normal.cross(Eigen::Vector3f::UnitX()).normalized();
+    }
+    b = normal.cross(a);
+  }
+  Eigen::Vector3f At(float s, float t, float h) const {
+    return origin + s * a + t * b + h * normal;
+  }
+};
+
+class Scene {
+ public:
+  explicit Scene(unsigned seed) : rng_(seed) {}
+
+  // A rectangular patch [s0,s1] x [t0,t1] of the plane, one point per
+  // `step`, with Gaussian noise along the normal.
+  void AddPatch(const PlaneFrame& f, float s0, float s1, float t0, float t1,
+                float step, float noise) {
+    std::normal_distribution<float> n(0.0f, noise);
+    for (float s = s0; s <= s1 + 1e-6f; s += step) {
+      for (float t = t0; t <= t1 + 1e-6f; t += step) {
+        cloud.push_back(MakePoint(f.At(s, t, noise > 0 ? n(rng_) : 0.0f)));
+      }
+    }
+  }
+
+  // A box standing on the plane, centred at (s, t), sizes ws x wt x h. Its
+  // top and four sides are sampled, the sides only from `from_h` up: lower
+  // points would be (correctly) indistinguishable from the plane. Returns the
+  // number of points added.
+  int AddBox(const PlaneFrame& f, float s, float t, float ws, float wt, float h,
+             float step, float from_h) {
+    const size_t before = cloud.size();
+    std::uniform_real_distribution<float> jitter(-0.0005f, 0.0005f);
+    auto add = [&](float ss, float tt, float hh) {
+      cloud.push_back(MakePoint(
+          f.At(ss + jitter(rng_), tt + jitter(rng_), hh + jitter(rng_))));
+    };
+    const int ns = static_cast<int>(std::round(ws / step));
+    const int nt = static_cast<int>(std::round(wt / step));
+    const int nh = static_cast<int>(std::floor((h - from_h) / step));
+    for (int i = 0; i <= ns; ++i) {
+      for (int j = 0; j <= nt; ++j) {
+        add(s - ws / 2 + i * step, t - wt / 2 + j * step, h);
+      }
+    }
+    for (int k = 0; k < nh; ++k) {
+      const float hh = from_h + k * step;
+      for (int i = 0; i <= ns; ++i) {
+        add(s - ws / 2 + i * step, t - wt / 2, hh);
+        add(s - ws / 2 + i * step, t + wt / 2, hh);
+      }
+      for (int j = 1; j < nt; ++j) {
+        add(s - ws / 2, t - wt / 2 + j * step, hh);
+        add(s + ws / 2, t - wt / 2 + j * step, hh);
+      }
+    }
+    return static_cast<int>(cloud.size() - before);
+  }
+
+  Cloud cloud;
+
+ private:
+  std::mt19937 rng_;
+};
+
+// --- Bad input ---------------------------------------------------------------
+
+TEST(SegmentSceneTest, EmptyCloudIsInvalidArgument) {
+  Cloud empty;
+  auto result = SegmentScene(empty, SegmentationOptions{});
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(result.status().message().find("empty"), std::string::npos)
+      << result.status();
+}
+
+TEST(SegmentSceneTest, AllNaNOrganizedCloudIsInvalidArgument) {
+  Cloud nan_cloud(640, 480);
+  for (auto& p : nan_cloud.points) p.x = p.y = p.z = kNaN;
+  nan_cloud.is_dense = false;
+  auto result = SegmentScene(nan_cloud, SegmentationOptions{});
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(result.status().message().find("0 finite points"),
+            std::string::npos)
+      << result.status();
+}
+
+TEST(SegmentSceneTest, TooFewFinitePointsIsInvalidArgument) {
+  Cloud cloud(640, 480);
+  for (auto& p : cloud.points) p.x = p.y = p.z = kNaN;
+  // 100 finite points < min_cluster_points (150).
+  for (int i = 0; i < 100; ++i) {
+    cloud.points[i * 7] = MakePoint({0.01f * i, 0.0f, 1.0f});
+  }
+  auto result = SegmentScene(cloud, SegmentationOptions{});
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SegmentSceneTest, PointsOutOfRangeDoNotCount) {
+  Scene scene(7);
+  PlaneFrame far({0, 0, 5.0f}, {0, 0, -1});
+  scene.AddPatch(far, -0.5f, 0.5f, -0.5f, 0.5f, 0.01f, 0.0f);
+  auto result = SegmentScene(scene.cloud, SegmentationOptions{});  // 3 m
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SegmentSceneTest, BadOptionsAreInvalidArgument) {
+  Scene scene(1);
+  PlaneFrame floor({0, 0.4f, 1.2f}, {0, -1, 0});
+  scene.AddPatch(floor, -0.3f, 0.3f, -0.3f, 0.3f, 0.01f, 0.001f);
+  SegmentationOptions o;
+  o.min_object_height_m = 0.7f;  // above max_object_height_m
+  EXPECT_EQ(SegmentScene(scene.cloud, o).status().code(),
+            StatusCode::kInvalidArgument);
+  o = SegmentationOptions{};
+  o.cluster_tolerance_m = kNaN;
+  EXPECT_EQ(SegmentScene(scene.cloud, o).status().code(),
+            StatusCode::kInvalidArgument);
+  o = SegmentationOptions{};
+  o.voxel_leaf_m = -1.0f;
+  EXPECT_EQ(SegmentScene(scene.cloud, o).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+// --- Synthetic scenes --------------------------------------------------------
+
+TEST(SegmentSceneTest, PlaneWithoutObjectsHasZeroObjects) {
+  Scene scene(11);
+  PlaneFrame floor({0, 0.4f, 1.2f}, Eigen::Vector3f(0, -1, -0.5f));
+  scene.AddPatch(floor, -0.5f, 0.5f, -0.5f, 0.5f, 0.005f, 0.0015f);
+  auto result = SegmentScene(scene.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->objects.empty());
+  const Eigen::Vector3f n = result->plane.coefficients.head<3>();
+  EXPECT_NEAR(n.norm(), 1.0f, 1e-4f);
+  EXPECT_GT(n.dot(floor.normal), 0.999f);
+  EXPECT_GT(result->plane.coefficients[3], 0.0f);
+  // Noise is 1.5 mm against a 1 cm threshold: essentially all points.
+  EXPECT_GE(result->plane.inlier_count,
+            static_cast<int>(0.99 * scene.cloud.size()));
+}
+
+TEST(SegmentSceneTest, TiltedPlaneWithTwoBoxes) {
+  Scene scene(42);
+  // Normal tilted ~37 degrees from the optical axis, towards the sensor.
+  PlaneFrame table({0.05f, 0.35f, 1.3f}, Eigen::Vector3f(0.2f, -0.8f, -0.6f));
+  scene.AddPatch(table, -0.5f, 0.5f, -0.5f, 0.5f, 0.005f, 0.001f);
+  const size_t plane_points = scene.cloud.size();
+  const int big =
+      scene.AddBox(table, -0.15f, 0.05f, 0.12f, 0.09f, 0.14f, 0.004f, 0.015f);
+  const int small =
+      scene.AddBox(table, 0.2f, -0.1f, 0.06f, 0.06f, 0.06f, 0.004f, 0.015f);
+  ASSERT_GT(big, small);
+
+  auto result = SegmentScene(scene.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  const Eigen::Vector3f n = result->plane.coefficients.head<3>();
+  EXPECT_GT(n.dot(table.normal), 0.999f);
+  EXPECT_NEAR(result->plane.coefficients[3], -table.normal.dot(table.origin),
+              0.003f);
+  ASSERT_EQ(result->objects.size(), 2u);
+  const ObjectCluster& first = result->objects[0];
+  const ObjectCluster& second = result->objects[1];
+  EXPECT_EQ(static_cast<int>(first.indices.size()), big);
+  EXPECT_EQ(static_cast<int>(second.indices.size()), small);
+  // The big box was added right after the plane, then the small one.
+  for (int i : first.indices) {
+    ASSERT_GE(i, static_cast<int>(plane_points));
+    ASSERT_LT(i, static_cast<int>(plane_points) + big);
+  }
+  for (int i : second.indices) {
+    ASSERT_GE(i, static_cast<int>(plane_points) + big);
+  }
+  ASSERT_EQ(first.cloud->size(), first.indices.size());
+  for (size_t k = 0; k < first.indices.size(); ++k) {
+    EXPECT_EQ(first.cloud->points[k].getVector3fMap(),
+              scene.cloud[first.indices[k]].getVector3fMap());
+  }
+}
+
+TEST(SegmentSceneTest, OrganizedInputIndicesAreFullResolution) {
+  // The two-box scene scattered into an organized 640x480 frame with NaN
+  // elsewhere: returned indices must address the organized frame.
+  Scene scene(5);
+  PlaneFrame table({0, 0.35f, 1.2f}, Eigen::Vector3f(0, -0.8f, -0.6f));
+  scene.AddPatch(table, -0.3f, 0.3f, -0.3f, 0.3f, 0.005f, 0.001f);
+  const size_t plane_points = scene.cloud.size();
+  const int box =
+      scene.AddBox(table, 0.0f, 0.0f, 0.1f, 0.1f, 0.1f, 0.004f, 0.015f);
+  Cloud organized(640, 480);
+  for (auto& p : organized.points) p.x = p.y = p.z = kNaN;
+  organized.is_dense = false;
+  ASSERT_LT(scene.cloud.size() * 2, organized.size());
+  for (size_t i = 0; i < scene.cloud.size(); ++i) {
+    organized.points[2 * i + 1] = scene.cloud[i];
+  }
+  auto result = SegmentScene(organized, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->objects.size(), 1u);
+  const auto& idx = result->objects[0].indices;
+  ASSERT_EQ(static_cast<int>(idx.size()), box);
+  EXPECT_EQ(idx.front(), static_cast<int>(2 * plane_points + 1));
+  EXPECT_EQ(idx.back(), static_cast<int>(2 * (plane_points + box - 1) + 1));
+}
+
+TEST(SegmentSceneTest, NoVoxelGridGivesTheSameBoxes) {
+  Scene scene(9);
+  PlaneFrame table({0, 0.35f, 1.2f}, Eigen::Vector3f(0, -0.8f, -0.6f));
+  scene.AddPatch(table, -0.3f, 0.3f, -0.3f, 0.3f, 0.005f, 0.001f);
+  const int a =
+      scene.AddBox(table, -0.1f, 0.0f, 0.08f, 0.08f, 0.12f, 0.004f, 0.015f);
+  const int b =
+      scene.AddBox(table, 0.12f, 0.05f, 0.05f, 0.05f, 0.05f, 0.004f, 0.015f);
+  SegmentationOptions o;
+  o.voxel_leaf_m = 0.0f;
+  auto result = SegmentScene(scene.cloud, o);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->objects.size(), 2u);
+  EXPECT_EQ(static_cast<int>(result->objects[0].indices.size()), a);
+  EXPECT_EQ(static_cast<int>(result->objects[1].indices.size()), b);
+}
+
+TEST(SegmentSceneTest, PrefersTableOverBiggerWallBehindIt) {
+  Scene scene(3);
+  // A wall 2 m away, much larger than the table (and with more points),
+  // and a small horizontal table (y down, so its normal is -y) whose back
+  // edge touches the wall. Two boxes stand on the table 25-45 cm in front
+  // of the wall: within max_object_height_m of the wall, but not touching
+  // it.
+  PlaneFrame wall({0, 0, 2.0f}, {0, 0, -1});
+  scene.AddPatch(wall, -1.2f, 1.2f, -0.8f, 0.6f, 0.008f, 0.001f);
+  const size_t wall_points = scene.cloud.size();
+  PlaneFrame table({0, 0.3f, 1.7f}, {0, -1, 0});
+  scene.AddPatch(table, -0.3f, 0.3f, -0.3f, 0.3f, 0.005f, 0.001f);
+  const size_t table_points = scene.cloud.size() - wall_points;
+  ASSERT_GT(wall_points, 3 * table_points);
+  // PlaneFrame's in-plane axes for normal -y: a = -y x z = -x, b = -y x a.
+  const int box1 =
+      scene.AddBox(table, -0.12f, 0.0f, 0.1f, 0.1f, 0.12f, 0.004f, 0.015f);
+  const int box2 =
+      scene.AddBox(table, 0.12f, 0.05f, 0.06f, 0.06f, 0.08f, 0.004f, 0.015f);
+  for (size_t i = wall_points + table_points; i < scene.cloud.size(); ++i) {
+    ASSERT_LT(scene.cloud[i].z, 1.76f);  // boxes stay clear of the wall
+  }
+
+  auto result = SegmentScene(scene.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  const Eigen::Vector3f n = result->plane.coefficients.head<3>();
+  EXPECT_GT(n.dot(Eigen::Vector3f(0, -1, 0)), 0.999f) << n.transpose();
+  EXPECT_NEAR(result->plane.coefficients[3], 0.3f, 0.003f);
+  ASSERT_EQ(result->objects.size(), 2u);
+  EXPECT_EQ(static_cast<int>(result->objects[0].indices.size()), box1);
+  EXPECT_EQ(static_cast<int>(result->objects[1].indices.size()), box2);
+}
+
+TEST(SegmentSceneTest, ClusterSizeLimitsCountFullResolutionPoints) {
+  Scene scene(13);
+  PlaneFrame table({0, 0.35f, 1.2f}, Eigen::Vector3f(0, -0.8f, -0.6f));
+  scene.AddPatch(table, -0.3f, 0.3f, -0.3f, 0.3f, 0.005f, 0.001f);
+  const int a =
+      scene.AddBox(table, -0.1f, 0.0f, 0.08f, 0.08f, 0.12f, 0.004f, 0.015f);
+  const int b =
+      scene.AddBox(table, 0.12f, 0.05f, 0.05f, 0.05f, 0.05f, 0.004f, 0.015f);
+  ASSERT_GT(a, b + 2);
+  SegmentationOptions o;
+  o.min_cluster_points = b + 1;  // drops the small box
+  auto result = SegmentScene(scene.cloud, o);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->objects.size(), 1u);
+  EXPECT_EQ(static_cast<int>(result->objects[0].indices.size()), a);
+  o = SegmentationOptions{};
+  o.max_cluster_points = a - 1;  // drops the big box
+  result = SegmentScene(scene.cloud, o);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->objects.size(), 1u);
+  EXPECT_EQ(static_cast<int>(result->objects[0].indices.size()), b);
+}
+
+TEST(SegmentSceneTest, ConcurrentCallsAgreeWithASerialCall) {
+  Scene scene(21);
+  PlaneFrame table({0, 0.35f, 1.2f}, Eigen::Vector3f(0.1f, -0.8f, -0.6f));
+  scene.AddPatch(table, -0.4f, 0.4f, -0.4f, 0.4f, 0.005f, 0.0015f);
+  scene.AddBox(table, -0.1f, 0.0f, 0.08f, 0.08f, 0.12f, 0.004f, 0.015f);
+  scene.AddBox(table, 0.15f, 0.1f, 0.05f, 0.07f, 0.05f, 0.004f, 0.015f);
+  auto serial = SegmentScene(scene.cloud, SegmentationOptions{});
+  ASSERT_TRUE(serial.ok()) << serial.status();
+  ASSERT_EQ(serial->objects.size(), 2u);
+
+  std::vector<std::vector<std::vector<int>>> seen(4);
+  std::vector<std::thread> threads;
+  for (size_t t = 0; t < seen.size(); ++t) {
+    threads.emplace_back([&, t] {
+      for (int rep = 0; rep < 3; ++rep) {
+        auto r = SegmentScene(scene.cloud, SegmentationOptions{});
+        if (!r.ok()) return;
+        for (const auto& o : r->objects) seen[t].push_back(o.indices);
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+  for (const auto& per_thread : seen) {
+    ASSERT_EQ(per_thread.size(), 3 * serial->objects.size());
+    for (size_t k = 0; k < per_thread.size(); ++k) {
+      EXPECT_EQ(per_thread[k], serial->objects[k % 2].indices);
+    }
+  }
+}
+
+// --- Real frames -------------------------------------------------------------
+
+Cloud::Ptr LoadScene(const std::string& rel) {
+  Cloud::Ptr cloud(new Cloud);
+  if (pcl::io::loadPCDFile(testing::DataPath(rel).string(), *cloud) != 0) {
+    return nullptr;
+  }
+  return cloud;
+}
+
+// Height range and horizontal extent (along the plane) of a cluster.
+struct Extent {
+  float min_h = 1e9f, max_h = -1e9f, horizontal = 0;
+};
+Extent ExtentOf(const Plane& plane, const Cloud& cluster) {
+  Extent e;
+  const Eigen::Vector3f n = plane.coefficients.head<3>();
+  Eigen::Vector3f a = n.cross(Eigen::Vector3f::UnitX()).normalized();
+  Eigen::Vector3f b = n.cross(a);
+  float a0 = 1e9f, a1 = -1e9f, b0 = 1e9f, b1 = -1e9f;
+  for (const auto& p : cluster) {
+    const float h = SignedDistance(plane, p);
+    e.min_h = std::min(e.min_h, h);
+    e.max_h = std::max(e.max_h, h);
+    const float pa = a.dot(p.getVector3fMap()), pb = b.dot(p.getVector3fMap());
+    a0 = std::min(a0, pa), a1 = std::max(a1, pa);
+    b0 = std::min(b0, pb), b1 = std::max(b1, pb);
+  }
+  e.horizontal = std::max(a1 - a0, b1 - b0);
+  return e;
+}
+
+TEST(SegmentSceneDataTest, MosdTablePlaneAndObjects) {
+  MUGSHOT_REQUIRE_DATA("mosd");
+  std::vector<std::filesystem::path> files;
+  for (const auto& entry :
+       std::filesystem::directory_iterator(testing::DataPath("mosd"))) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("learn", 0) == 0 && entry.path().extension() == ".pcd") {
+      files.push_back(entry.path());
+    }
+  }
+  std::sort(files.begin(), files.end());
+  ASSERT_FALSE(files.empty());
+
+  int objects = 0, covered = 0, pure = 0;
+  double overlap_sum = 0;
+  for (const auto& file : files) {
+    pcl::PointCloud<pcl::PointXYZRGBL> labelled;
+    ASSERT_EQ(pcl::io::loadPCDFile(file.string(), labelled), 0) << file;
+    ASSERT_EQ(labelled.width, 640u);
+    ASSERT_EQ(labelled.height, 480u);
+    Cloud scene;
+    pcl::copyPointCloud(labelled, scene);
+    ASSERT_EQ(scene.size(), labelled.size());
+
+    auto result = SegmentScene(scene, SegmentationOptions{});
+    ASSERT_TRUE(result.ok()) << file << ": " << result.status();
+
+    // The table: most table-labelled points lie within 1.5 cm of the plane.
+    int table = 0, near = 0;
+    std::map<int, std::set<int>> gt;  // object id -> input indices
+    for (size_t i = 0; i < labelled.size(); ++i) {
+      const auto& p = labelled[i];
+      if (!std::isfinite(p.x) || !std::isfinite(p.z)) continue;
+      if (p.label >= 1 && p.label <= 9) {
+        ++table;
+        if (std::abs(SignedDistance(result->plane, scene[i])) <= 0.015f) ++near;
+      } else if (p.label >= 20) {
+        gt[p.label / 10].insert(static_cast<int>(i));
+      }
+    }
+    ASSERT_GT(table, 1000) << file;
+    const double table_fraction = static_cast<double>(near) / table;
+    EXPECT_GE(table_fraction, 0.9) << file;
+    std::printf(
+        "[figure] %s: table points within 1.5 cm of plane %.3f, "
+        "%zu clusters, %zu gt objects\n",
+        file.filename().c_str(), table_fraction, result->objects.size(),
+        gt.size());
+
+    for (const auto& [id, points] : gt) {
+      int best_inter = 0;
+      size_t best_size = 0;
+      int best_cluster = -1;
+      for (size_t c = 0; c < result->objects.size(); ++c) {
+        int inter = 0;
+        for (int i : result->objects[c].indices) inter += points.count(i);
+        if (inter > best_inter) {
+          best_inter = inter;
+          best_size = result->objects[c].indices.size();
+          best_cluster = static_cast<int>(c);
+        }
+      }
+      const double overlap = static_cast<double>(best_inter) / points.size();
+      const double purity =
+          best_size ? static_cast<double>(best_inter) / best_size : 0.0;
+      ++objects;
+      overlap_sum += overlap;
+      // "Covered": the best cluster holds >= 80% of the object and is not
+      // mostly something else. A stacked box merged with the one below it
+      // is covered (overlap ~1) but impure; `pure` counts the strict case.
+      if (overlap >= 0.8 && purity >= 0.5) ++covered;
+      if (overlap >= 0.8 && purity >= 0.8) ++pure;
+      std::printf(
+          "  object %d: %zu pts, cluster %d, overlap %.3f, "
+          "purity %.3f\n",
+          id, points.size(), best_cluster, overlap, purity);
+    }
+  }
+  std::printf(
+      "[figure] mosd: %d/%d objects covered >=80%% (mean overlap "
+      "%.3f); %d/%d also >=80%% pure\n",
+      covered, objects, overlap_sum / objects, pure, objects);
+  EXPECT_GE(covered, static_cast<int>(std::ceil(0.8 * objects)));
+}
+
+// The frame shows four objects on the carpet, but only three are measurable:
+// the small Clorox bottle in the lower-left corner is closer than the
+// Kinect's minimum range and has (almost) no depth returns. Behind them, at
+// ~1.5-1.8 m, an office chair's wheels and a cabinet foot also stand on the
+// floor; they are real, small clusters, not noise.
+TEST(SegmentSceneDataTest, MilkCartonSceneFloorAndObjects) {
+  MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
+  Cloud::Ptr scene = LoadScene("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
+  ASSERT_NE(scene, nullptr);
+  ASSERT_EQ(scene->width, 640u);
+  ASSERT_EQ(scene->height, 480u);
+
+  // Image boxes (u0, u1, v0, v1) of the objects, read off the RGB image.
+  struct Box {
+    const char* name;
+    int u0, u1, v0, v1;
+  };
+  const Box kAll{"all detergent", 85, 200, 130, 300};
+  const Box kMilk{"milk carton", 225, 335, 50, 235};
+  const Box kClorox{"clorox bottle", 395, 505, 65, 265};
+  const Box kSmallClorox{"small clorox", 40, 180, 400, 480};
+  int small_finite = 0;
+  for (int v = kSmallClorox.v0; v < kSmallClorox.v1; ++v) {
+    for (int u = kSmallClorox.u0; u < kSmallClorox.u1; ++u) {
+      small_finite += std::isfinite(scene->at(u, v).z) ? 1 : 0;
+    }
+  }
+  const int small_area =
+      (kSmallClorox.u1 - kSmallClorox.u0) * (kSmallClorox.v1 - kSmallClorox.v0);
+  std::printf(
+      "[figure] milk scene: small clorox box has %d/%d finite "
+      "points (too close for the sensor)\n",
+      small_finite, small_area);
+  EXPECT_LT(small_finite, small_area / 10);
+
+  auto result = SegmentScene(*scene, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  int finite = 0;
+  for (const auto& p : *scene) finite += std::isfinite(p.z) ? 1 : 0;
+  // The carpet fills most of the frame.
+  EXPECT_GT(result->plane.inlier_count, finite / 2);
+  std::printf(
+      "[figure] milk scene: plane inliers %d of %d finite, %zu "
+      "clusters:",
+      result->plane.inlier_count, finite, result->objects.size());
+  for (const auto& o : result->objects) {
+    const Extent e = ExtentOf(result->plane, *o.cloud);
+    Eigen::Vector3f mean = Eigen::Vector3f::Zero();
+    for (const auto& p : *o.cloud) mean += p.getVector3fMap();
+    mean /= static_cast<float>(o.cloud->size());
+    std::printf(" %zu (h %.3f-%.3f m, w %.3f m, %.2f m away)", o.indices.size(),
+                e.min_h, e.max_h, e.horizontal, mean.norm());
+  }
+  std::printf("\n");
+  ASSERT_GE(result->objects.size(), 3u);
+
+  // The three measurable objects are the three largest clusters, one each,
+  // each mostly inside its image box.
+  auto share_in = [&](const ObjectCluster& o, const Box& b) {
+    int in = 0;
+    for (int i : o.indices) {
+      const int u = i % 640, v = i / 640;
+      in += (u >= b.u0 && u < b.u1 && v >= b.v0 && v < b.v1) ? 1 : 0;
+    }
+    return static_cast<double>(in) / o.indices.size();
+  };
+  for (const Box& box : {kAll, kMilk, kClorox}) {
+    int matches = 0;
+    for (size_t c = 0; c < 3; ++c) {
+      if (share_in(result->objects[c], box) > 0.95) ++matches;
+    }
+    EXPECT_EQ(matches, 1) << box.name;
+  }
+  for (size_t c = 0; c < 3; ++c) {
+    const ObjectCluster& o = result->objects[c];
+    EXPECT_GE(o.indices.size(), 5000u);
+    const Extent e = ExtentOf(result->plane, *o.cloud);
+    // Bottles and a carton, 20-30 cm tall, standing on the floor.
+    EXPECT_LT(e.min_h, 0.02f);
+    EXPECT_GT(e.max_h, 0.18f);
+    EXPECT_LT(e.max_h, 0.32f);
+    EXPECT_LT(e.horizontal, 0.25f);
+  }
+  // The Clorox bottle's handle, cut off from the body by a depth shadow, is
+  // part of the bottle's cluster.
+  const Box kHandle{"clorox handle", 462, 500, 90, 150};
+  int handle_points = 0;
+  for (size_t c = 0; c < 3; ++c) {
+    if (share_in(result->objects[c], kClorox) <= 0.95) continue;
+    for (int i : result->objects[c].indices) {
+      const int u = i % 640, v = i / 640;
+      handle_points += (u >= kHandle.u0 && u < kHandle.u1 && v >= kHandle.v0 &&
+                        v < kHandle.v1)
+                           ? 1
+                           : 0;
+    }
+  }
+  EXPECT_GE(handle_points, 500);
+  // Everything else is small and at the far side of the room.
+  for (size_t c = 3; c < result->objects.size(); ++c) {
+    const ObjectCluster& o = result->objects[c];
+    EXPECT_LT(o.indices.size(), 1500u);
+    Eigen::Vector3f mean = Eigen::Vector3f::Zero();
+    for (const auto& p : *o.cloud) mean += p.getVector3fMap();
+    mean /= static_cast<float>(o.cloud->size());
+    EXPECT_GT(mean.norm(), 1.3f);
+  }
+}
+
+TEST(SegmentSceneDataTest, MugOnTableIsTheLargestCluster) {
+  MUGSHOT_REQUIRE_DATA("pcl-scenes/table_scene_mug_stereo_textured.pcd");
+  Cloud::Ptr scene =
+      LoadScene("pcl-scenes/table_scene_mug_stereo_textured.pcd");
+  ASSERT_NE(scene, nullptr);
+  auto result = SegmentScene(*scene, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_GT(result->plane.inlier_count, 10000);
+  ASSERT_GE(result->objects.size(), 1u);
+  std::printf("[figure] mug scene: plane inliers %d, %zu clusters:",
+              result->plane.inlier_count, result->objects.size());
+  for (const auto& o : result->objects) {
+    const Extent e = ExtentOf(result->plane, *o.cloud);
+    std::printf(" %zu (h %.3f-%.3f m, w %.3f m)", o.indices.size(), e.min_h,
+                e.max_h, e.horizontal);
+  }
+  std::printf("\n");
+  // A mug: stands on the table, ~8-15 cm tall, ~8-15 cm across (handle
+  // included).
+  const Extent mug = ExtentOf(result->plane, *result->objects[0].cloud);
+  EXPECT_LT(mug.min_h, 0.025f);
+  EXPECT_GT(mug.max_h, 0.07f);
+  EXPECT_LT(mug.max_h, 0.15f);
+  EXPECT_GT(mug.horizontal, 0.06f);
+  EXPECT_LT(mug.horizontal, 0.16f);
+  if (result->objects.size() > 1) {
+    // Whatever else is found is much smaller than the mug.
+    EXPECT_LT(result->objects[1].indices.size() * 3,
+              result->objects[0].indices.size());
+  }
+}
+
+}  // namespace
+}  // namespace mugshot
