@@ -1,1 +1,637 @@
-// TODO: implemented by its owner
+// The meta-classifier: VFH kNN -> geometry -> colour, with every stage's
+// distance normalised by a scale measured on the model set itself.
+//
+// Scoring of a candidate view c for a query q (lower is better):
+//   score = d_vfh / s_vfh                      (all stage settings)
+//         + d_geo / s_geo                      (vfh+geometry and up)
+//         + d_col / s_col                      (vfh+geometry+color)
+// d_geo: sqrt(sum_i w_i (diff_i / sigma_i)^2 / sum_i w_i) over height, major,
+//   minor with w = 2, 1, 1 (height is the steadiest dimension: it does not
+//   change with yaw or self-occlusion). sigma_i^2 = noise(z_q)^2 +
+//   noise(z_c)^2 + spread_i(object of c)^2, noise(z) = 1.2 mm + 1.9 mm/m^2 *
+//   (z - 0.4 m)^2 (Kinect-class depth noise at range z), spread_i = standard
+//   deviation of dimension i over that object's stored views.
+// d_col: mean over the three colour blocks of -ln(BC) (BC = Bhattacharyya
+//   coefficient), capped at kMaxColorDistance. Neutral when either side has
+//   no colour (see ColorTerm).
+// s_*: median, over the stored views v, of the stage distance between v and
+//   the same-object view nearest to v in VFH (what a new view of a known
+//   object typically scores), floored (see Calibrate).
+// The label is the object of the best-scoring candidate (= the object whose
+// best candidate scores lowest).
+#include "mugshot/core/classifier.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <numeric>
+#include <random>
+#include <shared_mutex>
+#include <string>
+#include <tuple>
+#include <unordered_map>
+#include <utility>
+
+#include "mugshot/core/index.h"
+
+namespace mugshot {
+namespace {
+
+constexpr float kMaxColorDistance = 6.9f;  // -ln(1e-3)
+// Views used by the leave-one-out calibration at most (chosen with a fixed
+// seed when there are more): keeps it at ~1e3 searches.
+constexpr std::size_t kMaxCalibrationViews = 1000;
+constexpr double kThresholdQuantile = 0.99;
+constexpr double kThresholdMargin = 1.5;
+// A geometry mismatch of up to 3 sigma is never grounds for rejection.
+constexpr double kMinGeometryThreshold = 3.0;
+// Below one sigma geometry differences are noise; normalising by a smaller
+// scale would let sensor noise outvote VFH.
+constexpr double kMinGeometryScale = 1.0;
+constexpr double kMinColorScale = 0.02;
+constexpr double kMinVfhScale = 1e-6;
+constexpr float kGeometryWeights[3] = {2.0f, 1.0f, 1.0f};
+
+float NoiseMm(float range_m) {
+  const float z = std::max(range_m, 0.4f) - 0.4f;
+  return 1.2f + 1.9f * z * z;
+}
+
+bool AllFiniteNonNegative(const std::vector<float>& v) {
+  for (float x : v) {
+    if (!std::isfinite(x) || x < 0.0f) return false;
+  }
+  return true;
+}
+
+Status ValidateDescriptor(const ViewDescriptor& d, const char* what) {
+  if (d.vfh.size() != static_cast<std::size_t>(kVfhBins)) {
+    return InvalidArgumentError(std::string(what) + ": vfh has " +
+                                std::to_string(d.vfh.size()) +
+                                " bins, expected " + std::to_string(kVfhBins));
+  }
+  if (!AllFiniteNonNegative(d.vfh)) {
+    return InvalidArgumentError(std::string(what) +
+                                ": vfh has a negative or non-finite bin");
+  }
+  if (d.color.size() % 3 != 0) {
+    return InvalidArgumentError(std::string(what) +
+                                ": colour length is not a multiple of 3");
+  }
+  if (!AllFiniteNonNegative(d.color)) {
+    return InvalidArgumentError(std::string(what) +
+                                ": colour has a negative or non-finite bin");
+  }
+  const Geometry& g = d.geometry;
+  if (!std::isfinite(g.height_m) || !std::isfinite(g.major_m) ||
+      !std::isfinite(g.minor_m) || !std::isfinite(d.range_m) ||
+      d.range_m < 0.0f) {
+    return InvalidArgumentError(std::string(what) +
+                                ": geometry or range is not finite");
+  }
+  return OkStatus();
+}
+
+struct Spread {
+  float mm[3] = {0.0f, 0.0f, 0.0f};  // std of height, major, minor
+};
+
+// Colour distance; nullopt when it cannot be measured (no colour on a side or
+// incompatible bin counts).
+std::optional<float> ColorDistance(const ViewDescriptor& q,
+                                   const ViewDescriptor& m) {
+  if (q.color.empty() || m.color.empty() || q.color.size() != m.color.size()) {
+    return std::nullopt;
+  }
+  const std::size_t bins = q.color.size() / 3;
+  double sum = 0.0;
+  for (int b = 0; b < 3; ++b) {
+    float d = HistogramDistance(Metric::kBhattacharyya, q.color.data() + b * bins,
+                                m.color.data() + b * bins, bins);
+    if (!std::isfinite(d) || d > kMaxColorDistance) d = kMaxColorDistance;
+    sum += std::max(0.0f, d);
+  }
+  return static_cast<float>(sum / 3.0);
+}
+
+struct Calibration {
+  uint64_t generation = 0;
+  double s_vfh = 1.0, s_geo = 1.0, s_col = 1.0;
+  // Stage weights in [0, 1]: how often the stage prefers the right object
+  // (see Calibrate). A stage that cannot tell objects apart on this
+  // database (e.g. colour of uniformly grey objects) gets ~0.
+  double w_geo = 1.0, w_col = 1.0;
+  double t_vfh = std::numeric_limits<double>::infinity();
+  double t_geo = std::numeric_limits<double>::infinity();
+  double t_col = std::numeric_limits<double>::infinity();
+  double t_score = std::numeric_limits<double>::infinity();
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const std::size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + mid, v.end());
+  return v[mid];
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
+}
+
+bool UsesGeometry(Stages s) { return s != Stages::kVfh; }
+bool UsesColor(Stages s) { return s == Stages::kVfhGeometryColor; }
+
+}  // namespace
+
+const char* StagesName(Stages s) {
+  switch (s) {
+    case Stages::kVfh:
+      return "vfh";
+    case Stages::kVfhGeometry:
+      return "vfh+geometry";
+    case Stages::kVfhGeometryColor:
+      return "vfh+geometry+color";
+  }
+  return "vfh+geometry+color";
+}
+
+bool ParseStages(const std::string& name, Stages* out) {
+  std::string lower(name);
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  Stages s;
+  if (lower == "vfh") {
+    s = Stages::kVfh;
+  } else if (lower == "vfh+geometry" || lower == "vfh+geo") {
+    s = Stages::kVfhGeometry;
+  } else if (lower == "vfh+geometry+color" || lower == "vfh+geometry+colour" ||
+             lower == "vfh+geo+color" || lower == "all") {
+    s = Stages::kVfhGeometryColor;
+  } else {
+    return false;
+  }
+  if (out != nullptr) *out = s;
+  return true;
+}
+
+struct ModelSet::Impl {
+  // Writer preference over glibc's reader-preferring rwlock: writers hold
+  // the turnstile while waiting for mu, readers pass through it first.
+  mutable std::mutex turnstile;
+  mutable std::shared_mutex mu;
+  std::unordered_map<int64_t, View> views;
+  std::map<std::string, std::vector<int64_t>> by_object;
+  std::map<std::string, Spread> spreads;
+  VfhIndex index{kVfhBins};
+  // Bumped by every change; calibrations of older generations are stale.
+  uint64_t generation = 1;
+
+  // Calibration cache, keyed by (metric, stages, k). Guarded by cache_mu,
+  // which is only ever taken while holding mu (shared or exclusive), so the
+  // lock order is always mu -> cache_mu.
+  mutable std::mutex cache_mu;
+  mutable std::map<std::tuple<int, int, int>, Calibration> cache;
+
+  void UpdateSpread(const std::string& object) {
+    auto it = by_object.find(object);
+    if (it == by_object.end() || it->second.empty()) {
+      spreads.erase(object);
+      return;
+    }
+    Spread s;
+    const auto& ids = it->second;
+    if (ids.size() >= 2) {
+      for (int d = 0; d < 3; ++d) {
+        double sum = 0.0, sum2 = 0.0;
+        for (int64_t id : ids) {
+          const Geometry& g = views.at(id).descriptor.geometry;
+          const double v =
+              1000.0 * (d == 0 ? g.height_m : d == 1 ? g.major_m : g.minor_m);
+          sum += v;
+          sum2 += v * v;
+        }
+        const double n = static_cast<double>(ids.size());
+        const double var = std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0));
+        s.mm[d] = static_cast<float>(std::sqrt(var));
+      }
+    }
+    spreads[object] = s;
+  }
+
+  // Fills the geometry fields of c (query minus model).
+  void FillGeometry(const ViewDescriptor& q, const View& m,
+                    Candidate* c) const {
+    const Geometry& gq = q.geometry;
+    const Geometry& gm = m.descriptor.geometry;
+    const float diff[3] = {1000.0f * (gq.height_m - gm.height_m),
+                           1000.0f * (gq.major_m - gm.major_m),
+                           1000.0f * (gq.minor_m - gm.minor_m)};
+    c->height_diff_mm = diff[0];
+    c->major_diff_mm = diff[1];
+    c->minor_diff_mm = diff[2];
+    // Heights measured above a plane and along camera -y are not comparable.
+    if (gq.plane_known != gm.plane_known) {
+      c->geometry_distance = 0.0f;
+      return;
+    }
+    const float nq = NoiseMm(q.range_m);
+    const float nm = NoiseMm(m.descriptor.range_m);
+    const Spread& sp = spreads.at(m.object);
+    double num = 0.0, den = 0.0;
+    for (int d = 0; d < 3; ++d) {
+      const double var = nq * nq + nm * nm + sp.mm[d] * sp.mm[d];
+      num += kGeometryWeights[d] * diff[d] * diff[d] / var;
+      den += kGeometryWeights[d];
+    }
+    c->geometry_distance = static_cast<float>(std::sqrt(num / den));
+  }
+
+  // Height sigma (mm) used in FillGeometry, for explanations.
+  float HeightSigmaMm(const ViewDescriptor& q, const View& m) const {
+    const float nq = NoiseMm(q.range_m);
+    const float nm = NoiseMm(m.descriptor.range_m);
+    const float sp = spreads.at(m.object).mm[0];
+    return std::sqrt(nq * nq + nm * nm + sp * sp);
+  }
+
+  // Candidates for q (best score first), all stage distances filled.
+  // exclude: a view id left out (leave-one-out), or -1... any id not stored.
+  StatusOr<std::vector<Candidate>> Score(const ViewDescriptor& q,
+                                         const ClassifyOptions& opt,
+                                         const Calibration& cal,
+                                         const int64_t* exclude) const {
+    const std::size_t k = static_cast<std::size_t>(opt.k);
+    auto nn = index.Search(q.vfh, exclude ? k + 1 : k, opt.metric);
+    if (!nn.ok()) return nn.status();
+    std::vector<Candidate> out;
+    out.reserve(nn->size());
+    for (const Neighbor& n : *nn) {
+      if (exclude && n.id == *exclude) continue;
+      if (out.size() == k) break;
+      const View& m = views.at(n.id);
+      Candidate c;
+      c.view_id = n.id;
+      c.label = m.object;
+      c.vfh_distance = n.distance;
+      double score = n.distance / cal.s_vfh;
+      if (UsesGeometry(opt.stages)) {
+        FillGeometry(q, m, &c);
+        score += cal.w_geo * c.geometry_distance / cal.s_geo;
+      }
+      if (UsesColor(opt.stages)) {
+        auto cd = ColorDistance(q, m.descriptor);
+        if (cd) {
+          c.color_distance = *cd;
+          score += cal.w_col * *cd / cal.s_col;
+        } else if (!q.color.empty()) {
+          // The query has colour, the model has none: neither evidence for
+          // nor against; charge what a typical same-object match costs.
+          score += cal.w_col;
+        }
+      }
+      c.score = static_cast<float>(score);
+      out.push_back(std::move(c));
+    }
+    std::stable_sort(out.begin(), out.end(),
+                     [](const Candidate& a, const Candidate& b) {
+                       return a.score < b.score;
+                     });
+    return out;
+  }
+
+  // Scales and thresholds for (metric, stages, k); see classifier.h.
+  Calibration Calibrate(const ClassifyOptions& opt) const {
+    Calibration cal;
+    cal.generation = generation;
+    std::vector<int64_t> ids;
+    ids.reserve(views.size());
+    for (const auto& [id, v] : views) ids.push_back(id);
+    std::sort(ids.begin(), ids.end());
+    if (ids.size() > kMaxCalibrationViews) {
+      std::mt19937 rng(0x6d756773);  // fixed: calibration is reproducible
+      std::shuffle(ids.begin(), ids.end(), rng);
+      ids.resize(kMaxCalibrationViews);
+      std::sort(ids.begin(), ids.end());
+    }
+
+    // Scales: for every view, its VFH-nearest same-object view.
+    std::vector<double> dv, dg, dc, d_any, geo_votes, col_votes;
+    // 1 when the stage ranks the same-object view closer than the rival.
+    auto Vote = [](double same, double rival) {
+      return same < rival ? 1.0 : same == rival ? 0.5 : 0.0;
+    };
+    // 2 AUC - 1: 0 for a stage no better than chance, 1 for a perfect one.
+    // Without any evidence (a single object) the stage keeps full weight.
+    auto Weight = [](const std::vector<double>& votes) {
+      if (votes.empty()) return 1.0;
+      const double auc =
+          std::accumulate(votes.begin(), votes.end(), 0.0) / votes.size();
+      return std::clamp(2.0 * auc - 1.0, 0.0, 1.0);
+    };
+    for (int64_t id : ids) {
+      const View& v = views.at(id);
+      const auto& same = by_object.at(v.object);
+      const View* best = nullptr;
+      float best_d = std::numeric_limits<float>::infinity();
+      for (int64_t other : same) {
+        if (other == id) continue;
+        const View& o = views.at(other);
+        const float d = HistogramDistance(opt.metric, v.descriptor.vfh.data(),
+                                          o.descriptor.vfh.data(), kVfhBins);
+        if (!best || d < best_d) {
+          best = &o;
+          best_d = d;
+        }
+      }
+      if (!best) continue;
+      if (std::isfinite(best_d)) dv.push_back(best_d);
+      Candidate c;
+      FillGeometry(v.descriptor, *best, &c);
+      dg.push_back(c.geometry_distance);
+      const auto cd = ColorDistance(v.descriptor, best->descriptor);
+      if (cd) dc.push_back(*cd);
+      // The VFH-nearest view of another object: the confuser the later
+      // stages must beat.
+      const View* rival = nullptr;
+      float rival_d = std::numeric_limits<float>::infinity();
+      for (const auto& [other_id, o] : views) {
+        if (o.object == v.object) continue;
+        const float d = HistogramDistance(opt.metric, v.descriptor.vfh.data(),
+                                          o.descriptor.vfh.data(), kVfhBins);
+        if (!rival || d < rival_d || (d == rival_d && other_id < rival->id)) {
+          rival = &o;
+          rival_d = d;
+        }
+      }
+      if (!rival) continue;
+      Candidate cr;
+      FillGeometry(v.descriptor, *rival, &cr);
+      geo_votes.push_back(Vote(c.geometry_distance, cr.geometry_distance));
+      if (cd) {
+        if (auto cdr = ColorDistance(v.descriptor, rival->descriptor)) {
+          col_votes.push_back(Vote(*cd, *cdr));
+        }
+      }
+    }
+    cal.w_geo = Weight(geo_votes);
+    cal.w_col = Weight(col_votes);
+    if (dv.empty()) {
+      // No object has two views: fall back to the nearest view of any object.
+      for (int64_t id : ids) {
+        auto nn = index.Search(views.at(id).descriptor.vfh, 2, opt.metric);
+        if (!nn.ok()) continue;
+        for (const Neighbor& n : *nn) {
+          if (n.id != id && std::isfinite(n.distance)) {
+            d_any.push_back(n.distance);
+            break;
+          }
+        }
+      }
+      dv = d_any;
+    }
+    if (!dv.empty()) cal.s_vfh = std::max(kMinVfhScale, Median(dv));
+    cal.s_geo = dg.empty() ? kMinGeometryScale
+                           : std::max(kMinGeometryScale, Median(dg));
+    cal.s_col = dc.empty() ? 1.0 : std::max(kMinColorScale, Median(dc));
+
+    // Thresholds: classify every (sampled) view against all the others.
+    if (views.size() < 2) return cal;  // nothing to compare with: no rejection
+    std::vector<double> lv, lg, lc, ls;
+    for (int64_t id : ids) {
+      const View& v = views.at(id);
+      auto cands = Score(v.descriptor, opt, cal, &id);
+      if (!cands.ok() || cands->empty()) continue;
+      float min_vfh = std::numeric_limits<float>::infinity();
+      for (const Candidate& c : *cands) min_vfh = std::min(min_vfh, c.vfh_distance);
+      const Candidate& best = cands->front();
+      if (std::isfinite(min_vfh)) lv.push_back(min_vfh);
+      if (UsesGeometry(opt.stages)) lg.push_back(best.geometry_distance);
+      if (UsesColor(opt.stages) &&
+          ColorDistance(v.descriptor, views.at(best.view_id).descriptor)) {
+        lc.push_back(best.color_distance);
+      }
+      if (std::isfinite(best.score)) ls.push_back(best.score);
+    }
+    auto threshold = [](const std::vector<double>& v, double floor) {
+      if (v.empty()) return std::numeric_limits<double>::infinity();
+      return std::max(floor, kThresholdMargin * Quantile(v, kThresholdQuantile));
+    };
+    cal.t_vfh = threshold(lv, kMinVfhScale);
+    cal.t_geo = threshold(lg, kMinGeometryThreshold);
+    cal.t_col = threshold(lc, kMinColorScale);
+    cal.t_score = threshold(ls, 0.0);
+    return cal;
+  }
+
+  Calibration GetCalibration(const ClassifyOptions& opt) const {
+    std::lock_guard lock(cache_mu);
+    const auto key = std::make_tuple(static_cast<int>(opt.metric),
+                                     static_cast<int>(opt.stages), opt.k);
+    auto it = cache.find(key);
+    if (it != cache.end() && it->second.generation == generation) {
+      return it->second;
+    }
+    // Computed under cache_mu: concurrent classifiers wait for one
+    // calibration instead of each running the O(N^2) pass.
+    Calibration cal = Calibrate(opt);
+    cache[key] = cal;
+    return cal;
+  }
+
+  void Changed() {
+    ++generation;
+    std::lock_guard lock(cache_mu);
+    cache.clear();
+  }
+};
+
+ModelSet::ModelSet() : impl_(std::make_unique<Impl>()) {}
+ModelSet::~ModelSet() = default;
+
+Status ModelSet::Add(View view) {
+  if (view.object.empty()) return InvalidArgumentError("empty object name");
+  if (view.object == kUnknownLabel) {
+    return InvalidArgumentError("\"unknown\" is reserved and cannot name an object");
+  }
+  MUGSHOT_RETURN_IF_ERROR(ValidateDescriptor(view.descriptor, "view"));
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  if (im.views.count(view.id) != 0) {
+    return AlreadyExistsError("view " + std::to_string(view.id) +
+                              " already exists");
+  }
+  MUGSHOT_RETURN_IF_ERROR(im.index.Add(view.id, view.descriptor.vfh));
+  const std::string object = view.object;
+  const int64_t id = view.id;
+  im.views.emplace(id, std::move(view));
+  auto& ids = im.by_object[object];
+  ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
+  im.UpdateSpread(object);
+  im.Changed();
+  return OkStatus();
+}
+
+Status ModelSet::RemoveView(int64_t id) {
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  auto it = im.views.find(id);
+  if (it == im.views.end()) {
+    return NotFoundError("view " + std::to_string(id) + " not found");
+  }
+  MUGSHOT_RETURN_IF_ERROR(im.index.Remove(id));
+  const std::string object = it->second.object;
+  im.views.erase(it);
+  auto& ids = im.by_object[object];
+  ids.erase(std::remove(ids.begin(), ids.end(), id), ids.end());
+  if (ids.empty()) im.by_object.erase(object);
+  im.UpdateSpread(object);
+  im.Changed();
+  return OkStatus();
+}
+
+std::size_t ModelSet::RemoveObject(const std::string& object) {
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  auto it = im.by_object.find(object);
+  if (it == im.by_object.end()) return 0;
+  const std::vector<int64_t> ids = it->second;
+  for (int64_t id : ids) {
+    // Cannot fail: every id in by_object is in the index.
+    (void)im.index.Remove(id);
+    im.views.erase(id);
+  }
+  im.by_object.erase(object);
+  im.spreads.erase(object);
+  im.Changed();
+  return ids.size();
+}
+
+std::size_t ModelSet::size() const {
+  std::shared_lock lock(impl_->mu);
+  return impl_->views.size();
+}
+
+std::vector<std::string> ModelSet::Objects() const {
+  std::shared_lock lock(impl_->mu);
+  std::vector<std::string> out;
+  for (const auto& [name, ids] : impl_->by_object) out.push_back(name);
+  return out;
+}
+
+namespace {
+
+std::string Fmt(const char* fmt, double a, double b) {
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), fmt, a, b);
+  return buf;
+}
+
+}  // namespace
+
+StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
+                                         const ClassifyOptions& options) const {
+  if (options.k < 1) return InvalidArgumentError("k must be at least 1");
+  MUGSHOT_RETURN_IF_ERROR(ValidateDescriptor(query, "query"));
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  const Impl& im = *impl_;
+  if (im.views.empty()) {
+    return FailedPreconditionError("the model set is empty");
+  }
+  const Calibration cal = im.GetCalibration(options);
+  auto scored = im.Score(query, options, cal, nullptr);
+  if (!scored.ok()) return scored.status();
+  Recognition r;
+  r.candidates = std::move(scored).value();
+  if (r.candidates.empty()) return InternalError("VFH search found no views");
+  const Candidate& best = r.candidates.front();
+  r.best_label = best.label;
+  r.label = best.label;
+
+  // Confidence: softmax of -score over each object's best candidate. With a
+  // single object among the candidates the worst candidate's score stands in
+  // for the rest of the database (its views score at least that much).
+  std::map<std::string, float> object_best;
+  for (const Candidate& c : r.candidates) {
+    auto it = object_best.find(c.label);
+    if (it == object_best.end() || c.score < it->second) object_best[c.label] = c.score;
+  }
+  double z = 0.0;
+  for (const auto& [name, s] : object_best) z += std::exp(-(s - best.score));
+  if (object_best.size() == 1) {
+    z += std::exp(-(r.candidates.back().score - best.score));
+  }
+  r.confidence = static_cast<float>(1.0 / z);
+
+  if (!options.allow_unknown) return r;
+
+  float min_vfh = std::numeric_limits<float>::infinity();
+  for (const Candidate& c : r.candidates) min_vfh = std::min(min_vfh, c.vfh_distance);
+  auto reject = [&](std::string reason, double value, double threshold) {
+    r.label = kUnknownLabel;
+    r.unknown_reason = std::move(reason);
+    // How far beyond the threshold the evidence lies, in [0, 1).
+    r.confidence = std::isfinite(value) && value > 0.0
+                       ? static_cast<float>(1.0 - threshold / value)
+                       : 1.0f;
+    r.confidence = std::clamp(r.confidence, 0.0f, 1.0f);
+  };
+  if (!(min_vfh <= cal.t_vfh)) {
+    reject(Fmt("vfh distance %.4g > threshold %.4g", min_vfh, cal.t_vfh),
+           min_vfh, cal.t_vfh);
+    return r;
+  }
+  if (UsesGeometry(options.stages) && best.geometry_distance > cal.t_geo) {
+    // Is it the height that rules every candidate out?
+    float min_dh = std::numeric_limits<float>::infinity();
+    bool height_everywhere = true;
+    for (const Candidate& c : r.candidates) {
+      const float sigma = im.HeightSigmaMm(query, im.views.at(c.view_id));
+      min_dh = std::min(min_dh, std::fabs(c.height_diff_mm));
+      if (std::fabs(c.height_diff_mm) <= kMinGeometryThreshold * sigma) {
+        height_everywhere = false;
+      }
+    }
+    if (height_everywhere) {
+      reject(Fmt("height differs by %.1f mm from every candidate "
+                 "(geometry distance %.3g sigma)",
+                 min_dh, best.geometry_distance),
+             best.geometry_distance, cal.t_geo);
+    } else {
+      reject(Fmt("geometry distance %.3g > threshold %.3g",
+                 best.geometry_distance, cal.t_geo),
+             best.geometry_distance, cal.t_geo);
+    }
+    return r;
+  }
+  if (UsesColor(options.stages) &&
+      ColorDistance(query, im.views.at(best.view_id).descriptor) &&
+      best.color_distance > cal.t_col) {
+    reject(Fmt("color distance %.3g > threshold %.3g", best.color_distance,
+               cal.t_col),
+           best.color_distance, cal.t_col);
+    return r;
+  }
+  if (best.score > cal.t_score) {
+    reject(Fmt("score %.3g > threshold %.3g", best.score, cal.t_score),
+           best.score, cal.t_score);
+    return r;
+  }
+  return r;
+}
+
+}  // namespace mugshot

@@ -1,1 +1,503 @@
-// TODO: implemented by its owner
+#include "mugshot/core/index.h"
+
+#include <flann/algorithms/dist.h>
+#include <flann/algorithms/kdtree_index.h>
+#include <flann/util/matrix.h>
+#include <flann/util/params.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <shared_mutex>
+#include <string>
+#include <unordered_map>
+#include <unordered_set>
+#include <utility>
+
+namespace mugshot {
+namespace {
+
+// FLANN's KL_Divergence is called as distance(stored_point, query), i.e. it
+// computes sum q ln(q / p) with q the stored point. Ours is sum p ln(p / q)
+// with p the query, so the arguments are swapped here. accum_dist (the
+// kd-tree's per-dimension bound, called as (query_value, split_value)) uses
+// the generalised, non-negative term p ln(p/q) - p + q; its sum equals KL for
+// normalised histograms and it never makes a branch look closer than it is.
+struct QueryFirstKL {
+  typedef bool is_kdtree_distance;
+  typedef float ElementType;
+  typedef float ResultType;
+
+  template <typename Iterator1, typename Iterator2>
+  ResultType operator()(Iterator1 stored, Iterator2 query, std::size_t size,
+                        ResultType /*worst_dist*/ = -1) const {
+    double result = 0.0;
+    for (std::size_t i = 0; i < size; ++i) {
+      const double p = query[i];
+      const double q = stored[i];
+      if (p <= 0.0) continue;
+      if (q <= 0.0) return std::numeric_limits<float>::max();
+      result += p * std::log(p / q);
+    }
+    return static_cast<float>(result);
+  }
+
+  template <typename U, typename V>
+  ResultType accum_dist(const U& a, const V& b, int) const {
+    const double p = a;
+    const double q = b;
+    if (p <= 0.0) return static_cast<float>(std::max(0.0, q));
+    if (q <= 0.0) return std::numeric_limits<float>::max();
+    return static_cast<float>(std::max(0.0, p * std::log(p / q) - p + q));
+  }
+};
+
+// Metric families that share one kd-tree. For normalised histograms
+// HIK = L1 / 2, and Bhattacharyya = -ln(1 - H^2 / 2) with H^2 the squared
+// Hellinger distance FLANN computes, so both rank like their family's FLANN
+// distance; the reported distance is always recomputed exactly.
+enum Family { kFamL1 = 0, kFamL2, kFamHellinger, kFamChi2, kFamKL, kNumFamilies };
+
+Family FamilyOf(Metric m) {
+  switch (m) {
+    case Metric::kL1:
+    case Metric::kHIK:
+      return kFamL1;
+    case Metric::kL2:
+      return kFamL2;
+    case Metric::kBhattacharyya:
+      return kFamHellinger;
+    case Metric::kChi2:
+      return kFamChi2;
+    case Metric::kKL:
+      return kFamKL;
+  }
+  return kFamL1;
+}
+
+// Type-erased FLANN kd-tree forest over rows of the index's matrix.
+class Tree {
+ public:
+  virtual ~Tree() = default;
+  // Makes rows [first, first + count) of `base` searchable; base must stay
+  // valid until the tree is destroyed.
+  virtual void AddRows(const float* base, std::size_t first,
+                       std::size_t count) = 0;
+  virtual void RemoveRow(std::size_t row) = 0;
+  virtual std::vector<std::size_t> Search(const float* query, std::size_t k,
+                                          int checks) const = 0;
+};
+
+template <typename Dist>
+class FlannTree final : public Tree {
+ public:
+  FlannTree(float* base, std::size_t rows, int dim, int trees)
+      : dim_(dim),
+        index_(flann::Matrix<float>(base, rows, dim),
+               flann::KDTreeIndexParams(trees)) {
+    index_.buildIndex();
+  }
+
+  void AddRows(const float* base, std::size_t first,
+               std::size_t count) override {
+    if (count == 0) return;
+    flann::Matrix<float> m(const_cast<float*>(base) + first * dim_, count,
+                           dim_);
+    // rebuild_threshold 0: grow the existing trees, never rebuild on Add.
+    index_.addPoints(m, 0.0f);
+  }
+
+  void RemoveRow(std::size_t row) override { index_.removePoint(row); }
+
+  std::vector<std::size_t> Search(const float* query, std::size_t k,
+                                  int checks) const override {
+    flann::Matrix<float> q(const_cast<float*>(query), 1, dim_);
+    std::vector<std::vector<std::size_t>> indices;
+    std::vector<std::vector<float>> dists;
+    flann::SearchParams params(checks);
+    params.cores = 1;
+    index_.knnSearch(q, indices, dists, k, params);
+    if (indices.empty()) return {};
+    return indices[0];
+  }
+
+ private:
+  int dim_;
+  flann::KDTreeIndex<Dist> index_;
+};
+
+std::unique_ptr<Tree> MakeTree(Family f, float* base, std::size_t rows,
+                               int dim, int trees) {
+  switch (f) {
+    case kFamL1:
+      return std::make_unique<FlannTree<flann::L1<float>>>(base, rows, dim,
+                                                           trees);
+    case kFamL2:
+      return std::make_unique<FlannTree<flann::L2<float>>>(base, rows, dim,
+                                                           trees);
+    case kFamHellinger:
+      return std::make_unique<FlannTree<flann::HellingerDistance<float>>>(
+          base, rows, dim, trees);
+    case kFamChi2:
+      return std::make_unique<FlannTree<flann::ChiSquareDistance<float>>>(
+          base, rows, dim, trees);
+    case kFamKL:
+      return std::make_unique<FlannTree<QueryFirstKL>>(base, rows, dim, trees);
+    case kNumFamilies:
+      break;
+  }
+  return nullptr;
+}
+
+// A row-major float matrix whose storage never moves once allocated: FLANN
+// keeps raw row pointers. Growing past capacity allocates a bigger block and
+// the caller must drop every tree (they are rebuilt lazily by Search).
+class Matrix {
+ public:
+  explicit Matrix(int dim) : dim_(dim) {}
+  std::size_t rows() const { return rows_; }
+  std::size_t capacity() const { return capacity_; }
+  float* row(std::size_t r) { return data_.get() + r * dim_; }
+  const float* row(std::size_t r) const { return data_.get() + r * dim_; }
+  float* data() { return data_.get(); }
+
+  // Returns true if the storage moved.
+  bool Append(const float* v) {
+    bool moved = false;
+    if (rows_ == capacity_) {
+      const std::size_t cap = std::max<std::size_t>(64, capacity_ * 2);
+      std::unique_ptr<float[]> next(new float[cap * dim_]);
+      if (rows_ > 0) std::copy(data_.get(), data_.get() + rows_ * dim_,
+                               next.get());
+      data_ = std::move(next);
+      capacity_ = cap;
+      moved = true;
+    }
+    std::copy(v, v + dim_, row(rows_));
+    ++rows_;
+    return moved;
+  }
+
+  void Clear() {
+    data_.reset();
+    rows_ = 0;
+    capacity_ = 0;
+  }
+
+ private:
+  int dim_;
+  std::size_t rows_ = 0;
+  std::size_t capacity_ = 0;
+  std::unique_ptr<float[]> data_;
+};
+
+}  // namespace
+
+struct VfhIndex::Impl {
+  Impl(int d, Options o)
+      : dim(d), options(o), values(d), sqrt_values(d), log_values(d) {}
+
+  const int dim;
+  const Options options;
+
+  // glibc's rwlock prefers readers, so a steady stream of searches would
+  // starve Add/Remove. Writers hold `turnstile` while they wait for `mu`;
+  // readers pass through it first, so they queue behind a waiting writer.
+  mutable std::mutex turnstile;
+  mutable std::shared_mutex mu;
+  // Row r holds the descriptor of ids[r]; dead rows (removed) stay in place
+  // until compaction so that FLANN's row numbers remain valid.
+  Matrix values;
+  // Per-row sqrt and ln of the values: they turn Bhattacharyya into a dot
+  // product and KL into sum p (ln p - ln q), avoiding a transcendental per
+  // bin and stored row in the exact scan.
+  Matrix sqrt_values;
+  Matrix log_values;
+  std::vector<int64_t> ids;
+  std::vector<char> dead;
+  std::unordered_map<int64_t, std::size_t> row_of;
+  std::size_t dead_count = 0;
+
+  // Lazily built trees; tree_mu guards creation/destruction while Search
+  // only holds the shared lock. Trees are mutated (grown, points removed)
+  // only under the exclusive lock, when no Search runs.
+  mutable std::mutex tree_mu;
+  mutable std::array<std::unique_ptr<Tree>, kNumFamilies> trees;
+
+  std::size_t live() const { return ids.size() - dead_count; }
+
+  void DropTrees() {
+    for (auto& t : trees) t.reset();
+  }
+
+  void Compact() {
+    Matrix v(dim), s(dim), l(dim);
+    std::vector<int64_t> new_ids;
+    row_of.clear();
+    for (std::size_t r = 0; r < ids.size(); ++r) {
+      if (dead[r]) continue;
+      v.Append(values.row(r));
+      s.Append(sqrt_values.row(r));
+      l.Append(log_values.row(r));
+      row_of[ids[r]] = new_ids.size();
+      new_ids.push_back(ids[r]);
+    }
+    values = std::move(v);
+    sqrt_values = std::move(s);
+    log_values = std::move(l);
+    ids = std::move(new_ids);
+    dead.assign(ids.size(), 0);
+    dead_count = 0;
+    DropTrees();
+  }
+
+  // Exact distance of the query to row r, equal to HistogramDistance up to
+  // float rounding (double accumulators throughout).
+  float Exact(Metric m, const float* q, const std::vector<int>& q_nonzero,
+              const std::vector<double>& q_sqrt,
+              const std::vector<double>& q_log, std::size_t r) const {
+    const float* p = values.row(r);
+    const std::size_t n = static_cast<std::size_t>(dim);
+    switch (m) {
+      case Metric::kL1: {
+        double s = 0.0;
+        for (std::size_t i = 0; i < n; ++i) s += std::fabs(double(q[i]) - p[i]);
+        return static_cast<float>(s);
+      }
+      case Metric::kL2: {
+        double s = 0.0;
+        for (std::size_t i = 0; i < n; ++i) {
+          const double d = double(q[i]) - p[i];
+          s += d * d;
+        }
+        return static_cast<float>(std::sqrt(s));
+      }
+      case Metric::kHIK: {
+        double s = 0.0;
+        for (std::size_t i = 0; i < n; ++i) s += std::min(q[i], p[i]);
+        return static_cast<float>(1.0 - s);
+      }
+      case Metric::kChi2: {
+        double s = 0.0;
+        for (std::size_t i = 0; i < n; ++i) {
+          const double a = q[i], b = p[i];
+          const double sum = a + b;
+          if (sum > 0.0) s += (a - b) * (a - b) / sum;
+        }
+        return static_cast<float>(s);
+      }
+      case Metric::kBhattacharyya: {
+        const float* sp = sqrt_values.row(r);
+        double bc = 0.0;
+        for (int i : q_nonzero) bc += q_sqrt[i] * sp[i];
+        if (bc <= 0.0) return std::numeric_limits<float>::infinity();
+        return static_cast<float>(-std::log(bc));
+      }
+      case Metric::kKL: {
+        const float* lp = log_values.row(r);
+        double s = 0.0;
+        for (int i : q_nonzero) {
+          if (p[i] <= 0.0f) return std::numeric_limits<float>::infinity();
+          s += double(q[i]) * (q_log[i] - lp[i]);
+        }
+        return static_cast<float>(s);
+      }
+    }
+    return std::numeric_limits<float>::quiet_NaN();
+  }
+};
+
+VfhIndex::VfhIndex(int dim) : VfhIndex(dim, Options()) {}
+VfhIndex::VfhIndex(int dim, Options options)
+    : impl_(std::make_unique<Impl>(dim, options)) {}
+VfhIndex::~VfhIndex() = default;
+
+namespace {
+
+Status CheckVector(const std::vector<float>& v, int dim, const char* what) {
+  if (static_cast<int>(v.size()) != dim) {
+    return InvalidArgumentError(std::string(what) + " has " +
+                                std::to_string(v.size()) + " values, expected " +
+                                std::to_string(dim));
+  }
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i]) || v[i] < 0.0f) {
+      return InvalidArgumentError(std::string(what) + " value " +
+                                  std::to_string(i) +
+                                  " is negative or not finite");
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
+  MUGSHOT_RETURN_IF_ERROR(CheckVector(descriptor, impl_->dim, "descriptor"));
+  std::vector<float> s(descriptor.size()), l(descriptor.size());
+  for (std::size_t i = 0; i < descriptor.size(); ++i) {
+    s[i] = std::sqrt(descriptor[i]);
+    l[i] = descriptor[i] > 0.0f
+               ? static_cast<float>(std::log(double(descriptor[i])))
+               : -std::numeric_limits<float>::infinity();
+  }
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  if (im.row_of.count(id) != 0) {
+    return AlreadyExistsError("descriptor id " + std::to_string(id) +
+                              " already in the index");
+  }
+  const std::size_t row = im.ids.size();
+  try {
+    bool moved = im.values.Append(descriptor.data());
+    im.sqrt_values.Append(s.data());
+    im.log_values.Append(l.data());
+    im.ids.push_back(id);
+    im.dead.push_back(0);
+    im.row_of[id] = row;
+    std::lock_guard tl(im.tree_mu);
+    if (moved) {
+      im.DropTrees();
+    } else {
+      for (auto& t : im.trees) {
+        if (t) t->AddRows(im.values.data(), row, 1);
+      }
+    }
+  } catch (const std::exception& e) {
+    // Leave a consistent state: the trees are rebuilt on demand.
+    std::lock_guard tl(im.tree_mu);
+    im.DropTrees();
+    return InternalError(std::string("index add failed: ") + e.what());
+  }
+  return OkStatus();
+}
+
+Status VfhIndex::Remove(int64_t id) {
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  auto it = im.row_of.find(id);
+  if (it == im.row_of.end()) {
+    return NotFoundError("descriptor id " + std::to_string(id) +
+                         " not in the index");
+  }
+  const std::size_t row = it->second;
+  im.row_of.erase(it);
+  im.dead[row] = 1;
+  ++im.dead_count;
+  std::lock_guard tl(im.tree_mu);
+  try {
+    // Compaction copies every live row once; doing it only when half the
+    // rows are dead keeps Remove amortised O(1).
+    if (im.dead_count > 64 && im.dead_count * 2 > im.ids.size()) {
+      im.Compact();
+    } else if (im.live() == 0) {
+      im.values.Clear();
+      im.sqrt_values.Clear();
+      im.log_values.Clear();
+      im.ids.clear();
+      im.dead.clear();
+      im.dead_count = 0;
+      im.DropTrees();
+    } else {
+      for (auto& t : im.trees) {
+        if (t) t->RemoveRow(row);
+      }
+    }
+  } catch (const std::exception& e) {
+    im.DropTrees();
+    return InternalError(std::string("index remove failed: ") + e.what());
+  }
+  return OkStatus();
+}
+
+StatusOr<std::vector<Neighbor>> VfhIndex::Search(
+    const std::vector<float>& query, std::size_t k, Metric metric) const {
+  if (k == 0) return InvalidArgumentError("k must be at least 1");
+  MUGSHOT_RETURN_IF_ERROR(CheckVector(query, impl_->dim, "query"));
+  const Impl& im = *impl_;
+  const std::size_t n = static_cast<std::size_t>(im.dim);
+
+  std::vector<int> q_nonzero;
+  std::vector<double> q_sqrt(n), q_log(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (query[i] > 0.0f) {
+      q_nonzero.push_back(static_cast<int>(i));
+      q_sqrt[i] = std::sqrt(double(query[i]));
+      q_log[i] = std::log(double(query[i]));
+    }
+  }
+
+  { std::lock_guard gate(im.turnstile); }
+  std::shared_lock lock(im.mu);
+  std::vector<Neighbor> out;
+  const std::size_t live = im.live();
+  if (live == 0) return out;
+  const std::size_t want = std::min(k, live);
+
+  auto by_distance_then_id = [](const Neighbor& a, const Neighbor& b) {
+    if (a.distance != b.distance) return a.distance < b.distance;
+    return a.id < b.id;
+  };
+
+  if (live <= im.options.exact_search_max) {
+    out.reserve(live);
+    for (std::size_t r = 0; r < im.ids.size(); ++r) {
+      if (im.dead[r]) continue;
+      out.push_back(
+          {im.ids[r], im.Exact(metric, query.data(), q_nonzero, q_sqrt, q_log,
+                               r)});
+    }
+    std::partial_sort(out.begin(), out.begin() + want, out.end(),
+                      by_distance_then_id);
+    out.resize(want);
+    return out;
+  }
+
+  const Family fam = FamilyOf(metric);
+  const Tree* tree = nullptr;
+  try {
+    std::lock_guard tl(im.tree_mu);
+    auto& slot = im.trees[fam];
+    if (!slot) {
+      slot = MakeTree(fam, const_cast<Matrix&>(im.values).data(),
+                      im.ids.size(), im.dim, im.options.kdtree_count);
+      for (std::size_t r = 0; r < im.ids.size(); ++r) {
+        if (im.dead[r]) slot->RemoveRow(r);
+      }
+    }
+    tree = slot.get();
+  } catch (const std::exception& e) {
+    return InternalError(std::string("building the kd-tree failed: ") +
+                         e.what());
+  }
+  std::vector<std::size_t> rows;
+  try {
+    rows = tree->Search(query.data(), want, im.options.kdtree_checks);
+  } catch (const std::exception& e) {
+    return InternalError(std::string("kd-tree search failed: ") + e.what());
+  }
+  out.reserve(rows.size());
+  for (std::size_t r : rows) {
+    if (r >= im.ids.size() || im.dead[r]) continue;
+    out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
+                                       q_sqrt, q_log, r)});
+  }
+  std::sort(out.begin(), out.end(), by_distance_then_id);
+  return out;
+}
+
+std::size_t VfhIndex::size() const {
+  std::shared_lock lock(impl_->mu);
+  return impl_->live();
+}
+
+int VfhIndex::dim() const { return impl_->dim; }
+
+}  // namespace mugshot

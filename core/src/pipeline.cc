@@ -1,1 +1,300 @@
-// TODO: implemented by its owner
+// End-to-end recognition: segmentation -> descriptors -> meta-classifier.
+//
+// Plane-box frame: e1 is the camera x axis projected onto the plane (the
+// image's horizontal), e2 = n x e1 with n the plane normal; yaw_rad is the
+// angle of the minimum-area rectangle's major side from e1 towards e2,
+// folded into (-pi/2, pi/2] (a side has no direction). Without a plane "up"
+// is the camera -y axis and the base is the cluster's lowest point, as in
+// ComputeGeometry.
+#include "mugshot/core/pipeline.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace mugshot {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+bool IsFinite(const Point& p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
+
+CameraBox ComputeCameraBox(const Cloud& cloud) {
+  CameraBox box;
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(
+      std::numeric_limits<float>::infinity());
+  Eigen::Vector3f hi = -lo;
+  bool any = false;
+  for (const auto& p : cloud) {
+    if (!IsFinite(p)) continue;
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+    any = true;
+  }
+  if (any) {
+    box.min = lo;
+    box.max = hi;
+  }
+  return box;
+}
+
+using Vec2 = Eigen::Vector2d;
+
+double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+// Andrew's monotone chain; counter-clockwise, no repeated end point.
+std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
+  std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  if (pts.size() < 3) return pts;
+  std::vector<Vec2> hull(2 * pts.size());
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
+    hull[k++] = pts[i];
+  }
+  for (std::size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && Cross(hull[k - 2], hull[k - 1], pts[i - 1]) <= 0) --k;
+    hull[k++] = pts[i - 1];
+  }
+  hull.resize(k - 1);
+  return hull;
+}
+
+struct Rect2 {
+  Vec2 center = Vec2::Zero();
+  Vec2 major_dir = Vec2::UnitX();
+  double major = 0.0, minor = 0.0;
+};
+
+// Minimum-area enclosing rectangle: one side lies on a hull edge.
+Rect2 MinAreaRect(const std::vector<Vec2>& hull) {
+  Rect2 best;
+  if (hull.empty()) return best;
+  if (hull.size() == 1) {
+    best.center = hull[0];
+    return best;
+  }
+  double best_area = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < hull.size(); ++i) {
+    Vec2 u = hull[(i + 1) % hull.size()] - hull[i];
+    const double len = u.norm();
+    if (len <= 0.0) continue;
+    u /= len;
+    const Vec2 v(-u.y(), u.x());
+    double umin = std::numeric_limits<double>::infinity(), umax = -umin;
+    double vmin = umin, vmax = -umin;
+    for (const Vec2& p : hull) {
+      umin = std::min(umin, p.dot(u));
+      umax = std::max(umax, p.dot(u));
+      vmin = std::min(vmin, p.dot(v));
+      vmax = std::max(vmax, p.dot(v));
+    }
+    const double area = (umax - umin) * (vmax - vmin);
+    if (area < best_area) {
+      best_area = area;
+      best.center = u * (0.5 * (umin + umax)) + v * (0.5 * (vmin + vmax));
+      const double a = umax - umin, b = vmax - vmin;
+      best.major = std::max(a, b);
+      best.minor = std::min(a, b);
+      best.major_dir = a >= b ? u : v;
+    }
+  }
+  return best;
+}
+
+PlaneBox ComputePlaneBox(const Cloud& cloud,
+                         const std::optional<Eigen::Vector4f>& plane) {
+  PlaneBox box;
+  Eigen::Vector3d n(0.0, -1.0, 0.0);
+  double d = 0.0;
+  bool known = false;
+  if (plane) {
+    const Eigen::Vector4d p = plane->cast<double>();
+    const double norm = p.head<3>().norm();
+    if (p.allFinite() && norm > 1e-9) {
+      n = p.head<3>() / norm;
+      d = p[3] / norm;
+      if (d < 0) {  // sensor on the positive side, as segmentation.h promises
+        n = -n;
+        d = -d;
+      }
+      known = true;
+    }
+  }
+  Eigen::Vector3d e1 = Eigen::Vector3d::UnitX() - n * n.x();
+  if (e1.norm() < 1e-6) e1 = n.unitOrthogonal();
+  e1.normalize();
+  const Eigen::Vector3d e2 = n.cross(e1);
+
+  std::vector<Vec2> flat;
+  double hmin = std::numeric_limits<double>::infinity(), hmax = -hmin;
+  for (const auto& p : cloud) {
+    if (!IsFinite(p)) continue;
+    const Eigen::Vector3d x = p.getVector3fMap().cast<double>();
+    const double h = n.dot(x) + d;
+    hmin = std::min(hmin, h);
+    hmax = std::max(hmax, h);
+    flat.emplace_back(e1.dot(x), e2.dot(x));
+  }
+  if (flat.empty()) return box;
+  const double base = known ? 0.0 : hmin;
+  const Rect2 r = MinAreaRect(ConvexHull(std::move(flat)));
+  double yaw = std::atan2(r.major_dir.y(), r.major_dir.x());
+  if (yaw <= -M_PI / 2) yaw += M_PI;
+  if (yaw > M_PI / 2) yaw -= M_PI;
+  // The point of height `base` above the plane under the rectangle centre.
+  const Eigen::Vector3d c =
+      e1 * r.center.x() + e2 * r.center.y() + n * (base - d);
+  box.base_center = c.cast<float>();
+  box.yaw_rad = static_cast<float>(yaw);
+  box.extents = Eigen::Vector3f(static_cast<float>(r.major),
+                                static_cast<float>(r.minor),
+                                static_cast<float>(std::max(0.0, hmax - base)));
+  return box;
+}
+
+bool LooksLikeScene(const Cloud& cloud) {
+  if (cloud.height > 1) return true;
+  std::size_t finite = 0;
+  for (const auto& p : cloud) finite += IsFinite(p) ? 1 : 0;
+  if (finite == 0) return false;
+  auto seg = SegmentScene(cloud, SegmentationOptions());
+  if (!seg.ok() || seg->objects.empty()) return false;
+  // A scene's support (table, floor) holds a large share of the returns; a
+  // single object's flattest face rarely has clusters standing on it.
+  return seg->plane.inlier_count >= 0.3 * static_cast<double>(finite);
+}
+
+}  // namespace
+
+InputKind DetectInputKind(const Cloud& cloud) {
+  try {
+    return LooksLikeScene(cloud) ? InputKind::kScene : InputKind::kCluster;
+  } catch (const std::exception&) {
+    return InputKind::kCluster;
+  }
+}
+
+namespace {
+
+// Descriptors + classification of one cluster into `out`. kInvalidArgument
+// from the descriptors (too few usable points) is returned to the caller,
+// which decides whether a scene may skip the cluster.
+Status RecognizeOne(const Cloud& cluster,
+                    const std::optional<Eigen::Vector4f>& plane,
+                    const ModelSet& models, const PipelineOptions& options,
+                    ObjectResult* out, Timings* t) {
+  const auto t0 = Clock::now();
+  auto desc = ComputeDescriptors(cluster, plane, options.descriptors);
+  const auto t1 = Clock::now();
+  t->descriptors_ms += Ms(t0, t1);
+  if (!desc.ok()) return desc.status();
+  auto rec = models.Classify(*desc, options.classify);
+  const auto t2 = Clock::now();
+  t->matching_ms += Ms(t1, t2);
+  if (!rec.ok()) return rec.status();
+  out->descriptor = std::move(desc).value();
+  out->recognition = std::move(rec).value();
+  try {
+    out->camera_box = ComputeCameraBox(cluster);
+    out->plane_box = ComputePlaneBox(cluster, plane);
+  } catch (const std::exception& e) {
+    return InternalError(std::string("box computation failed: ") + e.what());
+  }
+  t->descriptors_ms += Ms(t2, Clock::now());
+  return OkStatus();
+}
+
+std::size_t Limit(std::size_t n, int max_objects) {
+  return max_objects > 0 ? std::min<std::size_t>(n, max_objects) : n;
+}
+
+}  // namespace
+
+StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
+                                     const PipelineOptions& options) {
+  const auto start = Clock::now();
+  SceneResult result;
+  auto seg = SegmentScene(scene, options.segmentation);
+  const auto t_seg = Clock::now();
+  result.timings.segmentation_ms = Ms(start, t_seg);
+  if (!seg.ok()) return seg.status();
+  result.plane = seg->plane;
+  const std::optional<Eigen::Vector4f> plane = seg->plane.coefficients;
+  const std::size_t n = Limit(seg->objects.size(), options.max_objects);
+  for (std::size_t i = 0; i < n; ++i) {
+    ObjectCluster& cluster = seg->objects[i];
+    if (!cluster.cloud) continue;
+    ObjectResult obj;
+    Status s = RecognizeOne(*cluster.cloud, plane, models, options, &obj,
+                            &result.timings);
+    // A cluster whose points cannot carry descriptors (e.g. too few with
+    // normals) is not the scene's fault: skip it, keep the others.
+    if (s.code() == StatusCode::kInvalidArgument) continue;
+    if (!s.ok()) return s;
+    obj.indices = std::move(cluster.indices);
+    result.objects.push_back(std::move(obj));
+  }
+  result.timings.total_ms = Ms(start, Clock::now());
+  return result;
+}
+
+StatusOr<SceneResult> RecognizeCluster(
+    const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
+    const ModelSet& models, const PipelineOptions& options) {
+  const auto start = Clock::now();
+  SceneResult result;
+  ObjectResult obj;
+  MUGSHOT_RETURN_IF_ERROR(
+      RecognizeOne(cluster, plane, models, options, &obj, &result.timings));
+  obj.indices.reserve(cluster.size());
+  for (std::size_t i = 0; i < cluster.size(); ++i) {
+    if (IsFinite(cluster[i])) obj.indices.push_back(static_cast<int>(i));
+  }
+  result.objects.push_back(std::move(obj));
+  if (plane) {
+    Plane p;
+    p.coefficients = *plane;
+    result.plane = p;
+  }
+  result.timings.total_ms = Ms(start, Clock::now());
+  return result;
+}
+
+StatusOr<ViewDescriptor> DescribeView(
+    const Cloud& cloud, InputKind kind,
+    const std::optional<Eigen::Vector4f>& plane,
+    const PipelineOptions& options) {
+  if (kind == InputKind::kCluster) {
+    return ComputeDescriptors(cloud, plane, options.descriptors);
+  }
+  auto seg = SegmentScene(cloud, options.segmentation);
+  if (!seg.ok()) return seg.status();
+  if (seg->objects.empty() || !seg->objects.front().cloud) {
+    return NotFoundError("the scene holds no object above its plane");
+  }
+  // The caller's plane, when given, is better than our estimate.
+  const std::optional<Eigen::Vector4f> p =
+      plane ? plane : std::optional<Eigen::Vector4f>(seg->plane.coefficients);
+  return ComputeDescriptors(*seg->objects.front().cloud, p,
+                            options.descriptors);
+}
+
+}  // namespace mugshot

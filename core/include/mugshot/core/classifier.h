@@ -59,6 +59,22 @@ struct Recognition {
 // the model set wholly before or wholly after a change, never torn.
 // Unknown-rejection thresholds are derived from the stored views themselves
 // (leave-one-out distances) and recomputed lazily after a change.
+//
+// Scoring (details in classifier.cc): score = d_vfh/s_vfh + w_geo d_geo/s_geo
+// + w_col d_col/s_col over the stages enabled. Each scale s is the median,
+// over the stored views, of that stage's distance between a view and its
+// VFH-nearest view of the same object; each weight w in [0, 1] is 2 AUC - 1,
+// AUC = how often the stage puts that same-object view closer than the
+// VFH-nearest view of another object (so a stage that cannot separate the
+// stored objects, e.g. colour of grey objects, is switched off by the data).
+// Thresholds, per (metric, stages, k), cached until the next change: every
+// stored view (at most 1000, drawn with a fixed seed) is classified against
+// all other views; over those runs we take the 99th percentile (linear
+// interpolation) of (a) the smallest VFH distance, (b) the best candidate's
+// geometry distance, (c) its colour distance, (d) its score, each times 1.5.
+// Floors: geometry 3 sigma. A query is "unknown" when, in this order, (a),
+// (b), (c) or (d) is exceeded; unknown_reason names the test and both
+// numbers. With fewer than two stored views nothing is rejected.
 class ModelSet {
  public:
   struct View {

@@ -1,0 +1,409 @@
+#include "mugshot/core/classifier.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace mugshot {
+namespace {
+
+using Hist = std::vector<float>;
+
+Hist RandomHistogram(std::mt19937& rng) {
+  std::gamma_distribution<float> g(0.5f, 1.0f);
+  Hist h(kVfhBins);
+  double sum = 0.0;
+  for (float& v : h) {
+    v = g(rng) + 1e-6f;
+    sum += v;
+  }
+  for (float& v : h) v = static_cast<float>(v / sum);
+  return h;
+}
+
+Hist Perturb(const Hist& center, std::mt19937& rng, float spread) {
+  std::normal_distribution<float> n(0.0f, spread);
+  Hist h(center.size());
+  double sum = 0.0;
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    h[i] = center[i] * std::exp(n(rng)) + 1e-7f;
+    sum += h[i];
+  }
+  for (float& v : h) v = static_cast<float>(v / sum);
+  return h;
+}
+
+// 3 blocks x 16 bins, each a noisy bump at the given bin.
+Hist ColorHist(std::mt19937& rng, float r, float g, float b) {
+  constexpr int kBins = 16;
+  std::normal_distribution<float> jitter(0.0f, 0.4f);
+  Hist h(3 * kBins);
+  const float centers[3] = {r, g, b};
+  for (int blk = 0; blk < 3; ++blk) {
+    const float c = centers[blk] + jitter(rng);
+    double sum = 0.0;
+    for (int i = 0; i < kBins; ++i) {
+      const float d = (i - c) / 1.2f;
+      h[blk * kBins + i] = std::exp(-0.5f * d * d) + 1e-4f;
+      sum += h[blk * kBins + i];
+    }
+    for (int i = 0; i < kBins; ++i) h[blk * kBins + i] /= sum;
+  }
+  return h;
+}
+
+struct ObjectSpec {
+  std::string name;
+  int family;  // index of the VFH centre
+  float height_mm, major_mm, minor_mm;
+  float r, g, b;  // colour bump positions (bins)
+};
+
+// Objects built to be confusable: the three mugs share one VFH distribution
+// and colour and differ only in size; the two robot mugs share VFH and size
+// and differ only in colour.
+std::vector<ObjectSpec> Specs() {
+  return {
+      {"mug_small", 0, 80, 110, 80, 14, 14, 14},
+      {"mug_medium", 0, 100, 120, 85, 14, 14, 14},
+      {"mug_large", 0, 120, 130, 90, 14, 14, 14},
+      {"robot_white", 1, 95, 125, 82, 14, 14, 14},
+      {"robot_red", 1, 95, 125, 82, 13, 2, 2},
+  };
+}
+
+class Generator {
+ public:
+  explicit Generator(uint32_t seed) : rng_(seed) {
+    for (int f = 0; f < 3; ++f) centers_.push_back(RandomHistogram(rng_));
+  }
+  ViewDescriptor View(const ObjectSpec& s) {
+    std::normal_distribution<float> hn(0.0f, 1.5f);  // height: steady
+    std::normal_distribution<float> en(0.0f, 4.0f);  // extents: yaw, occlusion
+    std::uniform_real_distribution<float> range(0.7f, 1.3f);
+    ViewDescriptor d;
+    d.vfh = Perturb(centers_[s.family], rng_, 0.25f);
+    d.geometry.height_m = (s.height_mm + hn(rng_)) / 1000.0f;
+    float a = (s.major_mm + en(rng_)) / 1000.0f;
+    float b = (s.minor_mm + en(rng_)) / 1000.0f;
+    d.geometry.major_m = std::max(a, b);
+    d.geometry.minor_m = std::min(a, b);
+    d.geometry.plane_known = true;
+    d.color = ColorHist(rng_, s.r, s.g, s.b);
+    d.range_m = range(rng_);
+    d.num_points = 2000;
+    return d;
+  }
+  const Hist& center(int f) const { return centers_[f]; }
+  std::mt19937& rng() { return rng_; }
+
+ private:
+  std::mt19937 rng_;
+  std::vector<Hist> centers_;
+};
+
+void Fill(ModelSet* set, Generator* gen, int views_per_object,
+          int64_t first_id = 1) {
+  int64_t id = first_id;
+  for (const auto& s : Specs()) {
+    for (int v = 0; v < views_per_object; ++v) {
+      ASSERT_TRUE(set->Add({id++, s.name, gen->View(s)}).ok());
+    }
+  }
+}
+
+double Accuracy(const ModelSet& set, Generator* gen, Stages stages,
+                int queries_per_object, std::map<std::string, int>* correct) {
+  int ok = 0, total = 0;
+  ClassifyOptions opt;
+  opt.stages = stages;
+  opt.allow_unknown = false;
+  for (const auto& s : Specs()) {
+    for (int q = 0; q < queries_per_object; ++q) {
+      auto r = set.Classify(gen->View(s), opt);
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (!r.ok()) continue;
+      ++total;
+      if (r->label == s.name) {
+        ++ok;
+        if (correct) ++(*correct)[s.name];
+      }
+    }
+  }
+  return total ? double(ok) / total : 0.0;
+}
+
+TEST(ClassifierTest, StagesNamesRoundTrip) {
+  for (Stages s :
+       {Stages::kVfh, Stages::kVfhGeometry, Stages::kVfhGeometryColor}) {
+    Stages parsed = Stages::kVfh;
+    ASSERT_TRUE(ParseStages(StagesName(s), &parsed));
+    EXPECT_EQ(parsed, s);
+  }
+  EXPECT_STREQ(StagesName(Stages::kVfhGeometry), "vfh+geometry");
+  Stages unused;
+  EXPECT_FALSE(ParseStages("geometry", &unused));
+}
+
+TEST(ClassifierTest, EachStageResolvesTheConfusionItWasBuiltFor) {
+  ModelSet set;
+  Generator gen(42);
+  Fill(&set, &gen, 12);
+  std::map<std::string, int> c_vfh, c_geo, c_col;
+  const int kQ = 20;
+  const double a_vfh = Accuracy(set, &gen, Stages::kVfh, kQ, &c_vfh);
+  const double a_geo = Accuracy(set, &gen, Stages::kVfhGeometry, kQ, &c_geo);
+  const double a_col =
+      Accuracy(set, &gen, Stages::kVfhGeometryColor, kQ, &c_col);
+  std::printf("[figure] synthetic confusable objects: vfh=%.2f "
+              "vfh+geometry=%.2f vfh+geometry+color=%.2f\n",
+              a_vfh, a_geo, a_col);
+  EXPECT_LT(a_vfh, a_geo);
+  EXPECT_LT(a_geo, a_col);
+  EXPECT_GE(a_col, 0.95);
+  // VFH alone cannot tell the mugs apart (chance among 3 is 1/3) nor the
+  // robot mugs (1/2); geometry fixes the mugs only.
+  EXPECT_LE(a_vfh, 0.65);
+  for (const char* mug : {"mug_small", "mug_medium", "mug_large"}) {
+    EXPECT_GE(c_geo[mug], kQ - 1) << mug;
+  }
+  EXPECT_LE(c_geo["robot_white"] + c_geo["robot_red"], 2 * kQ * 0.8);
+  EXPECT_GE(c_col["robot_white"] + c_col["robot_red"], 2 * kQ - 2);
+}
+
+TEST(ClassifierTest, CandidateFieldsAreFilled) {
+  ModelSet set;
+  Generator gen(7);
+  Fill(&set, &gen, 6);
+  ViewDescriptor q = gen.View(Specs()[1]);  // mug_medium
+  ClassifyOptions opt;
+  opt.k = 8;
+  auto r = set.Classify(q, opt);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->candidates.size(), 8u);
+  EXPECT_EQ(r->label, "mug_medium");
+  EXPECT_EQ(r->best_label, "mug_medium");
+  EXPECT_TRUE(r->unknown_reason.empty());
+  EXPECT_GE(r->confidence, 0.0f);
+  EXPECT_LE(r->confidence, 1.0f);
+  EXPECT_EQ(r->candidates.front().label, r->label);
+  for (std::size_t i = 0; i < r->candidates.size(); ++i) {
+    const Candidate& c = r->candidates[i];
+    if (i > 0) {
+      EXPECT_LE(r->candidates[i - 1].score, c.score);
+    }
+    EXPECT_GT(c.view_id, 0);
+    EXPECT_FALSE(c.label.empty());
+    EXPECT_GT(c.vfh_distance, 0.0f);
+    EXPECT_GE(c.geometry_distance, 0.0f);
+    EXPECT_GT(c.color_distance, 0.0f);
+    EXPECT_GT(c.score, 0.0f);
+    // The mugs differ by 20 mm steps in height: the sign says which.
+    if (c.label == "mug_small") {
+      EXPECT_NEAR(c.height_diff_mm, 20.0f, 8.0f);
+    }
+    if (c.label == "mug_large") {
+      EXPECT_NEAR(c.height_diff_mm, -20.0f, 8.0f);
+    }
+  }
+  // Without the geometry stage the geometry fields stay zero.
+  opt.stages = Stages::kVfh;
+  auto v = set.Classify(q, opt);
+  ASSERT_TRUE(v.ok());
+  for (const Candidate& c : v->candidates) {
+    EXPECT_EQ(c.height_diff_mm, 0.0f);
+    EXPECT_EQ(c.geometry_distance, 0.0f);
+    EXPECT_EQ(c.color_distance, 0.0f);
+  }
+}
+
+TEST(ClassifierTest, FarObjectIsUnknownWithReason) {
+  ModelSet set;
+  Generator gen(3);
+  Fill(&set, &gen, 10);
+  // A VFH from an unseen shape family.
+  ViewDescriptor far = gen.View(Specs()[0]);
+  far.vfh = Perturb(gen.center(2), gen.rng(), 0.25f);
+  for (Stages st :
+       {Stages::kVfh, Stages::kVfhGeometry, Stages::kVfhGeometryColor}) {
+    ClassifyOptions opt;
+    opt.stages = st;
+    auto r = set.Classify(far, opt);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->label, kUnknownLabel) << StagesName(st);
+    EXPECT_FALSE(r->best_label.empty());
+    EXPECT_NE(r->best_label, kUnknownLabel);
+    EXPECT_EQ(r->unknown_reason.rfind("vfh distance", 0), 0u)
+        << r->unknown_reason;
+    opt.allow_unknown = false;
+    auto forced = set.Classify(far, opt);
+    ASSERT_TRUE(forced.ok());
+    EXPECT_EQ(forced->label, r->best_label);
+  }
+}
+
+TEST(ClassifierTest, RightShapeWrongSizeIsUnknownOnlyWithGeometry) {
+  ModelSet set;
+  Generator gen(5);
+  Fill(&set, &gen, 10);
+  ObjectSpec giant = Specs()[1];
+  giant.height_mm = 200;  // a mug twice as tall as any stored one
+  ViewDescriptor q = gen.View(giant);
+  ClassifyOptions opt;
+  opt.stages = Stages::kVfh;
+  auto v = set.Classify(q, opt);
+  ASSERT_TRUE(v.ok());
+  EXPECT_NE(v->label, kUnknownLabel) << v->unknown_reason;
+  opt.stages = Stages::kVfhGeometry;
+  auto g = set.Classify(q, opt);
+  ASSERT_TRUE(g.ok());
+  EXPECT_EQ(g->label, kUnknownLabel);
+  EXPECT_EQ(g->best_label, "mug_large");
+  EXPECT_NE(g->unknown_reason.find("height differs by"), std::string::npos)
+      << g->unknown_reason;
+}
+
+TEST(ClassifierTest, KnownViewsAreNotRejected) {
+  ModelSet set;
+  Generator gen(11);
+  Fill(&set, &gen, 12);
+  ClassifyOptions opt;  // defaults: chi2, all stages, unknown allowed
+  // Held-in: every stored view classifies as itself.
+  Generator replay(11);
+  int64_t id = 1;
+  for (const auto& s : Specs()) {
+    for (int v = 0; v < 12; ++v, ++id) {
+      auto r = set.Classify(replay.View(s), opt);
+      ASSERT_TRUE(r.ok());
+      EXPECT_EQ(r->label, s.name) << r->unknown_reason;
+      EXPECT_EQ(r->candidates.front().view_id, id);
+    }
+  }
+  // New views of known objects: rarely rejected.
+  int accepted = 0, total = 0;
+  for (const auto& s : Specs()) {
+    for (int q = 0; q < 20; ++q, ++total) {
+      auto r = set.Classify(gen.View(s), opt);
+      ASSERT_TRUE(r.ok());
+      if (r->label != kUnknownLabel) ++accepted;
+    }
+  }
+  const double rate = double(accepted) / total;
+  std::printf("[figure] synthetic new views of known objects accepted: %.2f "
+              "(%d/%d)\n", rate, accepted, total);
+  EXPECT_GE(rate, 0.9);
+}
+
+TEST(ClassifierTest, ErrorsAndBookkeeping) {
+  ModelSet set;
+  Generator gen(13);
+  ViewDescriptor q = gen.View(Specs()[0]);
+  EXPECT_EQ(set.Classify(q, ClassifyOptions()).status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(set.Add({1, "", q}).code(), StatusCode::kInvalidArgument);
+  ViewDescriptor bad = q;
+  bad.vfh.resize(10);
+  EXPECT_EQ(set.Add({1, "x", bad}).code(), StatusCode::kInvalidArgument);
+  bad = q;
+  bad.geometry.height_m = std::nanf("");
+  EXPECT_EQ(set.Add({1, "x", bad}).code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(set.Add({1, "x", q}).ok());
+  EXPECT_EQ(set.Add({1, "y", q}).code(), StatusCode::kAlreadyExists);
+  // A single view still classifies (no leave-one-out data: no rejection).
+  auto one = set.Classify(gen.View(Specs()[3]), ClassifyOptions());
+  ASSERT_TRUE(one.ok()) << one.status();
+  EXPECT_EQ(one->label, "x");
+  ClassifyOptions k0;
+  k0.k = 0;
+  EXPECT_EQ(set.Classify(q, k0).status().code(), StatusCode::kInvalidArgument);
+  bad = q;
+  bad.vfh[0] = -1.0f;
+  EXPECT_EQ(set.Classify(bad, ClassifyOptions()).status().code(),
+            StatusCode::kInvalidArgument);
+
+  Fill(&set, &gen, 4, 100);
+  EXPECT_EQ(set.size(), 21u);
+  EXPECT_EQ(set.Objects().size(), 6u);
+  EXPECT_EQ(set.RemoveView(1).code(), StatusCode::kOk);
+  EXPECT_EQ(set.RemoveView(1).code(), StatusCode::kNotFound);
+  EXPECT_EQ(set.Objects().size(), 5u);  // "x" had one view
+  EXPECT_EQ(set.RemoveObject("robot_red"), 4u);
+  EXPECT_EQ(set.RemoveObject("robot_red"), 0u);
+  EXPECT_EQ(set.size(), 16u);
+  const auto objects = set.Objects();
+  EXPECT_EQ(std::count(objects.begin(), objects.end(), "robot_red"), 0);
+  // Red queries now go to the only remaining robot mug, never to a removed
+  // object.
+  ClassifyOptions opt;
+  opt.allow_unknown = false;
+  for (int i = 0; i < 5; ++i) {
+    auto r = set.Classify(gen.View(Specs()[4]), opt);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->label, "robot_white");
+    for (const Candidate& c : r->candidates) EXPECT_NE(c.label, "robot_red");
+  }
+  // Emptying the set brings back kFailedPrecondition.
+  for (const auto& s : Specs()) set.RemoveObject(s.name);
+  EXPECT_EQ(set.size(), 0u);
+  EXPECT_EQ(set.Classify(q, opt).status().code(),
+            StatusCode::kFailedPrecondition);
+}
+
+TEST(ClassifierTest, ConcurrentClassifyWhileAddingAndRemoving) {
+  ModelSet set;
+  Generator gen(17);
+  Fill(&set, &gen, 6);
+  std::vector<ViewDescriptor> extra, queries;
+  for (int i = 0; i < 60; ++i) extra.push_back(gen.View(Specs()[i % 5]));
+  for (int i = 0; i < 30; ++i) queries.push_back(gen.View(Specs()[i % 5]));
+  std::set<std::string> names;
+  for (const auto& s : Specs()) names.insert(s.name);
+  std::atomic<bool> done{false};
+  std::atomic<int> bad{0}, runs{0};
+  std::thread writer([&] {
+    for (int i = 0; i < 60; ++i) {
+      if (!set.Add({1000 + i, Specs()[i % 5].name, extra[i]}).ok()) ++bad;
+      if (i % 3 == 2 && !set.RemoveView(1000 + i - 1).ok()) ++bad;
+    }
+    done = true;
+  });
+  std::vector<std::thread> readers;
+  for (int t = 0; t < 2; ++t) {
+    readers.emplace_back([&, t] {
+      int i = t;
+      while (!done.load() || i < 10) {
+        ClassifyOptions opt;
+        opt.metric = kAllMetrics[i % kAllMetrics.size()];
+        auto r = set.Classify(queries[i % queries.size()], opt);
+        ++i;
+        if (!r.ok()) {
+          ++bad;
+          continue;
+        }
+        ++runs;
+        const bool ok_label = r->label == kUnknownLabel || names.count(r->label);
+        if (!ok_label || !names.count(r->best_label) || r->candidates.empty() ||
+            !(r->confidence >= 0.0f && r->confidence <= 1.0f)) {
+          ++bad;
+        }
+      }
+    });
+  }
+  writer.join();
+  for (auto& t : readers) t.join();
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_GT(runs.load(), 0);
+  EXPECT_EQ(set.size(), 30u + 60u - 20u);
+}
+
+}  // namespace
+}  // namespace mugshot

@@ -1,0 +1,352 @@
+#include "mugshot/core/index.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include "mugshot/core/descriptor.h"
+#include "mugshot/core/metrics.h"
+
+namespace mugshot {
+namespace {
+
+using Hist = std::vector<float>;
+
+// A normalised histogram with every bin > 0 (like our epsilon-smoothed VFH).
+Hist RandomHistogram(std::mt19937& rng, int dim = kVfhBins) {
+  std::gamma_distribution<float> g(0.5f, 1.0f);
+  Hist h(dim);
+  double sum = 0.0;
+  for (float& v : h) {
+    v = g(rng) + 1e-6f;
+    sum += v;
+  }
+  for (float& v : h) v = static_cast<float>(v / sum);
+  return h;
+}
+
+// Near `center`: multiplicative noise, renormalised. Low intrinsic
+// dimension, like views of a few objects.
+Hist Perturb(const Hist& center, std::mt19937& rng, float spread) {
+  std::normal_distribution<float> n(0.0f, spread);
+  Hist h(center.size());
+  double sum = 0.0;
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    h[i] = center[i] * std::exp(n(rng)) + 1e-7f;
+    sum += h[i];
+  }
+  for (float& v : h) v = static_cast<float>(v / sum);
+  return h;
+}
+
+std::vector<Neighbor> BruteForce(const std::vector<Hist>& data,
+                                 const std::vector<int64_t>& ids,
+                                 const std::vector<bool>& alive,
+                                 const Hist& q, std::size_t k, Metric m) {
+  std::vector<Neighbor> all;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    if (!alive[i]) continue;
+    all.push_back({ids[i], HistogramDistance(m, q.data(), data[i].data(),
+                                             q.size())});
+  }
+  std::sort(all.begin(), all.end(), [](const Neighbor& a, const Neighbor& b) {
+    return a.distance != b.distance ? a.distance < b.distance : a.id < b.id;
+  });
+  if (all.size() > k) all.resize(k);
+  return all;
+}
+
+float Tol(float d) { return 1e-5f * std::max(1.0f, std::fabs(d)); }
+
+// Equal up to float rounding: same distances, and same ids except where two
+// neighbours are tied within rounding.
+void ExpectSameNeighbors(const std::vector<Neighbor>& got,
+                         const std::vector<Neighbor>& want) {
+  ASSERT_EQ(got.size(), want.size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_NEAR(got[i].distance, want[i].distance, Tol(want[i].distance))
+        << "rank " << i;
+    if (got[i].id != want[i].id) {
+      // Only acceptable for a near tie.
+      bool tie = (i + 1 < want.size() &&
+                  std::fabs(want[i + 1].distance - want[i].distance) <
+                      Tol(want[i].distance)) ||
+                 (i > 0 && std::fabs(want[i - 1].distance - want[i].distance) <
+                               Tol(want[i].distance));
+      EXPECT_TRUE(tie) << "rank " << i << ": got id " << got[i].id
+                       << ", want " << want[i].id;
+    }
+  }
+  for (std::size_t i = 1; i < got.size(); ++i) {
+    EXPECT_LE(got[i - 1].distance, got[i].distance);
+  }
+}
+
+TEST(VfhIndexTest, ExactSearchMatchesBruteForceForEveryMetricSizeAndK) {
+  std::mt19937 rng(12345);
+  for (std::size_t size : {std::size_t{0}, std::size_t{1}, std::size_t{100},
+                           std::size_t{3000}}) {
+    VfhIndex index(kVfhBins);
+    std::vector<Hist> data;
+    std::vector<int64_t> ids;
+    for (std::size_t i = 0; i < size; ++i) {
+      data.push_back(RandomHistogram(rng));
+      ids.push_back(static_cast<int64_t>(1000 + 7 * i));
+      ASSERT_TRUE(index.Add(ids.back(), data.back()).ok());
+    }
+    ASSERT_EQ(index.size(), size);
+    std::vector<bool> alive(size, true);
+    for (int qi = 0; qi < 3; ++qi) {
+      // One query far from the data, one near a stored point.
+      Hist q = (qi == 0 || size == 0)
+                   ? RandomHistogram(rng)
+                   : Perturb(data[rng() % size], rng, 0.3f);
+      for (Metric m : kAllMetrics) {
+        for (std::size_t k : {std::size_t{1}, std::size_t{10}, std::size_t{50}}) {
+          SCOPED_TRACE(::testing::Message()
+                       << "size=" << size << " metric=" << MetricName(m)
+                       << " k=" << k << " query=" << qi);
+          auto got = index.Search(q, k, m);
+          ASSERT_TRUE(got.ok()) << got.status();
+          EXPECT_EQ(got->size(), std::min(k, size));
+          ExpectSameNeighbors(*got, BruteForce(data, ids, alive, q, k, m));
+        }
+      }
+    }
+  }
+}
+
+TEST(VfhIndexTest, EmptyIndexReturnsEmptyOk) {
+  VfhIndex index(kVfhBins);
+  std::mt19937 rng(7);
+  auto r = index.Search(RandomHistogram(rng), 5, Metric::kChi2);
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->empty());
+  EXPECT_EQ(index.size(), 0u);
+  EXPECT_EQ(index.dim(), kVfhBins);
+}
+
+TEST(VfhIndexTest, ApproximatePathHasHighRecallAndExactDistances) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 100;
+  VfhIndex index(kVfhBins, opt);
+  std::mt19937 rng(2024);
+  // 50 "objects" x 100 views: clustered like real VFH data.
+  std::vector<Hist> centers;
+  for (int c = 0; c < 50; ++c) centers.push_back(RandomHistogram(rng));
+  std::vector<Hist> data;
+  std::vector<int64_t> ids;
+  for (int i = 0; i < 5000; ++i) {
+    data.push_back(Perturb(centers[i % 50], rng, 0.25f));
+    ids.push_back(i);
+    ASSERT_TRUE(index.Add(i, data.back()).ok());
+  }
+  std::vector<bool> alive(data.size(), true);
+  for (Metric m : kAllMetrics) {
+    std::size_t hits = 0, total = 0;
+    for (int qi = 0; qi < 40; ++qi) {
+      Hist q = Perturb(centers[(qi * 7) % 50], rng, 0.25f);
+      auto got = index.Search(q, 10, m);
+      ASSERT_TRUE(got.ok()) << got.status();
+      auto want = BruteForce(data, ids, alive, q, 10, m);
+      std::set<int64_t> want_ids;
+      for (const auto& n : want) want_ids.insert(n.id);
+      for (std::size_t i = 0; i < got->size(); ++i) {
+        const auto& n = (*got)[i];
+        // Reported distances are always our exact metric, sorted.
+        EXPECT_NEAR(n.distance,
+                    HistogramDistance(m, q.data(), data[n.id].data(), q.size()),
+                    Tol(n.distance));
+        if (i > 0) {
+          EXPECT_LE((*got)[i - 1].distance, n.distance);
+        }
+        hits += want_ids.count(n.id);
+      }
+      total += want.size();
+    }
+    const double recall = double(hits) / double(total);
+    std::printf("[figure] VfhIndex FLANN recall@10 metric=%s: %.3f (5000 "
+                "points, 4 trees, 512 checks)\n",
+                std::string(MetricName(m)).c_str(), recall);
+    EXPECT_GE(recall, 0.9) << MetricName(m);
+  }
+}
+
+TEST(VfhIndexTest, RejectsBadInput) {
+  VfhIndex index(kVfhBins);
+  std::mt19937 rng(1);
+  Hist h = RandomHistogram(rng);
+  ASSERT_TRUE(index.Add(5, h).ok());
+  EXPECT_EQ(index.Add(5, RandomHistogram(rng)).code(),
+            StatusCode::kAlreadyExists);
+  EXPECT_EQ(index.Add(6, Hist(10, 0.1f)).code(), StatusCode::kInvalidArgument);
+  Hist bad = h;
+  bad[3] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(index.Add(7, bad).code(), StatusCode::kInvalidArgument);
+  bad[3] = -0.1f;
+  EXPECT_EQ(index.Add(8, bad).code(), StatusCode::kInvalidArgument);
+  bad[3] = std::numeric_limits<float>::infinity();
+  EXPECT_EQ(index.Add(9, bad).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(index.size(), 1u);
+
+  EXPECT_EQ(index.Search(h, 0, Metric::kL1).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(index.Search(Hist(307, 0.0f), 1, Metric::kL1).status().code(),
+            StatusCode::kInvalidArgument);
+  Hist nan_q = h;
+  nan_q[0] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(index.Search(nan_q, 1, Metric::kL1).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(index.Remove(42).code(), StatusCode::kNotFound);
+}
+
+void RemoveAndCheck(VfhIndex::Options opt, std::size_t n) {
+  VfhIndex index(kVfhBins, opt);
+  std::mt19937 rng(99);
+  std::vector<Hist> centers;
+  for (int c = 0; c < 20; ++c) centers.push_back(RandomHistogram(rng));
+  std::vector<Hist> data;
+  std::vector<int64_t> ids;
+  for (std::size_t i = 0; i < n; ++i) {
+    data.push_back(Perturb(centers[i % 20], rng, 0.2f));
+    ids.push_back(static_cast<int64_t>(i));
+    ASSERT_TRUE(index.Add(ids.back(), data.back()).ok());
+  }
+  std::vector<bool> alive(n, true);
+  // Warm the trees so removal has to reach them, not only the scan.
+  for (Metric m : kAllMetrics) ASSERT_TRUE(index.Search(data[0], 5, m).ok());
+  // Remove every stored point's own nearest copy in rounds; 70% overall, so
+  // compaction happens on the way.
+  std::size_t removed = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i % 10 < 7) {
+      ASSERT_TRUE(index.Remove(ids[i]).ok());
+      alive[i] = false;
+      ++removed;
+      EXPECT_EQ(index.Remove(ids[i]).code(), StatusCode::kNotFound);
+    }
+    if (i % 97 == 0) {
+      for (Metric m : kAllMetrics) {
+        // Searching with a removed point's own descriptor must not find it.
+        auto r = index.Search(data[i], 10, m);
+        ASSERT_TRUE(r.ok());
+        for (const auto& nb : *r) {
+          EXPECT_TRUE(alive[nb.id]) << "removed id " << nb.id << " returned";
+        }
+      }
+    }
+  }
+  EXPECT_EQ(index.size(), n - removed);
+  for (Metric m : kAllMetrics) {
+    for (std::size_t i = 0; i < n; i += 53) {
+      auto r = index.Search(data[i], 10, m);
+      ASSERT_TRUE(r.ok());
+      for (const auto& nb : *r) EXPECT_TRUE(alive[nb.id]);
+      if (n - removed <= opt.exact_search_max) {
+        ExpectSameNeighbors(*r, BruteForce(data, ids, alive, data[i], 10, m));
+      }
+    }
+  }
+  // Re-adding a removed id is allowed.
+  ASSERT_TRUE(index.Add(ids[0], data[0]).ok());
+  auto r = index.Search(data[0], 1, Metric::kL1);
+  ASSERT_TRUE(r.ok());
+  ASSERT_EQ(r->size(), 1u);
+  EXPECT_EQ((*r)[0].id, ids[0]);
+  EXPECT_NEAR((*r)[0].distance, 0.0f, 1e-6f);
+}
+
+TEST(VfhIndexTest, RemovedIdsAreNeverReturnedExact) {
+  RemoveAndCheck(VfhIndex::Options(), 1000);
+}
+
+TEST(VfhIndexTest, RemovedIdsAreNeverReturnedApproximate) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 50;
+  RemoveAndCheck(opt, 1500);
+}
+
+TEST(VfhIndexTest, RemovingEverythingEmptiesTheIndex) {
+  VfhIndex index(kVfhBins);
+  std::mt19937 rng(3);
+  Hist h = RandomHistogram(rng);
+  ASSERT_TRUE(index.Add(1, h).ok());
+  ASSERT_TRUE(index.Remove(1).ok());
+  EXPECT_EQ(index.size(), 0u);
+  auto r = index.Search(h, 3, Metric::kKL);
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->empty());
+}
+
+TEST(VfhIndexTest, ConcurrentReadersSeeValidResultsWhileAWriterAdds) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 200;  // both paths, and tree growth, get exercised
+  VfhIndex index(kVfhBins, opt);
+  std::mt19937 rng(555);
+  constexpr int kN = 800;
+  std::vector<Hist> data;
+  std::vector<Hist> centers;
+  for (int c = 0; c < 10; ++c) centers.push_back(RandomHistogram(rng));
+  for (int i = 0; i < kN; ++i) data.push_back(Perturb(centers[i % 10], rng, 0.2f));
+  std::atomic<int> added{0};
+  std::atomic<bool> done{false};
+  std::atomic<int> bad{0};
+  std::atomic<int> searches{0};
+
+  std::thread writer([&] {
+    for (int i = 0; i < kN; ++i) {
+      if (!index.Add(i, data[i]).ok()) ++bad;
+      added.store(i + 1);
+      if (i % 5 == 4 && !index.Remove(i - 2).ok()) ++bad;  // some churn
+    }
+    done = true;
+  });
+  std::vector<std::thread> readers;
+  for (int t = 0; t < 3; ++t) {
+    readers.emplace_back([&, t] {
+      std::mt19937 r(100 + t);
+      int iter = 0;
+      while (!done.load() || iter < 5) {
+        ++iter;
+        const Metric m = kAllMetrics[r() % kAllMetrics.size()];
+        const Hist& q = data[r() % kN];
+        auto res = index.Search(q, 10, m);
+        const int upper = added.load();  // ids added after the search began
+        if (!res.ok()) {
+          ++bad;
+          continue;
+        }
+        ++searches;
+        std::set<int64_t> seen;
+        for (std::size_t i = 0; i < res->size(); ++i) {
+          const auto& nb = (*res)[i];
+          bool ok = nb.id >= 0 && nb.id < kN && seen.insert(nb.id).second;
+          ok = ok && nb.id < upper + 1;
+          if (ok) {
+            const float d = HistogramDistance(m, q.data(), data[nb.id].data(),
+                                              q.size());
+            ok = std::fabs(d - nb.distance) <= Tol(d);
+          }
+          if (ok && i > 0) ok = (*res)[i - 1].distance <= nb.distance;
+          if (!ok) ++bad;
+        }
+      }
+    });
+  }
+  writer.join();
+  for (auto& t : readers) t.join();
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_GT(searches.load(), 0);
+  EXPECT_EQ(index.size(), static_cast<std::size_t>(kN - kN / 5));
+}
+
+}  // namespace
+}  // namespace mugshot
