@@ -1,1 +1,16 @@
-# mugshot CLI - placeholder
+# mugshot - the command-line client. Unlike the library it may use PCL (to
+# read .pcd/.ply) and the image libraries (16-bit depth PNG/TIFF, colour).
+add_executable(mugshot
+  main.cc
+  input.cc
+  image_io.cc
+)
+target_link_libraries(mugshot PRIVATE
+  mugshot::client_pcl
+  pcl_io
+  CLI11::CLI11
+  nlohmann_json::nlohmann_json
+  PkgConfig::PNG
+  PkgConfig::TIFF
+  PkgConfig::TURBOJPEG)
+target_compile_options(mugshot PRIVATE -Wall -Wextra)

@@ -1,0 +1,19 @@
+// Image files for the CLI's RGB-D input: 16-bit depth from PNG or TIFF, and
+// 8-bit colour from PNG, TIFF or JPEG. CLI-only (libpng/libtiff/turbojpeg
+// stay out of the client library). Errors are kInvalidArgument with a reason
+// that does not repeat the path (the caller prefixes it).
+#pragma once
+
+#include <string>
+
+#include "mugshot/core/status.h"
+#include "mugshot/wire/codec.h"
+
+namespace mugshot::cli {
+
+// Single-channel, 16 bits per sample, unsigned (raw sensor counts).
+StatusOr<wire::DepthImage> ReadDepthImage(const std::string& path);
+// Grey, RGB or RGBA (alpha dropped), 8 or 16 bits (16 reduced to 8).
+StatusOr<wire::ColorImage> ReadColorImage(const std::string& path);
+
+}  // namespace mugshot::cli

@@ -1,0 +1,411 @@
+#include "input.h"
+
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/common/io.h>
+#include <pcl/console/print.h>
+#include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdint>
+#include <cstring>
+#include <exception>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "image_io.h"
+
+namespace mugshot::cli {
+namespace {
+
+std::string LowerExtension(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  const size_t dot = path.find_last_of('.');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash))
+    return "";
+  std::string e = path.substr(dot + 1);
+  std::transform(e.begin(), e.end(), e.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  return e;
+}
+
+Status CheckReadable(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return InvalidArgumentError(std::strerror(errno));
+  std::fclose(f);
+  return OkStatus();
+}
+
+bool HasField(const pcl::PCLPointCloud2& c, const char* name) {
+  return std::any_of(c.fields.begin(), c.fields.end(),
+                     [&](const pcl::PCLPointField& f) { return f.name == name; });
+}
+
+
+// --- Hostile-file guards (tests/fuzz, docs/RELIABILITY.md "Fuzzing") -------
+// PCL 1.13's readers trust their headers: a PCD header without FIELDS (even
+// an empty file) dereferences null in PCDReader::read (PCL issue #5854), a
+// tiny file may declare billions of points and make the reader or
+// fromPCLPointCloud2 allocate them, and a PLY camera element's viewport sets
+// width x height independently of the vertices read, so the conversion
+// reads past the data. The header is therefore checked before PCL sees the
+// file and the blob before it is converted.
+
+// More than a 4096x3072 frame (wire::Limits::max_pixels) is never sent.
+constexpr uint64_t kMaxFilePoints = 4096ull * 3072ull;
+constexpr uint64_t kMaxFileBytes = 1ull << 30;  // decoded body
+constexpr size_t kMaxHeaderBytes = 64 * 1024;
+
+std::vector<std::string> Tokens(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> t;
+  for (std::string w; in >> w;) t.push_back(w);
+  return t;
+}
+
+bool ParseCount(const std::string& s, uint64_t* v) {
+  if (s.empty() || s.size() > 19 ||
+      !std::all_of(s.begin(), s.end(),
+                   [](unsigned char c) { return std::isdigit(c); })) {
+    return false;
+  }
+  *v = std::stoull(s);
+  return true;
+}
+
+// The first kMaxHeaderBytes of the file (all of a shorter one) and its size.
+std::string ReadPrefix(const std::string& path, uint64_t* file_size) {
+  std::string head;
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return head;
+  head.resize(kMaxHeaderBytes);
+  head.resize(std::fread(head.data(), 1, head.size(), f));
+  std::fseek(f, 0, SEEK_END);
+  const long end = std::ftell(f);
+  *file_size = end < 0 ? 0 : static_cast<uint64_t>(end);
+  std::fclose(f);
+  return head;
+}
+
+// Splits the header into lines up to and including the one that starts
+// with `last`; *body is the offset of the first byte after it.
+bool HeaderLines(const std::string& head, const std::string& last,
+                 std::vector<std::vector<std::string>>* lines, size_t* body) {
+  size_t pos = 0;
+  while (pos < head.size()) {
+    const size_t nl = head.find('\n', pos);
+    if (nl == std::string::npos) return false;
+    std::string line = head.substr(pos, nl - pos);
+    pos = nl + 1;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.find('\0') != std::string::npos) return false;
+    std::vector<std::string> t = Tokens(line);
+    if (t.empty() || t[0][0] == '#') continue;
+    lines->push_back(t);
+    if (t[0] == last) {
+      *body = pos;
+      return true;
+    }
+  }
+  return false;
+}
+
+Status CheckPcdHeader(const std::string& path) {
+  uint64_t file_size = 0;
+  const std::string head = ReadPrefix(path, &file_size);
+  std::vector<std::vector<std::string>> lines;
+  size_t body = 0;
+  if (!HeaderLines(head, "DATA", &lines, &body)) {
+    return InvalidArgumentError("not a PCD file (no header ending in DATA)");
+  }
+  std::vector<uint64_t> sizes, counts;
+  size_t fields = 0;
+  uint64_t width = 0, height = 1, points = 0;
+  bool have_width = false, have_points = false;
+  std::string data;
+  for (const auto& t : lines) {
+    const std::string& key = t[0];
+    if (key == "FIELDS") {
+      fields = t.size() - 1;
+    } else if (key == "SIZE" || key == "COUNT") {
+      auto& out = key == "SIZE" ? sizes : counts;
+      for (size_t i = 1; i < t.size(); ++i) {
+        uint64_t v = 0;
+        if (!ParseCount(t[i], &v) || v == 0 || v > 65535) {
+          return InvalidArgumentError("PCD header: bad " + key + " value");
+        }
+        out.push_back(v);
+      }
+    } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
+      uint64_t v = 0;
+      if (t.size() != 2 || !ParseCount(t[1], &v)) {
+        return InvalidArgumentError("PCD header: bad " + key);
+      }
+      if (key == "WIDTH") width = v, have_width = true;
+      if (key == "HEIGHT") height = v;
+      if (key == "POINTS") points = v, have_points = true;
+    } else if (key == "DATA") {
+      data = t.size() == 2 ? t[1] : "";
+    }
+  }
+  if (fields == 0) return InvalidArgumentError("PCD header: no FIELDS");
+  if (sizes.size() != fields || (!counts.empty() && counts.size() != fields)) {
+    return InvalidArgumentError("PCD header: SIZE/COUNT do not match FIELDS");
+  }
+  if (!have_width) return InvalidArgumentError("PCD header: no WIDTH");
+  if (width > kMaxFilePoints || height > kMaxFilePoints ||
+      width * height > kMaxFilePoints) {
+    return InvalidArgumentError("PCD header: more than " +
+                                std::to_string(kMaxFilePoints) + " points");
+  }
+  if (have_points && points != width * height) {
+    return InvalidArgumentError("PCD header: POINTS is not WIDTH x HEIGHT");
+  }
+  const uint64_t n = width * height;
+  uint64_t step = 0, values = 0;
+  for (size_t i = 0; i < fields; ++i) {
+    const uint64_t c = counts.empty() ? 1 : counts[i];
+    step += sizes[i] * c;
+    values += c;
+  }
+  if (step > (1u << 20) || n * step > kMaxFileBytes) {
+    return InvalidArgumentError("PCD header: declared data is too large");
+  }
+  const uint64_t have = file_size > body ? file_size - body : 0;
+  if (data == "ascii") {
+    // At least one character and one separator per value.
+    if (n != 0 && 2 * n * values - 1 > have) {
+      return InvalidArgumentError("PCD file is shorter than its header says");
+    }
+  } else if (data == "binary") {
+    if (n * step > have) {
+      return InvalidArgumentError("PCD file is shorter than its header says");
+    }
+  } else if (data == "binary_compressed") {
+    if (n != 0) {
+      if (have < 8 || head.size() < body + 8) {
+        return InvalidArgumentError("PCD file: compressed body truncated");
+      }
+      uint32_t compressed = 0, raw = 0;
+      std::memcpy(&compressed, head.data() + body, 4);
+      std::memcpy(&raw, head.data() + body + 4, 4);
+      // LZF expands at most ~88:1 (264 bytes per 3-byte back-reference).
+      if (compressed > have - 8 || raw != n * step ||
+          raw > 100ull * compressed + 1024) {
+        return InvalidArgumentError(
+            "PCD file: compressed body does not match its header");
+      }
+    }
+  } else {
+    return InvalidArgumentError("PCD header: unknown DATA type");
+  }
+  return OkStatus();
+}
+
+int PlyTypeSize(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "int32" || t == "uint32" ||
+      t == "float" || t == "float32") {
+    return 4;
+  }
+  if (t == "double" || t == "float64") return 8;
+  return 0;
+}
+
+Status CheckPlyHeader(const std::string& path) {
+  uint64_t file_size = 0;
+  const std::string head = ReadPrefix(path, &file_size);
+  std::vector<std::vector<std::string>> lines;
+  size_t body = 0;
+  if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
+    return InvalidArgumentError("not a PLY file (no 'ply' magic)");
+  }
+  if (!HeaderLines(head, "end_header", &lines, &body)) {
+    return InvalidArgumentError("not a PLY file (no end_header)");
+  }
+  bool ascii = false, have_format = false;
+  uint64_t need = 0, count = 0, record = 0;
+  bool in_element = false;
+  auto close_element = [&]() -> bool {
+    if (in_element) {
+      if (record != 0 && count > (kMaxFileBytes * 8) / record) return false;
+      need += count * record;
+    }
+    return need <= kMaxFileBytes * 8;
+  };
+  for (const auto& t : lines) {
+    const std::string& key = t[0];
+    if (key == "format") {
+      if (t.size() != 3) return InvalidArgumentError("PLY header: bad format");
+      ascii = t[1] == "ascii";
+      have_format = true;
+    } else if (key == "element") {
+      if (!close_element()) {
+        return InvalidArgumentError("PLY header: declared data is too large");
+      }
+      if (t.size() != 3 || !ParseCount(t[2], &count) ||
+          count > kMaxFilePoints) {
+        return InvalidArgumentError("PLY header: bad element count");
+      }
+      in_element = true;
+      record = 0;
+    } else if (key == "property") {
+      if (!in_element) {
+        return InvalidArgumentError("PLY header: property before element");
+      }
+      const bool list = t.size() == 5 && t[1] == "list";
+      if (!list && t.size() != 3) {
+        return InvalidArgumentError("PLY header: bad property");
+      }
+      const int size = PlyTypeSize(t[list ? 2 : 1]);
+      if (size == 0 || (list && PlyTypeSize(t[3]) == 0)) {
+        return InvalidArgumentError("PLY header: unknown property type");
+      }
+      // ASCII: a digit and a separator; binary: the scalar or list count.
+      record += ascii ? 2 : static_cast<uint64_t>(size);
+    }
+  }
+  if (!have_format) return InvalidArgumentError("PLY header: no format");
+  if (!close_element()) {
+    return InvalidArgumentError("PLY header: declared data is too large");
+  }
+  const uint64_t have = file_size > body ? file_size - body : 0;
+  if (need > have + 1) {
+    return InvalidArgumentError("PLY file is shorter than its header says");
+  }
+  return OkStatus();
+}
+
+// The loaded blob must hold width x height points of point_step bytes and
+// every field must lie inside a point, or fromPCLPointCloud2 reads past the
+// data (a PLY camera element's viewport sets width/height on its own).
+Status CheckBlob(const pcl::PCLPointCloud2& c) {
+  const uint64_t n = uint64_t{c.width} * c.height;
+  if (n > kMaxFilePoints) {
+    return InvalidArgumentError("more than " + std::to_string(kMaxFilePoints) +
+                                " points");
+  }
+  if (c.point_step == 0) return InvalidArgumentError("points have no fields");
+  for (const auto& f : c.fields) {
+    const int size = pcl::getFieldSize(f.datatype);
+    if (size == 0 ||
+        uint64_t{f.offset} + uint64_t(size) * std::max<uint32_t>(f.count, 1) >
+            c.point_step) {
+      return InvalidArgumentError("field '" + f.name + "' lies outside a point");
+    }
+  }
+  if (c.height > 0 && (uint64_t{c.row_step} < uint64_t{c.width} * c.point_step ||
+                       c.data.size() < uint64_t{c.row_step} * c.height)) {
+    return InvalidArgumentError(
+        "the file holds fewer points than its width x height (" +
+        std::to_string(c.width) + "x" + std::to_string(c.height) + ")");
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+bool IsCloudFile(const std::string& path) {
+  const std::string e = LowerExtension(path);
+  return e == "pcd" || e == "ply";
+}
+
+StatusOr<client::CloudInput> LoadCloudFile(
+    const std::string& path, const client::PclAdapterOptions& options) {
+  MUGSHOT_RETURN_IF_ERROR(CheckReadable(path));
+  const std::string ext = LowerExtension(path);
+  if (ext != "pcd" && ext != "ply") {
+    return InvalidArgumentError("not a .pcd or .ply file");
+  }
+  // Our own messages name the file and the reason; PCL's console would only
+  // repeat them less clearly.
+  MUGSHOT_RETURN_IF_ERROR(ext == "pcd" ? CheckPcdHeader(path)
+                                       : CheckPlyHeader(path));
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  pcl::PCLPointCloud2 blob;
+  pcl::PointCloud<pcl::PointXYZRGB> cloud;
+  try {
+    const int rc = ext == "pcd" ? pcl::io::loadPCDFile(path, blob)
+                                : pcl::io::loadPLYFile(path, blob);
+    if (rc < 0) return InvalidArgumentError("not a valid ." + ext + " file");
+    if (uint64_t{blob.width} * blob.height == 0) {
+      return InvalidArgumentError("cloud has no points");
+    }
+    MUGSHOT_RETURN_IF_ERROR(CheckBlob(blob));
+    if (!HasField(blob, "x") || !HasField(blob, "y") || !HasField(blob, "z")) {
+      std::string fields;
+      for (const auto& f : blob.fields) fields += (fields.empty() ? "" : " ") + f.name;
+      return InvalidArgumentError("no x y z fields (has: " + fields + ")");
+    }
+    const bool has_color = HasField(blob, "rgb") || HasField(blob, "rgba");
+    pcl::fromPCLPointCloud2(blob, cloud);
+    if (!has_color) {
+      // fromPCLPointCloud2 leaves unmapped fields at zero: black, not grey.
+      for (auto& p : cloud.points) p.r = p.g = p.b = 128;
+    }
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(std::string("cannot parse: ") + e.what());
+  }
+  if (cloud.empty()) return InvalidArgumentError("cloud has no points");
+  return client::CloudInputFromPcl(cloud, options);
+}
+
+StatusOr<client::CloudInput> LoadRgbdPair(
+    const std::string& depth_path, const std::string& color_path,
+    const wire::Intrinsics& intrinsics,
+    const client::PclAdapterOptions& options) {
+  StatusOr<wire::DepthImage> depth = ReadDepthImage(depth_path);
+  if (!depth.ok()) {
+    return InvalidArgumentError(depth_path + ": " + depth.status().message());
+  }
+  client::RgbdInput f;
+  f.depth = std::move(*depth);
+  if (!color_path.empty()) {
+    StatusOr<wire::ColorImage> color = ReadColorImage(color_path);
+    if (!color.ok()) {
+      return InvalidArgumentError(color_path + ": " +
+                                  color.status().message());
+    }
+    if (color->width != f.depth.width || color->height != f.depth.height) {
+      return InvalidArgumentError(
+          color_path + ": colour is " + std::to_string(color->width) + "x" +
+          std::to_string(color->height) + " but depth is " +
+          std::to_string(f.depth.width) + "x" + std::to_string(f.depth.height));
+    }
+    f.color = std::move(*color);
+  }
+  f.intrinsics = intrinsics;
+  f.depth_unit_m = options.depth_unit_m;
+  f.depth_encoding = options.depth_encoding;
+  f.color_encoding =
+      color_path.empty() ? client::ColorEncoding::kNone : options.color_encoding;
+  f.jpeg_quality = options.jpeg_quality;
+  client::CloudInput in;
+  in.data = std::move(f);
+  in.kind = options.kind == client::CloudKind::kAuto ? client::CloudKind::kScene
+                                                     : options.kind;
+  return in;
+}
+
+std::optional<wire::Intrinsics> ParseIntrinsics(const std::string& s) {
+  std::istringstream in(s);
+  float v[4];
+  char comma = 0;
+  for (int i = 0; i < 4; ++i) {
+    if (!(in >> v[i])) return std::nullopt;
+    if (i < 3 && (!(in >> comma) || comma != ',')) return std::nullopt;
+  }
+  if (!(in >> std::ws).eof()) return std::nullopt;
+  for (float x : v) if (!std::isfinite(x)) return std::nullopt;
+  if (v[0] <= 0 || v[1] <= 0) return std::nullopt;
+  return wire::Intrinsics{v[0], v[1], v[2], v[3]};
+}
+
+}  // namespace mugshot::cli

@@ -1,0 +1,100 @@
+// mugshot::client::Client - the C++ client of the mugshotd recognition
+// service. Robot software links it without the server's dependencies: no
+// PCL, SQLite, FLANN or protobuf headers appear here (the generated stubs
+// live behind a pimpl). For PCL clouds see pcl_adapter.h (optional).
+//
+//   auto client = mugshot::client::Client::Create("localhost:50051");
+//   auto result = client->Classify(cloud_input);
+//   if (!result.ok()) { ... result.status() ... }
+//
+// Every call carries a deadline (ClientOptions::timeout unless overridden
+// per call) and fails fast with kUnavailable when the server is down: the
+// client does not wait for the channel to become ready. gRPC status codes are
+// returned unchanged as mugshot::Status codes (they match one to one).
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mugshot/client/types.h"
+#include "mugshot/core/status.h"
+
+namespace grpc {
+class ChannelInterface;
+}  // namespace grpc
+
+namespace mugshot::client {
+
+struct ClientOptions {
+  std::chrono::milliseconds timeout{30'000};  // deadline of every call
+  // Largest reply accepted; Classify replies with point indices can be big.
+  int max_receive_message_bytes = 64 << 20;
+};
+
+// Thread-safe: one Client may be shared by many threads (gRPC stubs are).
+// Movable, not copyable. The channel is shared with the caller and outlives
+// every call in flight.
+class Client {
+ public:
+  // channel must not be null.
+  explicit Client(std::shared_ptr<grpc::ChannelInterface> channel,
+                  ClientOptions options = {});
+  // An insecure channel to "host:port" (what mugshotd listens on). Never
+  // fails: connection problems surface as kUnavailable on the first call.
+  static std::unique_ptr<Client> Create(const std::string& target,
+                                        ClientOptions options = {});
+  ~Client();
+  Client(Client&&) noexcept;
+  Client& operator=(Client&&) noexcept;
+  Client(const Client&) = delete;
+  Client& operator=(const Client&) = delete;
+
+  // Recognises every object of a scene (or the single object of a cluster).
+  // An empty scene gives zero objects, not an error.
+  StatusOr<ClassifyResult> Classify(const CloudInput& cloud,
+                                    const ClassifyOptions& options = {},
+                                    const CallOptions& call = {}) const;
+
+  // Stores one training view of `object`. Uploading identical content twice
+  // stores it once (created = false, same view_id).
+  StatusOr<AddViewResult> AddView(
+      const std::string& object, const CloudInput& cloud,
+      const std::map<std::string, std::string>& metadata = {},
+      const CallOptions& call = {}) const;
+
+  // Bulk upload over one client stream. `next` fills *out and returns true,
+  // or returns false at the end; it runs on the calling thread, so views are
+  // encoded one at a time and never all held in memory. `progress` (may be
+  // empty) runs after each view is written. Each view is committed on its own
+  // by the server: a bad view is counted in BulkResult::failed, it does not
+  // fail the call. A local encoding failure aborts the stream and returns
+  // that error (views already sent stay stored). The deadline covers the
+  // whole stream: pass a CallOptions::timeout sized for the upload.
+  StatusOr<BulkResult> AddViews(const std::function<bool(ViewUpload* out)>& next,
+                                const ProgressCallback& progress = {},
+                                const CallOptions& call = {}) const;
+  StatusOr<BulkResult> AddViews(const std::vector<ViewUpload>& views,
+                                const ProgressCallback& progress = {},
+                                const CallOptions& call = {}) const;
+
+  // Objects by name.
+  StatusOr<std::vector<ObjectInfo>> ListObjects(
+      const CallOptions& call = {}) const;
+  // kNotFound when there is no such object. Returns the views deleted.
+  StatusOr<uint32_t> DeleteObject(const std::string& name,
+                                  const CallOptions& call = {}) const;
+  // kNotFound when there is no such view.
+  Status DeleteView(int64_t view_id, const CallOptions& call = {}) const;
+  StatusOr<Info> GetInfo(const CallOptions& call = {}) const;
+  // grpc.health.v1.Health/Check; service "" is the whole server.
+  StatusOr<HealthStatus> CheckHealth(const std::string& service = "",
+                                     const CallOptions& call = {}) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mugshot::client

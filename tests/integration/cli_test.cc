@@ -1,0 +1,367 @@
+// The `mugshot` CLI as a user runs it: a real binary against a real
+// mugshotd, checking stdout (tables / JSON), stderr and exit codes
+// (0 ok, 1 server error, 2 usage error).
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+// Spelled out: tests/integration/server_process.h (the server tests' own)
+// would shadow tests/support/server_process.h for a quoted include.
+#include "../support/server_process.h"
+#include "synthetic_views.h"
+#include "test_data.h"
+
+namespace mugshot::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+fs::path CliPath() {
+  return fs::path(MUGSHOT_BINARY_DIR) / "client" / "cli" / "mugshot";
+}
+
+std::vector<std::string> Lines(const std::string& s) {
+  std::vector<std::string> out;
+  std::istringstream in(s);
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty()) out.push_back(line);
+  }
+  return out;
+}
+
+bool Contains(const std::string& hay, const std::string& needle) {
+  return hay.find(needle) != std::string::npos;
+}
+
+std::vector<fs::path> KitchenViews(const std::string& object) {
+  std::vector<fs::path> out;
+  for (const auto& e : fs::directory_iterator(DataPath("vfh-kitchen") / object)) {
+    const std::string n = e.path().filename().string();
+    if (n.size() > 9 && n.substr(n.size() - 9) == "_nxyz.pcd") {
+      out.push_back(e.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_FALSE(tmp_.path().empty());
+    ASSERT_TRUE(fs::exists(CliPath())) << CliPath() << " not built";
+    ASSERT_TRUE(fs::exists(MugshotdPath())) << MugshotdPath() << " not built";
+    ASSERT_TRUE(server_.Start(tmp_.path() / "t.db")) << server_.log();
+  }
+  void TearDown() override {
+    if (server_.running()) EXPECT_EQ(server_.Stop(), 0) << server_.log();
+  }
+
+  // mugshot --server <ours> args... with MUGSHOT_SERVER unset.
+  ProcessResult Cli(std::vector<std::string> args) {
+    std::vector<std::string> argv = {CliPath().string(), "--server",
+                                     server_.address()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    return RunProcess(argv, {{"MUGSHOT_SERVER", std::nullopt}});
+  }
+  // Without --server: only the environment (or the default) applies.
+  ProcessResult CliNoServerFlag(
+      std::vector<std::string> args,
+      const std::map<std::string, std::optional<std::string>>& env) {
+    std::vector<std::string> argv = {CliPath().string()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    return RunProcess(argv, env);
+  }
+
+  std::string WriteView(const std::string& name, Shape shape, uint32_t seed) {
+    const fs::path p = tmp_.path() / name;
+    EXPECT_TRUE(WriteBinaryPcd(p.string(), SyntheticView(shape, seed)));
+    return p.string();
+  }
+
+  // list --json as {name: view_count}.
+  std::map<std::string, int> ListCounts() {
+    ProcessResult r = Cli({"list", "--json"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    std::map<std::string, int> out;
+    json j = json::parse(r.out, nullptr, false);
+    EXPECT_FALSE(j.is_discarded()) << r.out;
+    if (j.is_discarded()) return out;
+    EXPECT_EQ(Lines(r.out).size(), 1u);
+    for (const json& o : j.at("objects")) {
+      out[o.at("name").get<std::string>()] = o.at("view_count").get<int>();
+      EXPECT_TRUE(o.contains("mean_geometry"));
+    }
+    return out;
+  }
+
+  TempDir tmp_;
+  ServerProcess server_;
+};
+
+TEST_F(CliTest, AddViewListDelete) {
+  const std::string can1 = WriteView("can1.pcd", Shape::kCylinder, 1);
+  const std::string can2 = WriteView("can2.pcd", Shape::kCylinder, 2);
+  const std::string box1 = WriteView("box1.pcd", Shape::kBox, 3);
+
+  ProcessResult r = Cli({"add-view", "--object", "can", can1, can2});
+  ASSERT_EQ(r.exit_code, 0) << r.err << server_.log();
+  ASSERT_EQ(Lines(r.out).size(), 2u) << r.out;
+  EXPECT_TRUE(Contains(Lines(r.out)[0], "can1.pcd"));
+  EXPECT_TRUE(Contains(Lines(r.out)[0], "created"));
+  EXPECT_TRUE(Contains(Lines(r.out)[1], "created"));
+  r = Cli({"add-view", "--object", "box", box1});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+
+  EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"box", 1}, {"can", 2}}));
+  r = Cli({"list"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "can")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "2 objects, 3 views")) << r.out;
+
+  // Same content again: stored once.
+  r = Cli({"add-view", "--object", "can", can1});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "already stored")) << r.out;
+  EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"box", 1}, {"can", 2}}));
+
+  r = Cli({"delete", "can"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "2 views")) << r.out;
+  EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"box", 1}}));
+  r = Cli({"delete", "can"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_TRUE(Contains(r.err, "NOT_FOUND")) << r.err;
+}
+
+TEST_F(CliTest, ServerFromEnvironment) {
+  ProcessResult r =
+      CliNoServerFlag({"health"}, {{"MUGSHOT_SERVER", server_.address()}});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out, "SERVING\n");
+  r = CliNoServerFlag({"info", "--json"}, {{"MUGSHOT_SERVER", server_.address()}});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json j = json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_EQ(j.at("object_count").get<int>(), 0);
+  EXPECT_EQ(j.at("server").get<std::string>(), server_.address());
+}
+
+TEST_F(CliTest, ClassifySyntheticJson) {
+  for (uint32_t seed = 30; seed < 33; ++seed) {
+    for (Shape s : {Shape::kCylinder, Shape::kBox, Shape::kSphere}) {
+      const std::string name =
+          std::string(ShapeName(s)) + std::to_string(seed) + ".pcd";
+      ProcessResult r = Cli({"add-view", "--object", ShapeName(s),
+                             WriteView(name, s, seed)});
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+    }
+  }
+  const std::string probe_can = WriteView("probe_can.pcd", Shape::kCylinder, 99);
+  const std::string probe_box = WriteView("probe_box.pcd", Shape::kBox, 99);
+  ProcessResult r = Cli({"classify", "--json", "--kind", "cluster", probe_can,
+                         probe_box});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 2u) << r.out;
+  const std::map<std::string, std::string> truth = {{probe_can, "can"},
+                                                    {probe_box, "box"}};
+  for (size_t i = 0; i < lines.size(); ++i) {
+    json j = json::parse(lines[i], nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << lines[i];
+    EXPECT_EQ(j.at("file").get<std::string>(), i == 0 ? probe_can : probe_box);
+    ASSERT_EQ(j.at("objects").size(), 1u) << lines[i];
+    const json& o = j.at("objects")[0];
+    EXPECT_EQ(o.at("best_label").get<std::string>(),
+              truth.at(j.at("file").get<std::string>()));
+    EXPECT_GT(o.at("points").get<int>(), 0);
+    EXPECT_TRUE(o.contains("geometry") && o.at("geometry").contains("height_m"));
+    EXPECT_EQ(o.at("camera_box").at("min").size(), 3u);
+  }
+}
+
+TEST_F(CliTest, UsageErrorsExitTwoAndNameTheProblem) {
+  ProcessResult r = Cli({});
+  EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+
+  r = Cli({"frobnicate"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "frobnicate")) << r.err;
+
+  const std::string missing = (tmp_.path() / "missing.pcd").string();
+  r = Cli({"classify", missing});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, missing)) << r.err;
+  EXPECT_TRUE(Contains(r.err, "no such file")) << r.err;
+
+  const std::string view = WriteView("v.pcd", Shape::kBox, 1);
+  r = Cli({"classify", "--metric", "euclid", view});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "--metric")) << r.err;
+
+  r = Cli({"classify", "--stages", "vfh+magic", view});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "--stages")) << r.err;
+
+  r = Cli({"add-view", view});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "--object")) << r.err;
+
+  const fs::path txt = tmp_.path() / "notes.txt";
+  std::ofstream(txt) << "hello\n";
+  r = Cli({"classify", txt.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "notes.txt")) << r.err;
+
+  const fs::path garbage = tmp_.path() / "garbage.pcd";
+  std::ofstream(garbage) << "this is not a point cloud\n";
+  r = Cli({"add-view", "--object", "x", garbage.string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "garbage.pcd")) << r.err;
+
+  r = Cli({"classify", "--depth-image", view});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "--intrinsics")) << r.err;
+
+  r = Cli({"classify", "--depth-image", view, "--intrinsics", "525,525,320"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "--intrinsics")) << r.err;
+
+  r = Cli({"bulk-upload", (tmp_.path() / "nodir").string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_TRUE(Contains(r.err, "nodir")) << r.err;
+
+  // Nothing was stored by any of the above.
+  EXPECT_TRUE(ListCounts().empty());
+}
+
+TEST_F(CliTest, ServerDownExitsOne) {
+  const std::string view = WriteView("v.pcd", Shape::kBox, 1);
+  const std::string address = server_.address();
+  ASSERT_EQ(server_.Stop(), 0) << server_.log();
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{
+           {"list"}, {"health"}, {"classify", view},
+           {"add-view", "--object", "box", view}}) {
+    std::vector<std::string> argv = {CliPath().string(), "--server", address};
+    argv.insert(argv.end(), args.begin(), args.end());
+    ProcessResult r = RunProcess(argv, {{"MUGSHOT_SERVER", std::nullopt}});
+    EXPECT_EQ(r.exit_code, 1) << args[0] << ": " << r.err;
+    EXPECT_TRUE(Contains(r.err, "UNAVAILABLE")) << args[0] << ": " << r.err;
+  }
+}
+
+// Three kitchen objects (chosen by shape from objects.csv): bulk-upload all
+// views but the first of each from a folder of symlinks, re-run (all
+// skipped), then classify the held-out views.
+TEST_F(CliTest, KitchenBulkUploadRerunAndClassify) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  const std::vector<std::string> objects = {"001.324.25", "100.922.16",
+                                            "401.431.44"};
+  const fs::path dir = tmp_.path() / "kitchen";
+  std::map<std::string, int> expected;
+  std::vector<std::pair<std::string, std::string>> held_out;  // file, object
+  int total = 0;
+  for (const std::string& obj : objects) {
+    std::vector<fs::path> views = KitchenViews(obj);
+    ASSERT_GE(views.size(), 3u);
+    held_out.emplace_back(views[0].string(), obj);
+    fs::create_directories(dir / obj);
+    for (size_t i = 1; i < views.size(); ++i) {
+      fs::create_symlink(views[i], dir / obj / views[i].filename());
+    }
+    expected[obj] = static_cast<int>(views.size()) - 1;
+    total += expected[obj];
+  }
+  std::ofstream(dir / "README.txt") << "not a view\n";  // ignored
+
+  ProcessResult r = Cli({"bulk-upload", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err << server_.log();
+  const std::string created = std::to_string(total) + " created, 0 skipped";
+  EXPECT_TRUE(Contains(r.out, created)) << r.out;
+  // stderr is a pipe here: periodic progress lines, not a redrawn bar.
+  EXPECT_TRUE(Contains(r.err, std::to_string(total) + "/" +
+                                  std::to_string(total) + " views sent"))
+      << r.err;
+  EXPECT_FALSE(Contains(r.err, "\r")) << r.err;
+  EXPECT_EQ(ListCounts(), expected);
+
+  r = Cli({"bulk-upload", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_TRUE(Contains(r.out, "0 created, " + std::to_string(total) +
+                                  " skipped"))
+      << r.out;
+  EXPECT_EQ(ListCounts(), expected);
+
+  std::vector<std::string> args = {"classify", "--json", "--metric", "chi2",
+                                   "--stages", "vfh+geometry+color"};
+  for (const auto& [file, obj] : held_out) args.push_back(file);
+  r = Cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), held_out.size()) << r.out;
+  int correct = 0;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    json j = json::parse(lines[i], nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << lines[i];
+    EXPECT_EQ(j.at("file").get<std::string>(), held_out[i].first);
+    const json& objs = j.at("objects");
+    ASSERT_FALSE(objs.empty()) << lines[i];
+    for (size_t k = 1; k < objs.size(); ++k) {
+      EXPECT_GE(objs[k - 1].at("points").get<int>(),
+                objs[k].at("points").get<int>());
+    }
+    const std::string label = objs[0].at("label").get<std::string>();
+    EXPECT_EQ(label, held_out[i].second) << lines[i];
+    correct += label == held_out[i].second;
+  }
+  std::printf("[figure] cli kitchen held-out accuracy: %d/%zu\n", correct,
+              held_out.size());
+
+  // The table form names the label too.
+  r = Cli({"classify", held_out[0].first});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, held_out[0].second)) << r.out;
+
+  r = Cli({"delete", objects[0]});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expected.erase(objects[0]);
+  EXPECT_EQ(ListCounts(), expected);
+}
+
+// A Kinect RGB + 16-bit depth TIFF pair with the sensor's intrinsics.
+TEST_F(CliTest, ClassifiesAnRgbdImagePair) {
+  MUGSHOT_REQUIRE_DATA("pcl-scenes/grabber_sequences/tiff");
+  const fs::path dir = DataPath("pcl-scenes/grabber_sequences/tiff");
+  const std::string stem = "frame_20121214T142255.814212";
+  const std::string depth = (dir / (stem + "_depth.tiff")).string();
+  const std::string color = (dir / (stem + "_rgb.tiff")).string();
+  // Classify needs at least one model.
+  ProcessResult r = Cli({"add-view", "--object", "can",
+                         WriteView("can.pcd", Shape::kCylinder, 1)});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = Cli({"classify", "--json", "--depth-image", depth,
+                         "--color-image", color, "--intrinsics",
+                         "525,525,320,240", "--depth-unit", "0.001"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 1u) << r.out;
+  json j = json::parse(lines[0], nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << lines[0];
+  EXPECT_EQ(j.at("file").get<std::string>(), depth);
+  // The laptop and the box stand on the floor: a plane and objects on it.
+  EXPECT_TRUE(j.contains("plane")) << lines[0];
+  EXPECT_FALSE(j.at("objects").empty()) << lines[0];
+}
+
+}  // namespace
+}  // namespace mugshot::testing
