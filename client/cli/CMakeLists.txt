@@ -4,9 +4,13 @@ add_executable(mugshot
   main.cc
   input.cc
   image_io.cc
+  synth.cc
+  eval.cc
+  report.cc
 )
 target_link_libraries(mugshot PRIVATE
   mugshot::client_pcl
+  mugshot::sim
   pcl_io
   CLI11::CLI11
   nlohmann_json::nlohmann_json

@@ -62,10 +62,23 @@ constexpr uint64_t kMaxFilePoints = 4096ull * 3072ull;
 constexpr uint64_t kMaxFileBytes = 1ull << 30;  // decoded body
 constexpr size_t kMaxHeaderBytes = 64 * 1024;
 
-std::vector<std::string> Tokens(const std::string& line) {
-  std::istringstream in(line);
+// Splits like PCL's readers: PCD on runs of ' ', '\t', '\r' (boost::split
+// with token_compress_on), PLY on any whitespace (istream >>).
+std::vector<std::string> Tokens(const std::string& line, bool pcd) {
   std::vector<std::string> t;
-  for (std::string w; in >> w;) t.push_back(w);
+  if (!pcd) {
+    std::istringstream in(line);
+    for (std::string w; in >> w;) t.push_back(w);
+    return t;
+  }
+  const char* kSep = " \t\r";
+  size_t pos = 0;
+  while (pos <= line.size()) {
+    const size_t end = std::min(line.find_first_of(kSep, pos), line.size());
+    t.push_back(line.substr(pos, end - pos));
+    pos = line.find_first_not_of(kSep, end);
+    if (pos == std::string::npos) break;
+  }
   return t;
 }
 
@@ -93,9 +106,13 @@ std::string ReadPrefix(const std::string& path, uint64_t* file_size) {
   return head;
 }
 
-// Splits the header into lines up to and including the one that starts
-// with `last`; *body is the offset of the first byte after it.
+// Splits the header into tokenized lines up to and including the one whose
+// keyword is `last`; *body is the offset of the first byte after it. Any
+// line that is not a comment or one of `keys` is refused: PCL's PCD reader
+// silently ends the header at such a line (and then crashes on the missing
+// FIELDS), and its PLY parser misreads the elements around it.
 bool HeaderLines(const std::string& head, const std::string& last,
+                 const std::vector<std::string>& keys, bool pcd,
                  std::vector<std::vector<std::string>>* lines, size_t* body) {
   size_t pos = 0;
   while (pos < head.size()) {
@@ -103,10 +120,13 @@ bool HeaderLines(const std::string& head, const std::string& last,
     if (nl == std::string::npos) return false;
     std::string line = head.substr(pos, nl - pos);
     pos = nl + 1;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.find('\0') != std::string::npos) return false;
-    std::vector<std::string> t = Tokens(line);
-    if (t.empty() || t[0][0] == '#') continue;
+    std::vector<std::string> t = Tokens(line, pcd);
+    if (t.empty() || t[0].empty()) return false;
+    if (pcd ? t[0][0] == '#' : (t[0] == "comment" || t[0] == "obj_info")) {
+      continue;
+    }
+    if (std::find(keys.begin(), keys.end(), t[0]) == keys.end()) return false;
     lines->push_back(t);
     if (t[0] == last) {
       *body = pos;
@@ -121,8 +141,12 @@ Status CheckPcdHeader(const std::string& path) {
   const std::string head = ReadPrefix(path, &file_size);
   std::vector<std::vector<std::string>> lines;
   size_t body = 0;
-  if (!HeaderLines(head, "DATA", &lines, &body)) {
-    return InvalidArgumentError("not a PCD file (no header ending in DATA)");
+  static const std::vector<std::string> kKeys = {
+      "VERSION", "FIELDS", "COLUMNS", "SIZE",   "TYPE",
+      "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS", "DATA"};
+  if (!HeaderLines(head, "DATA", kKeys, /*pcd=*/true, &lines, &body)) {
+    return InvalidArgumentError(
+        "not a PCD file (header has an unknown line or no DATA line)");
   }
   std::vector<uint64_t> sizes, counts;
   size_t fields = 0;
@@ -131,7 +155,7 @@ Status CheckPcdHeader(const std::string& path) {
   std::string data;
   for (const auto& t : lines) {
     const std::string& key = t[0];
-    if (key == "FIELDS") {
+    if (key == "FIELDS" || key == "COLUMNS") {
       fields = t.size() - 1;
     } else if (key == "SIZE" || key == "COUNT") {
       auto& out = key == "SIZE" ? sizes : counts;
@@ -227,12 +251,15 @@ Status CheckPlyHeader(const std::string& path) {
   if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
     return InvalidArgumentError("not a PLY file (no 'ply' magic)");
   }
-  if (!HeaderLines(head, "end_header", &lines, &body)) {
-    return InvalidArgumentError("not a PLY file (no end_header)");
+  static const std::vector<std::string> kKeys = {"ply", "format", "element",
+                                                 "property", "end_header"};
+  if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body)) {
+    return InvalidArgumentError(
+        "not a PLY file (header has an unknown line or no end_header)");
   }
   bool ascii = false, have_format = false;
   uint64_t need = 0, count = 0, record = 0;
-  bool in_element = false;
+  bool in_element = false, vertex = false;
   auto close_element = [&]() -> bool {
     if (in_element) {
       if (record != 0 && count > (kMaxFileBytes * 8) / record) return false;
@@ -243,7 +270,11 @@ Status CheckPlyHeader(const std::string& path) {
   for (const auto& t : lines) {
     const std::string& key = t[0];
     if (key == "format") {
-      if (t.size() != 3) return InvalidArgumentError("PLY header: bad format");
+      if (t.size() != 3 || t[2] != "1.0" ||
+          (t[1] != "ascii" && t[1] != "binary_little_endian" &&
+           t[1] != "binary_big_endian")) {
+        return InvalidArgumentError("PLY header: bad format line");
+      }
       ascii = t[1] == "ascii";
       have_format = true;
     } else if (key == "element") {
@@ -255,6 +286,7 @@ Status CheckPlyHeader(const std::string& path) {
         return InvalidArgumentError("PLY header: bad element count");
       }
       in_element = true;
+      vertex = t[1] == "vertex";
       record = 0;
     } else if (key == "property") {
       if (!in_element) {
@@ -263,6 +295,11 @@ Status CheckPlyHeader(const std::string& path) {
       const bool list = t.size() == 5 && t[1] == "list";
       if (!list && t.size() != 3) {
         return InvalidArgumentError("PLY header: bad property");
+      }
+      // PCL 1.13 asserts (aborts) on some list properties of vertices; a
+      // point cloud has none.
+      if (list && vertex) {
+        return InvalidArgumentError("PLY header: list property on vertices");
       }
       const int size = PlyTypeSize(t[list ? 2 : 1]);
       if (size == 0 || (list && PlyTypeSize(t[3]) == 0)) {

@@ -23,7 +23,9 @@
 #include <system_error>
 #include <vector>
 
+#include "eval.h"
 #include "input.h"
+#include "synth.h"
 #include "mugshot/client/client.h"
 
 namespace {
@@ -780,6 +782,79 @@ int main(int argc, char** argv) {
   CLI::App* health = app.add_subcommand("health", "grpc.health.v1 check (exit 0 if SERVING)");
   health->add_option("--service", health_service, "Service name ('' = server)");
 
+  // synth (local, no server)
+  mugshot::cli::SynthFlags sf;
+  CLI::App* synth = app.add_subcommand(
+      "synth", "Write a synthetic RGB-D dataset with the virtual sensor");
+  synth->add_option("--objects", sf.objects,
+                    "'paper' (the seven paper objects), object names "
+                    "(mug_tiny, ..., box, bottle, bowl) or .ply/.obj meshes")
+      ->delimiter(',')
+      ->capture_default_str();
+  synth->add_option("--views", sf.views, "Views per object (or scenes)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  synth->add_option("--seed", sf.seed, "Seed; same seed, same files")
+      ->capture_default_str();
+  synth->add_option("--objects-per-scene", sf.objects_per_scene,
+                    "1 = single-object views; 2-4 = multi-object scenes")
+      ->check(CLI::Range(1, 4))
+      ->capture_default_str();
+  synth->add_flag("--vary-objects-per-scene", sf.vary_objects_per_scene,
+                  "Draw 1..objects-per-scene objects per scene");
+  synth->add_option("--scenes", sf.scenes,
+                    "Multi-object scenes to write (0 = --views)");
+  synth->add_option("--views-per-scene", sf.views_per_scene,
+                    "Viewpoints per multi-object scene")
+      ->check(CLI::Range(1, 1000));
+  synth->add_option("--distractors", sf.distractors,
+                    "Distractor objects (not in the database) per scene")
+      ->check(CLI::Range(0, 3));
+  synth->add_flag("--no-wall", sf.no_wall, "No wall behind the table");
+  synth->add_flag("--no-clutter", sf.no_clutter, "No clutter on the floor");
+  synth->add_flag("--uncompressed", sf.uncompressed,
+                  "Write binary PCDs (~4.9 MB/frame) instead of LZF");
+  synth->add_flag("--overwrite", sf.overwrite,
+                  "Replace an existing dataset in OUT");
+  synth->add_option("OUT", sf.out, "Output folder")->required();
+
+  // eval
+  mugshot::cli::EvalFlags ef;
+  CLI::App* eval = app.add_subcommand(
+      "eval", "Train the server on one dataset, classify another, report "
+              "confusion matrices and accuracy per metric");
+  eval->add_option("--train", ef.train_dir,
+                   "Training dataset (synth folder or DIR/<object>/<views>)");
+  eval->add_option("--test", ef.test_dir, "Test dataset")->required();
+  eval->add_flag("--leave-one-out", ef.leave_one_out,
+                 "Leave-one-view-out on the --test folder alone");
+  eval->add_option("--holdout", ef.holdout,
+                   "Object never uploaded; 'unknown' is the right answer")
+      ->delimiter(',');
+  eval->add_option("--metrics", ef.metrics, "Metrics to sweep, or 'all'")
+      ->delimiter(',')
+      ->capture_default_str();
+  eval->add_option("--stages", ef.stages, "Stage settings to sweep, or 'all'")
+      ->delimiter(',')
+      ->capture_default_str();
+  eval->add_option("--matrix-metric", ef.matrix_metric,
+                   "Metric of the confusion matrices")
+      ->capture_default_str();
+  eval->add_option("--unknown", ef.unknown,
+                   "Unknown rejection: auto (on with --holdout), on, off")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+  eval->add_option("--report", ef.report_dir,
+                   "Write report.md, report.json and SVG heatmaps here");
+  eval->add_flag("--reset", ef.reset,
+                 "Delete every object on the server before training");
+  eval->add_option("--title", ef.title, "Report title");
+  eval->add_option("--check", ef.checks,
+                   "Bar to enforce (exit 3 if missed): 'STAGES>=X', "
+                   "'mean:STAGES>=X', 'unknown>=X', 'known>=X', 'order'");
+  eval->add_option("--max-samples", ef.max_samples,
+                   "Classify at most this many test samples (0 = all)");
+
   // CLI11 reports an unknown command as "a subcommand is required"; name it.
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -815,5 +890,11 @@ int main(int argc, char** argv) {
   if (delv->parsed()) return DeleteViewCommand(g, del_view);
   if (info->parsed()) return InfoCommand(g, info_json);
   if (health->parsed()) return HealthCommand(g, health_service);
+  if (synth->parsed()) return mugshot::cli::RunSynth(sf);
+  if (eval->parsed()) {
+    ef.server = g.server;
+    ef.timeout_s = g.timeout_s;
+    return mugshot::cli::RunEval(ef);
+  }
   return kExitUsage;
 }

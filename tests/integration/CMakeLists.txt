@@ -1,1 +1,73 @@
-# Tests for integration (owned by its implementer).
+# Integration tests: real binaries talking over gRPC. Each block is owned by
+# its implementer.
+
+# --- server tests ---
+# gRPC health-check stubs (Debian ships no health.proto): C++ for
+# bad_input_test; python_client_test.py generates its own at run time.
+set(MUGSHOT_HEALTH_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/health.proto)
+set(MUGSHOT_HEALTH_GEN ${CMAKE_CURRENT_BINARY_DIR}/health_gen)
+add_custom_command(
+  OUTPUT ${MUGSHOT_HEALTH_GEN}/health.pb.cc ${MUGSHOT_HEALTH_GEN}/health.pb.h
+         ${MUGSHOT_HEALTH_GEN}/health.grpc.pb.cc
+         ${MUGSHOT_HEALTH_GEN}/health.grpc.pb.h
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${MUGSHOT_HEALTH_GEN}
+  COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+    --cpp_out=${MUGSHOT_HEALTH_GEN} --grpc_out=${MUGSHOT_HEALTH_GEN}
+    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN} ${MUGSHOT_HEALTH_PROTO}
+  DEPENDS ${MUGSHOT_HEALTH_PROTO}
+  COMMENT "Generating C++ from health.proto")
+add_library(mugshot_health_proto STATIC
+  ${MUGSHOT_HEALTH_GEN}/health.pb.cc ${MUGSHOT_HEALTH_GEN}/health.grpc.pb.cc)
+target_include_directories(mugshot_health_proto SYSTEM PUBLIC ${MUGSHOT_HEALTH_GEN})
+target_link_libraries(mugshot_health_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+mugshot_add_test(bad_input_test
+  SOURCES bad_input_test.cc
+  LIBS mugshot::proto mugshot_health_proto mugshot::wire mugshot::core
+       mugshot::db PkgConfig::ZSTD gRPC::grpc++
+  LABELS integration server
+  TIMEOUT 300)
+add_dependencies(bad_input_test mugshotd)
+
+add_executable(mugshot_server_fixtures server_fixtures.cc)
+target_link_libraries(mugshot_server_fixtures PRIVATE mugshot::wire Eigen3::Eigen)
+
+add_test(NAME python_client
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
+    --mugshotd $<TARGET_FILE:mugshotd>
+    --fixtures $<TARGET_FILE:mugshot_server_fixtures>
+    --proto-dir ${CMAKE_SOURCE_DIR}/proto
+    --health-proto ${MUGSHOT_HEALTH_PROTO})
+set_tests_properties(python_client PROPERTIES TIMEOUT 300
+  LABELS "integration;server")
+# --- end server tests ---
+
+# --- client tests ---
+# The client library and CLI against a real mugshotd (spawned per test).
+mugshot_add_test(client_test
+  SOURCES client_test.cc
+  LIBS mugshot::client_pcl pcl_io mugshot::wire
+  LABELS integration)
+# health_codec.h is private to the library; the test checks it directly.
+target_include_directories(client_test PRIVATE ${CMAKE_SOURCE_DIR}/client/src)
+mugshot_add_test(cli_test
+  SOURCES cli_test.cc
+  LIBS mugshot::wire nlohmann_json::nlohmann_json
+  LABELS integration)
+foreach(t client_test cli_test)
+  if(TARGET mugshotd)
+    add_dependencies(${t} mugshotd)
+  endif()
+  add_dependencies(${t} mugshot)
+endforeach()
+
+# --- eval tests ---
+# The evaluation bars of issue 4 on a small synthetic set, through the real
+# server and CLI (mugshot synth + mugshot eval --check ...).
+foreach(scenario paper multi unknown)
+  add_test(NAME eval_small_${scenario}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_small.sh
+      $<TARGET_FILE:mugshotd> $<TARGET_FILE:mugshot> ${scenario})
+  set_tests_properties(eval_small_${scenario} PROPERTIES
+    TIMEOUT 900 LABELS "integration;eval")
+endforeach()

@@ -1,0 +1,621 @@
+#include "eval.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <unordered_set>
+#include <vector>
+
+#include "input.h"
+#include "mugshot/client/client.h"
+#include "report.h"
+
+namespace mugshot::cli {
+namespace {
+
+namespace fs = std::filesystem;
+namespace mc = mugshot::client;
+using json = nlohmann::json;
+
+constexpr int kExitOk = 0;
+constexpr int kExitServer = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitCheck = 3;
+
+// Predictions that are not object names.
+constexpr const char* kMissed = "(missed)";
+constexpr const char* kUnknown = "unknown";
+
+struct GroundTruth {
+  std::string label;
+  bool distractor = false;
+  std::vector<int32_t> pixels;  // sorted; empty for labelled-tree files
+};
+
+struct Sample {
+  std::string file;
+  std::vector<GroundTruth> objects;
+  bool single_object() const { return objects.size() == 1; }
+};
+
+std::vector<int32_t> DecodeRle(const json& rle) {
+  std::vector<int32_t> out;
+  for (size_t i = 0; i + 1 < rle.size(); i += 2) {
+    const int32_t start = rle[i].get<int32_t>();
+    const int32_t len = rle[i + 1].get<int32_t>();
+    for (int32_t k = 0; k < len; ++k) out.push_back(start + k);
+  }
+  return out;
+}
+
+// Reads a dataset folder (see eval.h); errors go to `error`.
+std::optional<std::vector<Sample>> LoadDataset(const std::string& dir,
+                                               std::string* error) {
+  std::vector<Sample> samples;
+  const fs::path root(dir);
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) {
+    *error = dir + ": not a directory";
+    return std::nullopt;
+  }
+  const fs::path manifest = root / "manifest.json";
+  if (fs::exists(manifest)) {
+    std::ifstream in(manifest);
+    json m;
+    try {
+      in >> m;
+      for (const json& f : m.at("frames")) {
+        Sample s;
+        s.file = (root / f.at("file").get<std::string>()).string();
+        for (const json& o : f.at("objects")) {
+          GroundTruth gt;
+          gt.label = o.at("label").get<std::string>();
+          gt.distractor = o.value("distractor", false);
+          gt.pixels = DecodeRle(o.at("pixels_rle"));
+          std::sort(gt.pixels.begin(), gt.pixels.end());
+          s.objects.push_back(std::move(gt));
+        }
+        samples.push_back(std::move(s));
+      }
+    } catch (const std::exception& e) {
+      *error = manifest.string() + ": bad manifest: " + e.what();
+      return std::nullopt;
+    }
+    return samples;
+  }
+  std::vector<fs::path> objects;
+  for (const auto& e : fs::directory_iterator(root, ec)) {
+    if (e.is_directory()) objects.push_back(e.path());
+  }
+  std::sort(objects.begin(), objects.end());
+  for (const fs::path& obj : objects) {
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(obj, ec)) {
+      const std::string name = e.path().filename().string();
+      // vfh-kitchen keeps PCL's descriptors beside the clusters.
+      if (name.size() > 8 && name.substr(name.size() - 8) == "_vfh.pcd") {
+        continue;
+      }
+      if (IsCloudFile(e.path().string())) files.push_back(e.path());
+    }
+    std::sort(files.begin(), files.end());
+    for (const fs::path& f : files) {
+      Sample s;
+      s.file = f.string();
+      s.objects.push_back({obj.filename().string(), false, {}});
+      samples.push_back(std::move(s));
+    }
+  }
+  if (samples.empty()) {
+    *error = dir + ": no manifest.json and no <object>/<view>.pcd|.ply files";
+    return std::nullopt;
+  }
+  return samples;
+}
+
+struct Setting {
+  std::string stages;
+  std::string metric;
+  std::string key() const { return stages + "/" + metric; }
+};
+
+// Per-setting tallies.
+struct Tally {
+  // confusion[truth][prediction] counts, truth = object label.
+  std::map<std::string, std::map<std::string, int>> confusion;
+  int known_total = 0, known_correct = 0;
+  int unknown_total = 0, unknown_correct = 0;  // held-out objects
+  int distractor_total = 0, distractor_rejected = 0;
+  std::vector<double> latency_ms;         // client wall time per request
+  std::vector<double> server_latency_ms;  // server total_ms
+
+  void Add(const std::string& truth, const std::string& pred, bool holdout,
+           bool distractor) {
+    if (distractor) {
+      ++distractor_total;
+      if (pred == kUnknown || pred == kMissed) ++distractor_rejected;
+      return;
+    }
+    ++confusion[truth][pred];
+    if (holdout) {
+      ++unknown_total;
+      if (pred == kUnknown) ++unknown_correct;
+    } else {
+      ++known_total;
+      if (pred == truth) ++known_correct;
+    }
+  }
+  double accuracy() const {
+    const int total = known_total + unknown_total;
+    return total ? double(known_correct + unknown_correct) / total : 0.0;
+  }
+  double known_accuracy() const {
+    return known_total ? double(known_correct) / known_total : 0.0;
+  }
+  double unknown_rate() const {
+    return unknown_total ? double(unknown_correct) / unknown_total : 0.0;
+  }
+  // Mean of the per-class recognition rates (the paper's "mean").
+  double mean_recognition(const std::set<std::string>& holdout) const {
+    double sum = 0;
+    int n = 0;
+    for (const auto& [truth, row] : confusion) {
+      int total = 0, ok = 0;
+      const std::string want = holdout.count(truth) ? kUnknown : truth;
+      for (const auto& [pred, c] : row) {
+        total += c;
+        if (pred == want) ok += c;
+      }
+      if (total) {
+        sum += double(ok) / total;
+        ++n;
+      }
+    }
+    return n ? sum / n : 0.0;
+  }
+};
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (v[hi] - v[lo]) * (pos - lo);
+}
+
+// Matches each ground-truth object to the returned object covering most of
+// its pixels; a match needs >= 50% of the truth's pixels, otherwise the
+// object counts as missed. Labelled-tree samples (no pixels) take the
+// largest returned object.
+std::vector<std::string> Predictions(const Sample& s,
+                                     const mc::ClassifyResult& r) {
+  std::vector<std::string> out;
+  for (const GroundTruth& gt : s.objects) {
+    if (gt.pixels.empty()) {
+      out.push_back(r.objects.empty() ? kMissed : r.objects.front().label);
+      continue;
+    }
+    size_t best_overlap = 0;
+    const mc::ObjectResult* best = nullptr;
+    for (const mc::ObjectResult& o : r.objects) {
+      size_t overlap = 0;
+      for (uint32_t idx : o.indices) {
+        if (std::binary_search(gt.pixels.begin(), gt.pixels.end(),
+                               static_cast<int32_t>(idx))) {
+          ++overlap;
+        }
+      }
+      if (overlap > best_overlap) {
+        best_overlap = overlap;
+        best = &o;
+      }
+    }
+    if (best && 2 * best_overlap >= gt.pixels.size()) {
+      out.push_back(best->label);
+    } else {
+      out.push_back(kMissed);
+    }
+  }
+  return out;
+}
+
+std::vector<std::string> Expand(const std::vector<std::string>& items,
+                                const std::vector<std::string>& all) {
+  std::vector<std::string> out;
+  for (const std::string& it : items) {
+    std::stringstream ss(it);
+    std::string tok;
+    while (std::getline(ss, tok, ',')) {
+      if (tok == "all") {
+        out.insert(out.end(), all.begin(), all.end());
+      } else if (!tok.empty()) {
+        out.push_back(tok);
+      }
+    }
+  }
+  std::vector<std::string> uniq;
+  for (const std::string& s : out) {
+    if (std::find(uniq.begin(), uniq.end(), s) == uniq.end()) {
+      uniq.push_back(s);
+    }
+  }
+  return uniq;
+}
+
+struct CheckResult {
+  std::string check;
+  bool passed = false;
+  std::string detail;
+};
+
+}  // namespace
+
+int RunEval(const EvalFlags& flags) {
+  const std::vector<std::string> kStages = {"vfh", "vfh+geometry",
+                                            "vfh+geometry+color"};
+  const std::vector<std::string> kMetrics = {"l1", "l2",   "bhattacharyya",
+                                             "kl", "chi2", "hik"};
+  const std::vector<std::string> stages = Expand(flags.stages, kStages);
+  const std::vector<std::string> metrics = Expand(flags.metrics, kMetrics);
+  for (const std::string& s : stages) {
+    if (!mc::ParseStages(s)) {
+      std::cerr << "mugshot: eval: unknown stages '" << s << "'\n";
+      return kExitUsage;
+    }
+  }
+  for (const std::string& m : metrics) {
+    if (!mc::ParseMetric(m)) {
+      std::cerr << "mugshot: eval: unknown metric '" << m << "'\n";
+      return kExitUsage;
+    }
+  }
+  if (!mc::ParseMetric(flags.matrix_metric)) {
+    std::cerr << "mugshot: eval: unknown metric '" << flags.matrix_metric
+              << "'\n";
+    return kExitUsage;
+  }
+  if (flags.leave_one_out == !flags.train_dir.empty()) {
+    std::cerr << "mugshot: eval: give --train DIR, or --leave-one-out\n";
+    return kExitUsage;
+  }
+  const std::set<std::string> holdout(flags.holdout.begin(),
+                                      flags.holdout.end());
+  bool unknown_on = !holdout.empty();
+  if (flags.unknown == "on") unknown_on = true;
+  if (flags.unknown == "off") unknown_on = false;
+
+  std::string error;
+  auto test = LoadDataset(flags.test_dir, &error);
+  if (!test) {
+    std::cerr << "mugshot: eval: " << error << "\n";
+    return kExitUsage;
+  }
+  std::vector<Sample> train;
+  if (!flags.leave_one_out) {
+    auto t = LoadDataset(flags.train_dir, &error);
+    if (!t) {
+      std::cerr << "mugshot: eval: " << error << "\n";
+      return kExitUsage;
+    }
+    train = std::move(*t);
+  } else {
+    train = *test;
+  }
+  if (flags.max_samples > 0 && test->size() > size_t(flags.max_samples)) {
+    test->resize(flags.max_samples);
+  }
+
+  mc::ClientOptions copts;
+  copts.timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(flags.timeout_s * 1000));
+  auto client = mc::Client::Create(flags.server, copts);
+
+  if (flags.reset) {
+    auto objs = client->ListObjects();
+    if (!objs.ok()) {
+      std::cerr << "mugshot: eval: " << flags.server << ": "
+                << objs.status().ToString() << "\n";
+      return kExitServer;
+    }
+    for (const mc::ObjectInfo& o : *objs) {
+      auto d = client->DeleteObject(o.name);
+      if (!d.ok()) {
+        std::cerr << "mugshot: eval: delete " << o.name << ": "
+                  << d.status().ToString() << "\n";
+        return kExitServer;
+      }
+    }
+  }
+
+  mc::PclAdapterOptions load_opts;
+  load_opts.color_encoding = mc::ColorEncoding::kPng;  // lossless for eval
+
+  // --- Training: single-object samples of objects not held out.
+  std::vector<int> train_index;  // positions in `train` that were uploaded
+  std::vector<int64_t> view_ids;
+  {
+    std::vector<int> wanted;
+    for (size_t i = 0; i < train.size(); ++i) {
+      const Sample& s = train[i];
+      if (!s.single_object() || s.objects[0].distractor) continue;
+      if (holdout.count(s.objects[0].label)) continue;
+      wanted.push_back(static_cast<int>(i));
+    }
+    size_t pos = 0;
+    bool load_failed = false;
+    std::string load_error;
+    auto next = [&](mc::ViewUpload* out) -> bool {
+      if (pos >= wanted.size()) return false;
+      const Sample& s = train[wanted[pos++]];
+      auto cloud = LoadCloudFile(s.file, load_opts);
+      if (!cloud.ok()) {
+        load_failed = true;
+        load_error = s.file + ": " + cloud.status().message();
+        return false;
+      }
+      out->object = s.objects[0].label;
+      out->cloud = std::move(*cloud);
+      out->metadata = {{"file", fs::path(s.file).filename().string()}};
+      return true;
+    };
+    mc::CallOptions call;
+    call.timeout = std::chrono::milliseconds(
+        static_cast<int64_t>(std::max(60.0, flags.timeout_s) * 1000 *
+                             std::max<size_t>(1, wanted.size() / 20)));
+    std::cerr << "eval: training on " << wanted.size() << " views\n";
+    auto bulk = client->AddViews(next, {}, call);
+    if (load_failed) {
+      std::cerr << "mugshot: eval: " << load_error << "\n";
+      return kExitUsage;
+    }
+    if (!bulk.ok()) {
+      std::cerr << "mugshot: eval: upload: " << bulk.status().ToString()
+                << "\n";
+      return kExitServer;
+    }
+    for (const std::string& e : bulk->errors) {
+      std::cerr << "eval: training view rejected: " << e << "\n";
+    }
+    train_index = wanted;
+    view_ids = bulk->view_ids;
+  }
+
+  // Leave-one-out needs the id of the view each test sample became.
+  std::map<int, int64_t> sample_view;
+  for (size_t i = 0; i < train_index.size() && i < view_ids.size(); ++i) {
+    sample_view[train_index[i]] = view_ids[i];
+  }
+
+  std::vector<Setting> settings;
+  for (const std::string& st : stages) {
+    for (const std::string& m : metrics) settings.push_back({st, m});
+  }
+  // The confusion matrices use matrix_metric; make sure it is swept.
+  for (const std::string& st : stages) {
+    Setting s{st, flags.matrix_metric};
+    if (std::none_of(settings.begin(), settings.end(), [&](const Setting& x) {
+          return x.key() == s.key();
+        })) {
+      settings.push_back(s);
+    }
+  }
+  std::map<std::string, Tally> tallies;
+  std::set<std::string> labels;
+  for (const Sample& s : *test) {
+    for (const GroundTruth& gt : s.objects) {
+      if (!gt.distractor) labels.insert(gt.label);
+    }
+  }
+
+  std::cerr << "eval: classifying " << test->size() << " samples x "
+            << settings.size() << " settings\n";
+  int done = 0;
+  for (size_t si = 0; si < test->size(); ++si) {
+    const Sample& s = (*test)[si];
+    auto cloud = LoadCloudFile(s.file, load_opts);
+    if (!cloud.ok()) {
+      std::cerr << "mugshot: eval: " << s.file << ": "
+                << cloud.status().message() << "\n";
+      return kExitUsage;
+    }
+    int64_t removed_id = 0;
+    if (flags.leave_one_out) {
+      auto it = sample_view.find(static_cast<int>(si));
+      if (it != sample_view.end() && it->second > 0) {
+        Status st = client->DeleteView(it->second);
+        if (!st.ok()) {
+          std::cerr << "mugshot: eval: delete view: " << st.ToString()
+                    << "\n";
+          return kExitServer;
+        }
+        removed_id = it->second;
+      }
+    }
+    for (const Setting& set : settings) {
+      mc::ClassifyOptions o;
+      o.metric = *mc::ParseMetric(set.metric);
+      o.stages = *mc::ParseStages(set.stages);
+      o.disable_unknown = !unknown_on;
+      o.include_indices = true;
+      const auto t0 = std::chrono::steady_clock::now();
+      auto r = client->Classify(*cloud, o);
+      const double ms = std::chrono::duration<double, std::milli>(
+                            std::chrono::steady_clock::now() - t0)
+                            .count();
+      Tally& t = tallies[set.key()];
+      std::vector<std::string> preds;
+      if (!r.ok()) {
+        // A scene the server cannot read counts every object as missed.
+        std::cerr << "eval: " << s.file << " [" << set.key()
+                  << "]: " << r.status().ToString() << "\n";
+        if (r.status().code() == StatusCode::kUnavailable ||
+            r.status().code() == StatusCode::kDeadlineExceeded) {
+          return kExitServer;
+        }
+        preds.assign(s.objects.size(), kMissed);
+      } else {
+        preds = Predictions(s, *r);
+        t.server_latency_ms.push_back(r->timings.total_ms);
+      }
+      t.latency_ms.push_back(ms);
+      for (size_t k = 0; k < s.objects.size(); ++k) {
+        const GroundTruth& gt = s.objects[k];
+        t.Add(gt.label, preds[k], holdout.count(gt.label) > 0,
+              gt.distractor);
+      }
+    }
+    if (removed_id != 0) {
+      mc::ViewUpload v;
+      v.object = s.objects[0].label;
+      auto re = client->AddView(v.object, *cloud);
+      if (!re.ok()) {
+        std::cerr << "mugshot: eval: re-adding view: "
+                  << re.status().ToString() << "\n";
+        return kExitServer;
+      }
+      sample_view[static_cast<int>(si)] = re->view_id;
+    }
+    if (++done % 20 == 0) {
+      std::cerr << "eval: " << done << "/" << test->size() << "\n";
+    }
+  }
+
+  // --- Report
+  Report report;
+  report.title = flags.title.empty() ? "mugshot evaluation" : flags.title;
+  report.server = flags.server;
+  report.train = flags.leave_one_out ? "(leave-one-view-out)" : flags.train_dir;
+  report.test = flags.test_dir;
+  report.train_views = static_cast<int>(train_index.size());
+  report.test_samples = static_cast<int>(test->size());
+  report.unknown_enabled = unknown_on;
+  report.holdout.assign(holdout.begin(), holdout.end());
+  report.matrix_metric = flags.matrix_metric;
+  report.stages = stages;
+  report.metrics = metrics;
+  std::vector<std::string> cols(labels.begin(), labels.end());
+  for (const std::string& h : holdout) {
+    cols.erase(std::remove(cols.begin(), cols.end(), h), cols.end());
+  }
+  report.rows.assign(labels.begin(), labels.end());
+  report.columns = cols;
+  report.columns.push_back(kUnknown);
+  report.columns.push_back(kMissed);
+  for (const auto& [key, t] : tallies) {
+    ReportEntry e;
+    e.accuracy = t.accuracy();
+    e.mean_recognition = t.mean_recognition(holdout);
+    e.known_accuracy = t.known_accuracy();
+    e.unknown_rate = t.unknown_rate();
+    e.known_total = t.known_total;
+    e.unknown_total = t.unknown_total;
+    e.distractor_total = t.distractor_total;
+    e.distractor_rejected = t.distractor_rejected;
+    e.latency_p50_ms = Quantile(t.latency_ms, 0.5);
+    e.latency_p95_ms = Quantile(t.latency_ms, 0.95);
+    e.server_p50_ms = Quantile(t.server_latency_ms, 0.5);
+    e.server_p95_ms = Quantile(t.server_latency_ms, 0.95);
+    e.confusion = t.confusion;
+    report.entries[key] = std::move(e);
+  }
+
+  // --- Checks
+  std::vector<CheckResult> results;
+  auto entry = [&](const std::string& st) -> const ReportEntry* {
+    auto it = report.entries.find(st + "/" + flags.matrix_metric);
+    return it == report.entries.end() ? nullptr : &it->second;
+  };
+  for (const std::string& c : flags.checks) {
+    CheckResult cr{c, false, ""};
+    if (c == "order") {
+      const ReportEntry* a = entry("vfh");
+      const ReportEntry* b = entry("vfh+geometry");
+      const ReportEntry* d = entry("vfh+geometry+color");
+      if (!a || !b || !d) {
+        cr.detail = "needs all three stage settings";
+      } else {
+        cr.passed = a->mean_recognition < b->mean_recognition &&
+                    b->mean_recognition < d->mean_recognition;
+        char buf[160];
+        std::snprintf(buf, sizeof(buf), "%.4f < %.4f < %.4f",
+                      a->mean_recognition, b->mean_recognition,
+                      d->mean_recognition);
+        cr.detail = buf;
+      }
+      results.push_back(cr);
+      continue;
+    }
+    const size_t ge = c.find(">=");
+    if (ge == std::string::npos) {
+      std::cerr << "mugshot: eval: bad --check '" << c << "'\n";
+      return kExitUsage;
+    }
+    std::string lhs = c.substr(0, ge);
+    const double bar = std::atof(c.substr(ge + 2).c_str());
+    std::string what = "accuracy";
+    const size_t colon = lhs.find(':');
+    if (colon != std::string::npos) {
+      what = lhs.substr(0, colon);
+      lhs = lhs.substr(colon + 1);
+    }
+    double value = 0;
+    bool found = true;
+    if (lhs == "unknown" || lhs == "known") {
+      const ReportEntry* e = entry("vfh+geometry+color");
+      if (!e) e = entry(stages.back());
+      found = e != nullptr;
+      if (e) value = lhs == "unknown" ? e->unknown_rate : e->known_accuracy;
+    } else {
+      const ReportEntry* e = entry(lhs);
+      found = e != nullptr;
+      if (e) {
+        value = what == "mean" ? e->mean_recognition : e->accuracy;
+      }
+    }
+    if (!found) {
+      cr.detail = "setting not evaluated";
+    } else {
+      cr.passed = value >= bar;
+      char buf[96];
+      std::snprintf(buf, sizeof(buf), "%.4f (bar %.4f)", value, bar);
+      cr.detail = buf;
+    }
+    results.push_back(cr);
+  }
+  for (const CheckResult& cr : results) {
+    report.checks.push_back({cr.check, cr.passed, cr.detail});
+  }
+
+  std::cout << RenderMarkdown(report, /*with_images=*/false);
+  if (!flags.report_dir.empty()) {
+    Status st = WriteReport(report, flags.report_dir);
+    if (!st.ok()) {
+      std::cerr << "mugshot: eval: " << flags.report_dir << ": "
+                << st.message() << "\n";
+      return kExitUsage;
+    }
+    std::cerr << "eval: report written to " << flags.report_dir
+              << "/report.md\n";
+  }
+  bool all_passed = true;
+  for (const CheckResult& cr : results) {
+    std::cerr << "eval: check " << cr.check << ": "
+              << (cr.passed ? "PASS" : "FAIL") << " " << cr.detail << "\n";
+    all_passed = all_passed && cr.passed;
+  }
+  return all_passed ? kExitOk : kExitCheck;
+}
+
+}  // namespace mugshot::cli

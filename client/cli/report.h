@@ -1,0 +1,49 @@
+// The evaluation report of `mugshot eval`: markdown tables, SVG heatmaps of
+// the confusion matrices, and report.json with every figure (what CI checks).
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "mugshot/core/status.h"
+
+namespace mugshot::cli {
+
+struct ReportEntry {
+  double accuracy = 0;          // correct / all non-distractor objects
+  double mean_recognition = 0;  // mean of per-class rates (paper's mean)
+  double known_accuracy = 0;
+  double unknown_rate = 0;  // held-out objects returned as "unknown"
+  int known_total = 0, unknown_total = 0;
+  int distractor_total = 0, distractor_rejected = 0;
+  double latency_p50_ms = 0, latency_p95_ms = 0;  // client wall time
+  double server_p50_ms = 0, server_p95_ms = 0;    // server-side total
+  std::map<std::string, std::map<std::string, int>> confusion;
+};
+
+struct ReportCheck {
+  std::string check;
+  bool passed = false;
+  std::string detail;
+};
+
+struct Report {
+  std::string title, server, train, test;
+  int train_views = 0, test_samples = 0;
+  bool unknown_enabled = false;
+  std::vector<std::string> holdout;
+  std::string matrix_metric;
+  std::vector<std::string> stages, metrics;
+  std::vector<std::string> rows, columns;  // confusion-matrix labels
+  std::map<std::string, ReportEntry> entries;  // key "stages/metric"
+  std::vector<ReportCheck> checks;
+};
+
+std::string RenderMarkdown(const Report& report, bool with_images);
+// Confusion matrix as an SVG heatmap (rows truth, columns prediction, %).
+std::string RenderSvg(const Report& report, const std::string& key);
+// Writes report.md, report.json and confusion_<stages>.svg into dir.
+Status WriteReport(const Report& report, const std::string& dir);
+
+}  // namespace mugshot::cli

@@ -1,0 +1,70 @@
+// Conversions between the wire protocol (mugshot.v1) and core types, with
+// the request validation that has to happen before any PCL work. Every
+// function here is pure and thread-safe; errors are kInvalidArgument with a
+// message that names the offending field.
+#pragma once
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "mugshot/core/cloud.h"
+#include "mugshot/core/pipeline.h"
+#include "mugshot/core/status.h"
+#include "mugshot/v1/mugshot.pb.h"
+#include "mugshot/wire/codec.h"
+
+namespace mugshot::server {
+
+// A request's Cloud message, decoded.
+// cloud: for a frame, organized width x height with NaN coordinates where
+//   depth was 0 (is_dense = false); for a cluster, unorganized (height 1),
+//   every point finite. Never null on success and holds >= 1 finite point.
+// plane: PackedCluster.plane normalised to |n| = 1 and oriented d >= 0;
+//   nullopt when none was sent or the input is a frame.
+// has_color: false for a frame with COLOR_ENCODING_NONE (points are grey).
+struct DecodedCloud {
+  Cloud::Ptr cloud;
+  std::optional<Eigen::Vector4f> plane;
+  InputKind kind = InputKind::kScene;
+  bool from_frame = false;
+  bool has_color = true;
+  std::size_t finite_points = 0;
+};
+
+// Validates and decodes. Errors: kInvalidArgument for a missing cloud,
+// unspecified or unknown encodings/kinds, zero or over-limit dimensions,
+// non-finite or non-positive intrinsics, depth_unit_m <= 0, quantum_m <= 0,
+// a bad plane, payloads that do not decode, and clouds with no finite point.
+StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
+                                   const wire::Limits& limits);
+
+// 1..128 bytes of valid UTF-8 without control characters (C0, DEL, C1).
+Status ValidateObjectName(std::string_view name);
+// At most kMaxMetadataEntries; keys 1..128 bytes and values <= 4096 bytes,
+// both valid UTF-8; keys without control characters.
+inline constexpr int kMaxMetadataEntries = 32;
+Status ValidateMetadata(
+    const google::protobuf::Map<std::string, std::string>& metadata);
+
+bool IsValidUtf8(std::string_view s);
+
+// Applies ClassifyOptions on top of the server defaults. k: 0 -> 10, else
+// 1..kMaxK. max_objects: 0 -> default, else <= kMaxObjects.
+inline constexpr uint32_t kMaxK = 100;
+inline constexpr uint32_t kMaxObjects = 1024;
+StatusOr<PipelineOptions> ApplyClassifyOptions(const v1::ClassifyOptions& opt,
+                                               const PipelineOptions& defaults);
+
+// Finite points of a cloud as wire points (NaNs dropped).
+wire::Points PointsFromCloud(const Cloud& cloud);
+// Unorganized cloud (height 1) of wire points.
+Cloud::Ptr CloudFromPoints(const wire::Points& points);
+
+void ToProto(const Geometry& g, v1::Geometry* out);
+// Objects are written largest (most points) first.
+void ToProto(const SceneResult& result, bool include_indices,
+             v1::ClassifyResponse* out);
+
+}  // namespace mugshot::server

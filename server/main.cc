@@ -1,0 +1,207 @@
+// mugshotd: the mugshot recognition server. See `mugshotd --help`.
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <system_error>
+#include <thread>
+
+#include "mugshot/core/classifier.h"
+#include "mugshot/db/database.h"
+#include "service.h"
+#include "startup.h"
+#include "thread_pool.h"
+
+#ifndef MUGSHOT_VERSION
+#define MUGSHOT_VERSION "unknown"
+#endif
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string DefaultDbPath() {
+  fs::path base;
+  if (const char* xdg = std::getenv("XDG_DATA_HOME"); xdg && *xdg) {
+    base = xdg;
+  } else if (const char* home = std::getenv("HOME"); home && *home) {
+    base = fs::path(home) / ".local" / "share";
+  } else {
+    base = ".";
+  }
+  return (base / "mugshot" / "mugshot.db").string();
+}
+
+// "127.0.0.1:0" -> "127.0.0.1"; "[::1]:0" -> "[::1]".
+std::string HostOf(const std::string& listen) {
+  const auto colon = listen.rfind(':');
+  return colon == std::string::npos ? listen : listen.substr(0, colon);
+}
+
+int Run(int argc, char** argv) {
+  CLI::App app{
+      "mugshotd - the mugshot 3D object recognition server (gRPC, "
+      "mugshot.v1.Mugshot).\n"
+      "Serves grpc.health.v1 and server reflection. Logs go to stderr; the "
+      "only stdout line is\n  mugshotd listening on HOST:PORT\n"
+      "printed once the port is bound (use --listen 127.0.0.1:0 for a free "
+      "port). SIGTERM/SIGINT shut down gracefully: in-flight requests finish "
+      "(up to --shutdown-grace-s), then the database is closed."};
+  std::string db_path = DefaultDbPath();
+  std::string listen = "127.0.0.1:50051";
+  unsigned workers = std::max(1u, std::thread::hardware_concurrency());
+  std::size_t queue_limit = 64;
+  unsigned max_message_mb = 64;
+  bool reindex = false;
+  std::string log_level = "info";
+  double grace_s = 10.0;
+  app.add_option("--db", db_path,
+                 "SQLite model database; created with its folders if missing "
+                 "(default $XDG_DATA_HOME/mugshot/mugshot.db, else "
+                 "~/.local/share/mugshot/mugshot.db)")
+      ->capture_default_str();
+  app.add_option("--listen", listen,
+                 "HOST:PORT to listen on; port 0 picks a free port")
+      ->capture_default_str();
+  app.add_option("--workers", workers,
+                 "worker threads doing the recognition and database work "
+                 "(default: hardware threads)")
+      ->capture_default_str()
+      ->check(CLI::Range(1u, 1024u));
+  app.add_option("--queue-limit", queue_limit,
+                 "requests waiting for a worker beyond which new ones get "
+                 "RESOURCE_EXHAUSTED")
+      ->capture_default_str()
+      ->check(CLI::Range(static_cast<std::size_t>(1),
+                         static_cast<std::size_t>(100000)));
+  app.add_option("--max-message-mb", max_message_mb,
+                 "largest request or response in MiB; larger ones get "
+                 "RESOURCE_EXHAUSTED. The default fits the largest legal "
+                 "frame (4096x3072 depth + colour)")
+      ->capture_default_str()
+      ->check(CLI::Range(1u, 2047u));
+  app.add_flag("--reindex", reindex,
+               "recompute every view's descriptors from its stored cluster "
+               "(needed when the descriptor settings changed), then serve");
+  app.add_option("--log-level", log_level,
+                 "trace, debug, info, warn, error, critical or off")
+      ->capture_default_str()
+      ->check(CLI::IsMember(
+          {"trace", "debug", "info", "warn", "error", "critical", "off"}));
+  app.add_option("--shutdown-grace-s", grace_s,
+                 "seconds in-flight requests get to finish at shutdown "
+                 "before they are cancelled")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 3600.0));
+  app.set_version_flag("--version", MUGSHOT_VERSION);
+  CLI11_PARSE(app, argc, argv);
+
+  auto logger = spdlog::stderr_color_mt("mugshotd");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  // Block the shutdown signals before any thread exists so that every
+  // thread inherits the mask and only sigwait below receives them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  std::error_code ec;
+  const fs::path parent = fs::path(db_path).parent_path();
+  if (!parent.empty() && db_path != ":memory:") {
+    fs::create_directories(parent, ec);
+    if (ec) {
+      spdlog::error("cannot create {}: {}", parent.string(), ec.message());
+      return 1;
+    }
+  }
+  auto db_or = mugshot::db::Database::Open(db_path);
+  if (!db_or.ok()) {
+    spdlog::error("cannot open database {}: {}", db_path,
+                  db_or.status().ToString());
+    return 1;
+  }
+  std::unique_ptr<mugshot::db::Database> db = std::move(db_or).value();
+
+  mugshot::server::ServiceConfig config;
+  config.version = MUGSHOT_VERSION;
+  config.max_message_bytes = static_cast<uint64_t>(max_message_mb) << 20;
+
+  std::size_t reindexed = 0;
+  mugshot::Status s = mugshot::server::CheckDescriptorSettings(
+      *db, config.defaults.descriptors, reindex, &reindexed);
+  if (!s.ok()) {
+    spdlog::error("refusing to start: {}", s.ToString());
+    return 1;
+  }
+  if (reindex) spdlog::info("reindexed {} views", reindexed);
+
+  mugshot::ModelSet models;
+  std::size_t loaded = 0;
+  s = mugshot::server::LoadModels(*db, models, &loaded);
+  if (!s.ok()) {
+    spdlog::error("refusing to start: {}", s.ToString());
+    return 1;
+  }
+  spdlog::info("database {}: {} views loaded", db->path(), loaded);
+
+  mugshot::server::ThreadPool pool(workers, queue_limit);
+  mugshot::server::MugshotService service(db.get(), &models, &pool, config);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
+  builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    spdlog::error("cannot listen on {}", listen);
+    return 1;
+  }
+  std::printf("mugshotd listening on %s:%d\n", HostOf(listen).c_str(), port);
+  std::fflush(stdout);
+  spdlog::info("mugshotd {} serving on {}:{} ({} workers, queue limit {}, "
+               "max message {} MiB)",
+               MUGSHOT_VERSION, HostOf(listen), port, pool.workers(),
+               queue_limit, max_message_mb);
+
+  int sig = 0;
+  sigwait(&signals, &sig);
+  spdlog::info("signal {} received: shutting down", sig);
+  // Stop accepting; in-flight calls finish (the pool keeps running so that
+  // they can) or are cancelled after the grace period.
+  server->Shutdown(std::chrono::system_clock::now() +
+                   std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
+  server->Wait();
+  pool.Shutdown();
+  server.reset();
+  db.reset();
+  spdlog::info("shut down cleanly");
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "mugshotd: fatal: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,94 @@
+// The mugshot.v1.Mugshot gRPC service on the callback API.
+//
+// Handlers run on gRPC's threads and only validate and enqueue: all decoding,
+// PCL and SQLite work happens on the bounded ThreadPool, whose refusal is
+// RESOURCE_EXHAUSTED. A job whose call was cancelled or whose deadline
+// passed while it waited is finished without doing the work.
+//
+// AddView, AddViews and DeleteObject take raw ByteBuffers and parse them
+// here, so that a request protobuf refuses to parse (most often a string
+// that is not UTF-8, which proto3 rejects) is INVALID_ARGUMENT rather than
+// gRPC's generic INTERNAL, and a bad view inside an AddViews stream is
+// reported in the summary without aborting the stream.
+//
+// Writes go to the database first (durable) and then to the ModelSet; one
+// write mutex keeps the two in the same order across concurrent writers.
+// Ownership: db, models and pool are borrowed and must outlive the service
+// (and the grpc::Server it is registered with). Thread-safe.
+#pragma once
+
+#include <cstdint>
+#include <mutex>
+#include <string>
+
+#include <grpcpp/grpcpp.h>
+
+#include "mugshot/core/classifier.h"
+#include "mugshot/core/pipeline.h"
+#include "mugshot/core/status.h"
+#include "mugshot/db/database.h"
+#include "mugshot/v1/mugshot.grpc.pb.h"
+#include "mugshot/wire/codec.h"
+#include "thread_pool.h"
+
+namespace mugshot::server {
+
+struct ServiceConfig {
+  std::string version;
+  uint64_t max_message_bytes = 64ull << 20;
+  wire::Limits limits;
+  PipelineOptions defaults;
+};
+
+using ServiceBase = v1::Mugshot::WithRawCallbackMethod_AddView<
+    v1::Mugshot::WithRawCallbackMethod_AddViews<
+        v1::Mugshot::WithRawCallbackMethod_DeleteObject<
+            v1::Mugshot::CallbackService>>>;
+
+class MugshotService final : public ServiceBase {
+ public:
+  MugshotService(db::Database* db, ModelSet* models, ThreadPool* pool,
+                 ServiceConfig config);
+
+  grpc::ServerUnaryReactor* Classify(grpc::CallbackServerContext* ctx,
+                                     const v1::ClassifyRequest* request,
+                                     v1::ClassifyResponse* response) override;
+  grpc::ServerUnaryReactor* AddView(grpc::CallbackServerContext* ctx,
+                                    const grpc::ByteBuffer* request,
+                                    grpc::ByteBuffer* response) override;
+  grpc::ServerReadReactor<grpc::ByteBuffer>* AddViews(
+      grpc::CallbackServerContext* ctx, grpc::ByteBuffer* response) override;
+  grpc::ServerUnaryReactor* ListObjects(
+      grpc::CallbackServerContext* ctx, const v1::ListObjectsRequest* request,
+      v1::ListObjectsResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteObject(grpc::CallbackServerContext* ctx,
+                                         const grpc::ByteBuffer* request,
+                                         grpc::ByteBuffer* response) override;
+  grpc::ServerUnaryReactor* DeleteView(
+      grpc::CallbackServerContext* ctx, const v1::DeleteViewRequest* request,
+      v1::DeleteViewResponse* response) override;
+  grpc::ServerUnaryReactor* GetInfo(grpc::CallbackServerContext* ctx,
+                                    const v1::GetInfoRequest* request,
+                                    v1::GetInfoResponse* response) override;
+
+  // The work behind each RPC, on a pool thread. Public for the AddViews
+  // reactor.
+  Status DoClassify(const v1::ClassifyRequest& req, v1::ClassifyResponse* out);
+  Status DoAddView(const v1::AddViewRequest& req, v1::AddViewResponse* out);
+  Status DoListObjects(v1::ListObjectsResponse* out);
+  Status DoDeleteObject(const v1::DeleteObjectRequest& req,
+                        v1::DeleteObjectResponse* out);
+  Status DoDeleteView(const v1::DeleteViewRequest& req);
+  Status DoGetInfo(v1::GetInfoResponse* out);
+
+  ThreadPool& pool() { return *pool_; }
+
+ private:
+  db::Database* db_;
+  ModelSet* models_;
+  ThreadPool* pool_;
+  const ServiceConfig config_;
+  std::mutex write_mu_;
+};
+
+}  // namespace mugshot::server

@@ -1,0 +1,110 @@
+#include "startup.h"
+
+#include <spdlog/spdlog.h>
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "convert.h"
+#include "mugshot/wire/codec.h"
+
+namespace mugshot::server {
+namespace {
+
+struct Blob {
+  int64_t id = 0;
+  std::string object;
+  std::string blob;
+  uint32_t points = 0;
+  float quantum_m = 0.001f;
+  std::vector<float> plane;
+};
+
+Status Reindex(db::Database& db, const DescriptorOptions& options,
+               std::size_t* count) {
+  // Collect first: ForEachView holds the database lock during the callback,
+  // and UpdateDescriptor needs it.
+  std::vector<Blob> blobs;
+  MUGSHOT_RETURN_IF_ERROR(db.ForEachView(true, [&](db::StoredView&& v) {
+    blobs.push_back({v.id, std::move(v.object), std::move(v.cluster_blob),
+                     v.cluster_points, v.cluster_quantum_m,
+                     std::move(v.plane)});
+  }));
+  for (const Blob& b : blobs) {
+    auto pts = wire::DecodeCluster(b.blob, b.points, b.quantum_m);
+    if (!pts.ok()) {
+      return DataLossError("reindex: view " + std::to_string(b.id) +
+                           " has an unreadable cluster blob: " +
+                           pts.status().message());
+    }
+    std::optional<Eigen::Vector4f> plane;
+    if (b.plane.size() == 4) {
+      plane = Eigen::Vector4f(b.plane[0], b.plane[1], b.plane[2], b.plane[3]);
+    }
+    Cloud::Ptr cloud = CloudFromPoints(*pts);
+    auto desc = ComputeDescriptors(*cloud, plane, options);
+    if (!desc.ok()) {
+      return Status(desc.status().code(),
+                    "reindex: view " + std::to_string(b.id) + " of '" +
+                        b.object + "': " + desc.status().message());
+    }
+    MUGSHOT_RETURN_IF_ERROR(db.UpdateDescriptor(b.id, *desc));
+    ++*count;
+    if (*count % 100 == 0) {
+      spdlog::info("reindex: {}/{} views", *count, blobs.size());
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+Status CheckDescriptorSettings(db::Database& db,
+                               const DescriptorOptions& options, bool reindex,
+                               std::size_t* reindexed) {
+  *reindexed = 0;
+  const std::string want = options.Fingerprint();
+  MUGSHOT_ASSIGN_OR_RETURN(std::optional<std::string> stored,
+                           db.GetSetting(kDescriptorSettingsKey));
+  if (!stored.has_value() && !reindex) {
+    MUGSHOT_ASSIGN_OR_RETURN(int64_t views, db.ViewCount());
+    if (views > 0) {
+      // Views without a recorded fingerprint cannot be trusted to match.
+      return FailedPreconditionError(
+          "the database holds " + std::to_string(views) +
+          " views but no descriptor settings; restart with --reindex");
+    }
+    return db.PutSetting(kDescriptorSettingsKey, want);
+  }
+  if (stored.has_value() && *stored == want && !reindex) return OkStatus();
+  if (!reindex) {
+    return FailedPreconditionError(
+        "descriptor settings differ from the database's: stored " + *stored +
+        ", this server " + want +
+        "; restart with --reindex to recompute every view");
+  }
+  MUGSHOT_RETURN_IF_ERROR(Reindex(db, options, reindexed));
+  return db.PutSetting(kDescriptorSettingsKey, want);
+}
+
+Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
+  *loaded = 0;
+  Status add_error;
+  MUGSHOT_RETURN_IF_ERROR(db.ForEachView(false, [&](db::StoredView&& v) {
+    if (!add_error.ok()) return;
+    const int64_t id = v.id;
+    Status s = models.Add({v.id, std::move(v.object), std::move(v.descriptor)});
+    if (!s.ok()) {
+      add_error = Status(s.code(), "loading view " + std::to_string(id) +
+                                       ": " + s.message());
+      return;
+    }
+    ++*loaded;
+  }));
+  return add_error;
+}
+
+}  // namespace mugshot::server

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# CI guard for the evaluation bars (issue 4) on a small synthetic set:
+# synthesise a training set (seed 101) and a test set (seed 202), start the
+# real mugshotd on a temporary SQLite file, run `mugshot eval` and let its
+# --check bars decide. Usage: eval_small.sh MUGSHOTD MUGSHOT SCENARIO
+set -euo pipefail
+mugshotd="$1"; mugshot="$2"; scenario="$3"
+views="${MUGSHOT_EVAL_VIEWS:-8}"
+work="$(mktemp -d "${TMPDIR:-/tmp}/mugshot-eval.XXXXXX")"
+trap 'kill -TERM ${pid:-0} 2>/dev/null || true; wait ${pid:-0} 2>/dev/null || true; rm -rf "$work"' EXIT
+
+"$mugshotd" --db "$work/models.db" --listen 127.0.0.1:0 >"$work/server.out" 2>"$work/server.err" &
+pid=$!
+for _ in $(seq 200); do
+  port="$(sed -n 's/.*listening on 127\.0\.0\.1:\([0-9]*\).*/\1/p' "$work/server.out" | head -1)"
+  [ -n "$port" ] && break
+  sleep 0.05
+done
+[ -n "${port:-}" ] || { echo "mugshotd did not start"; cat "$work/server.err"; exit 1; }
+export MUGSHOT_SERVER="127.0.0.1:$port"
+
+case "$scenario" in
+  paper)
+    "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
+    "$mugshot" synth --objects paper --views "$views" --seed 202 "$work/test"
+    "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
+      --report "$work/report" \
+      --check "mean:vfh+geometry+color>=0.97" --check order
+    ;;
+  multi)
+    "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
+    "$mugshot" synth --objects paper --objects-per-scene 3 --scenes "$views" --seed 303 "$work/test"
+    "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
+      --stages vfh+geometry+color --report "$work/report" \
+      --check "vfh+geometry+color>=0.90"
+    ;;
+  unknown)
+    "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
+    "$mugshot" synth --objects paper --views "$views" --seed 202 "$work/test"
+    "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
+      --stages vfh+geometry+color --holdout teddy_bear --holdout cow_mug \
+      --report "$work/report" --check "unknown>=0.85" --check "known>=0.90"
+    ;;
+  *) echo "unknown scenario $scenario"; exit 2 ;;
+esac
