@@ -29,3 +29,16 @@ add_subdirectory(wire)
 add_subdirectory(db)
 add_subdirectory(sim)
 add_subdirectory(integration)
+
+if(MUGSHOT_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
+
+# Fuzzing (tests/fuzz, docs/RELIABILITY.md): the libFuzzer targets need clang
+# and MUGSHOT_BUILD_FUZZERS (deploy/fuzz.sh); every other build replays the
+# saved crash inputs as ordinary CTest tests (label "fuzz").
+option(MUGSHOT_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
+option(MUGSHOT_FUZZ_REPLAY "Replay tests/fuzz regressions in normal builds" ON)
+if(MUGSHOT_BUILD_FUZZERS OR MUGSHOT_FUZZ_REPLAY)
+  add_subdirectory(fuzz)
+endif()

@@ -32,6 +32,12 @@ namespace {
 // best supporting plane is chosen. Tables usually come first or second, after
 // a floor or wall at most; more candidates cost time without changing picks.
 constexpr int kMaxPlaneCandidates = 4;
+// Wall test (see SegmentSceneImpl): a candidate at most this |cos| to the
+// chosen plane whose inliers span this much height, or reach this far below
+// the chosen plane, is a wall, not an object face.
+constexpr float kWallMaxCos = 0.5f;
+constexpr float kWallMinSpanM = 0.40f;
+constexpr float kWallBelowTopM = 0.03f;
 // A later plane must hold at least this share of the first one's points to be
 // a candidate; smaller ones are box faces and clutter.
 constexpr float kMinCandidateShare = 0.1f;
@@ -785,8 +791,32 @@ StatusOr<SceneSegmentation> SegmentSceneImpl(
   }
   result.plane.inlier_count = inliers;
 
-  const std::vector<VoxelCluster> clusters =
-      ClusterVoxels(grid, *chosen.frame, options, /*excluded=*/nullptr);
+  // A wall the table stands against is a second plane, perpendicular to the
+  // table, whose inliers reach far above any object or below the table top.
+  // Its strip just above the table top lies inside the table's hull and would
+  // come out as a thin "object"; leave such walls out of the clustering. A
+  // box face (also perpendicular, but short and never below the top) stays.
+  std::vector<char> walls(grid.centroids->size(), 0);
+  bool any_wall = false;
+  for (size_t j = 0; j < cands.size(); ++j) {
+    if (j == best) continue;
+    const float cos_normals =
+        std::abs(cands[j].plane.head<3>().dot(chosen.plane.head<3>()));
+    if (cos_normals > kWallMaxCos) continue;
+    float lo = std::numeric_limits<float>::max();
+    float hi = std::numeric_limits<float>::lowest();
+    for (int v : cands[j].inliers) {
+      const float h =
+          chosen.frame->Height((*grid.centroids)[v].getVector3fMap());
+      lo = std::min(lo, h);
+      hi = std::max(hi, h);
+    }
+    if (hi - lo < kWallMinSpanM && lo > -kWallBelowTopM) continue;
+    for (int v : cands[j].inliers) walls[v] = 1;
+    any_wall = true;
+  }
+  const std::vector<VoxelCluster> clusters = ClusterVoxels(
+      grid, *chosen.frame, options, any_wall ? &walls : nullptr);
   result.objects =
       MapToFullResolution(scene, grid, *chosen.frame, clusters, options);
   return result;

@@ -1,0 +1,53 @@
+#!/bin/sh
+# Runs every mugshot benchmark and the load generator.
+#   tests/bench/run_all.sh BUILD_DIR [--tiny] [--out DIR] [--filter REGEX]
+# Full run: medians of 5 repetitions (aggregates only), JSON per binary in
+# DIR (default BUILD_DIR/bench-results), the load generator against a
+# spawned mugshotd. --tiny: every case once on tiny inputs (CI smoke test,
+# no timings checked). Needs ../shared/data (MUGSHOT_DATA_DIR overrides).
+set -eu
+if [ $# -lt 1 ]; then
+  echo "usage: $0 BUILD_DIR [--tiny] [--out DIR] [--filter REGEX]" >&2
+  exit 2
+fi
+build=$1
+shift
+tiny=0
+out="$build/bench-results"
+filter="."
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --tiny) tiny=1 ;;
+    --out) out=$2; shift ;;
+    --filter) filter=$2; shift ;;
+    *) echo "unknown argument $1" >&2; exit 2 ;;
+  esac
+  shift
+done
+bin="$build/tests/bench"
+mkdir -p "$out"
+
+if [ "$tiny" = 1 ]; then
+  gb_args="--benchmark_min_time=0.000001 --benchmark_repetitions=1"
+  tiny_flag="--tiny"
+else
+  gb_args="--benchmark_min_time=0.2 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true"
+  tiny_flag=""
+fi
+
+echo "== machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+echo "== load: $(uptime)"
+for b in knn_bench wire_bench scene_bench; do
+  echo "== $b"
+  # shellcheck disable=SC2086  # gb_args is a word list on purpose
+  "$bin/$b" $tiny_flag $gb_args --benchmark_filter="$filter" \
+    --benchmark_out="$out/$b.json" --benchmark_out_format=json
+done
+echo "== loadgen"
+"$bin/loadgen" --spawn "$build/server/mugshotd" $tiny_flag \
+  --workdir "$out/loadgen" --out "$out/loadgen.json"
+echo "== load after: $(uptime)"
+if [ "$tiny" = 0 ] && command -v python3 >/dev/null; then
+  python3 "$(dirname "$0")/summarize.py" "$out" > "$out/summary.md"
+  echo "== summary: $out/summary.md"
+fi
