@@ -40,6 +40,10 @@
 namespace mugshot {
 namespace {
 
+// Size of the VFH shortlist re-ranked by geometry and colour, in units of k.
+constexpr std::size_t kShortlistFactor = 5;
+
+
 constexpr float kMaxColorDistance = 6.9f;  // -ln(1e-3)
 // Views used by the leave-one-out calibration at most (chosen with a fixed
 // seed when there are more): keeps it at ~1e3 searches.
@@ -269,13 +273,19 @@ struct ModelSet::Impl {
                                          const Calibration& cal,
                                          const int64_t* exclude) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
-    auto nn = index.Search(q.vfh, exclude ? k + 1 : k, opt.metric);
+    // With geometry or colour on, the later stages re-rank a VFH shortlist
+    // of kShortlistFactor * k views and keep the best k. VFH alone cannot
+    // tell a small mug from a big one, so with few views per object the
+    // right object is often not among the plain 10 nearest at all.
+    const std::size_t pool =
+        opt.stages == Stages::kVfh ? k : k * kShortlistFactor;
+    auto nn = index.Search(q.vfh, exclude ? pool + 1 : pool, opt.metric);
     if (!nn.ok()) return nn.status();
     std::vector<Candidate> out;
     out.reserve(nn->size());
     for (const Neighbor& n : *nn) {
       if (exclude && n.id == *exclude) continue;
-      if (out.size() == k) break;
+      if (out.size() == pool) break;
       const View& m = views.at(n.id);
       Candidate c;
       c.view_id = n.id;
@@ -304,6 +314,7 @@ struct ModelSet::Impl {
                      [](const Candidate& a, const Candidate& b) {
                        return a.score < b.score;
                      });
+    if (out.size() > k) out.resize(k);
     return out;
   }
 

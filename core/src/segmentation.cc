@@ -20,6 +20,7 @@
 #include <exception>
 #include <limits>
 #include <memory>
+#include <unordered_map>
 #include <numeric>
 #include <string>
 #include <utility>
@@ -377,6 +378,61 @@ Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
   return plane;
 }
 
+// The plane's extent is the hull of its largest connected patch, not of all
+// its inliers: the infinite table plane also grazes far things at table
+// height (a strip of the back wall, the tops of boxes across the room), and a
+// hull reaching them would let a whole distant wall count as "on the table".
+// Connectivity is 8-neighbourhood on a kPatchCellM grid in plane coordinates.
+constexpr float kPatchCellM = 0.03f;
+std::vector<Eigen::Vector2f> LargestPatch(
+    const std::vector<Eigen::Vector2f>& projected,
+    const std::vector<int>& voxels, const Grid& grid) {
+  if (projected.size() < 3) return projected;
+  std::unordered_map<uint64_t, int> cell_id;
+  std::vector<int> cell_of(projected.size());
+  std::vector<std::pair<int64_t, int64_t>> cells;
+  for (size_t i = 0; i < projected.size(); ++i) {
+    const int64_t cx = static_cast<int64_t>(std::floor(projected[i].x() / kPatchCellM));
+    const int64_t cy = static_cast<int64_t>(std::floor(projected[i].y() / kPatchCellM));
+    const uint64_t key = (static_cast<uint64_t>(cx + (1 << 30)) << 32) |
+                         static_cast<uint64_t>(cy + (1 << 30));
+    auto it = cell_id.emplace(key, static_cast<int>(cells.size()));
+    if (it.second) cells.emplace_back(cx, cy);
+    cell_of[i] = it.first->second;
+  }
+  std::vector<int> parent(cells.size());
+  for (size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
+  auto find = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (size_t i = 0; i < cells.size(); ++i) {
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        const int64_t nx = cells[i].first + dx, ny = cells[i].second + dy;
+        const uint64_t key = (static_cast<uint64_t>(nx + (1 << 30)) << 32) |
+                             static_cast<uint64_t>(ny + (1 << 30));
+        auto it = cell_id.find(key);
+        if (it != cell_id.end()) {
+          parent[find(static_cast<int>(i))] = find(it->second);
+        }
+      }
+    }
+  }
+  std::vector<long> weight(cells.size(), 0);
+  for (size_t i = 0; i < projected.size(); ++i) {
+    weight[find(cell_of[i])] += grid.weight[voxels[i]];
+  }
+  const int best = static_cast<int>(
+      std::max_element(weight.begin(), weight.end()) - weight.begin());
+  std::vector<Eigen::Vector2f> out;
+  out.reserve(projected.size());
+  for (size_t i = 0; i < projected.size(); ++i) {
+    if (find(cell_of[i]) == best) out.push_back(projected[i]);
+  }
+  return out;
+}
+
 // Fits up to kMaxPlaneCandidates planes, each on what the previous ones left.
 // RANSAC hypotheses are scored on an even subsample of at most
 // kRansacSampleVoxels voxels (a plane of >= 10% of them is still found with
@@ -448,7 +504,7 @@ std::vector<Candidate> FitCandidates(const Grid& grid,
           cand.frame->Project(grid.centroids->points[v].getVector3fMap()));
       taken[v] = 1;
     }
-    cand.frame->BuildHull(std::move(projected));
+    cand.frame->BuildHull(LargestPatch(projected, inliers, grid));
     remaining_weight -= cand.weight;
     cand.inliers = std::move(inliers);
     out.push_back(std::move(cand));
