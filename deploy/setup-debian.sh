@@ -8,6 +8,7 @@ PACKAGES=(
   # toolchain
   build-essential cmake ninja-build ccache pkg-config git
   clang-format clang-tidy
+  clang-14 libclang-rt-14-dev  # libFuzzer + sanitizer runtimes (deploy/fuzz.sh)
   # libraries
   libpcl-dev libeigen3-dev libflann-dev
   libsqlite3-dev sqlite3

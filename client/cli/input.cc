@@ -148,6 +148,40 @@ Status CheckPcdHeader(const std::string& path) {
     return InvalidArgumentError(
         "not a PCD file (header has an unknown line or no DATA line)");
   }
+  // PCL keeps parsing header keywords after DATA (until a line it does not
+  // know), so a body that starts like "COLUMNS..." empties the fields and
+  // crashes the reader. Refuse a body whose first non-empty, non-comment
+  // line PCL would take for a header line (its keywords match by prefix).
+  for (size_t pos = body;;) {
+    if (pos >= head.size()) {
+      if (head.size() == kMaxHeaderBytes) {
+        return InvalidArgumentError("PCD file: cannot find the body");
+      }
+      break;
+    }
+    size_t nl = head.find('\n', pos);
+    if (nl == std::string::npos) nl = head.size();
+    std::string line = head.substr(pos, nl - pos);
+    pos = nl + 1;
+    const size_t a = line.find_first_not_of(" \t\r\n\v\f");
+    if (a == std::string::npos) {
+      if (line.empty()) continue;
+      break;  // only whitespace: PCL stops here
+    }
+    line = line.substr(a);
+    if (line[0] == '#') continue;
+    bool keyword = false;
+    for (const char* k : {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE",
+                          "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS",
+                          "DATA"}) {
+      keyword = keyword || line.compare(0, std::strlen(k), k) == 0;
+    }
+    if (keyword) {
+      return InvalidArgumentError(
+          "PCD file: the data starts with a header keyword");
+    }
+    break;
+  }
   std::vector<uint64_t> sizes, counts;
   size_t fields = 0;
   uint64_t width = 0, height = 1, points = 0;
@@ -256,6 +290,9 @@ Status CheckPlyHeader(const std::string& path) {
   if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body)) {
     return InvalidArgumentError(
         "not a PLY file (header has an unknown line or no end_header)");
+  }
+  for (size_t i = 1; i < lines.size(); ++i) {
+    if (lines[i][0] == "ply") return InvalidArgumentError("PLY header: bad line");
   }
   bool ascii = false, have_format = false;
   uint64_t need = 0, count = 0, record = 0;
