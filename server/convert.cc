@@ -169,12 +169,19 @@ StatusOr<DecodedCloud> DecodePacked(const v1::PackedCluster& pc,
     if (!p.allFinite()) {
       return InvalidArgumentError("cluster.plane has a non-finite value");
     }
-    const float norm = p.head<3>().norm();
-    if (!(norm > 1e-6f)) {
-      return InvalidArgumentError("cluster.plane has a zero normal");
+    // In double: the squared length of a float normal can overflow float
+    // (fuzzer input (-1e34, ...)), which would "normalise" it to zero.
+    Eigen::Vector4d pd = p.cast<double>();
+    const double norm = pd.head<3>().norm();
+    if (!(norm > 1e-6) || !std::isfinite(norm)) {
+      return InvalidArgumentError("cluster.plane has a zero or huge normal");
     }
-    p /= norm;
-    if (p[3] < 0) p = -p;  // the sensor on the positive side (segmentation.h)
+    pd /= norm;
+    if (pd[3] < 0) pd = -pd;  // the sensor on the positive side (segmentation.h)
+    p = pd.cast<float>();
+    if (!p.allFinite() || std::abs(p.head<3>().norm() - 1.0f) > 1e-3f) {
+      return InvalidArgumentError("cluster.plane is not a usable plane");
+    }
     out.plane = p;
   }
 

@@ -183,6 +183,7 @@ Status CheckPcdHeader(const std::string& path) {
     break;
   }
   std::vector<uint64_t> sizes, counts;
+  std::vector<std::string> types;
   size_t fields = 0;
   uint64_t width = 0, height = 1, points = 0;
   bool have_width = false, have_points = false;
@@ -200,6 +201,8 @@ Status CheckPcdHeader(const std::string& path) {
         }
         out.push_back(v);
       }
+    } else if (key == "TYPE") {
+      types.assign(t.begin() + 1, t.end());
     } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
       uint64_t v = 0;
       if (t.size() != 2 || !ParseCount(t[1], &v)) {
@@ -215,6 +218,22 @@ Status CheckPcdHeader(const std::string& path) {
   if (fields == 0) return InvalidArgumentError("PCD header: no FIELDS");
   if (sizes.size() != fields || (!counts.empty() && counts.size() != fields)) {
     return InvalidArgumentError("PCD header: SIZE/COUNT do not match FIELDS");
+  }
+  // PCL lays fields out by SIZE but writes ASCII values by TYPE; a
+  // mismatch (or a missing TYPE) writes past each point.
+  if (types.size() != fields) {
+    return InvalidArgumentError("PCD header: TYPE does not match FIELDS");
+  }
+  for (size_t i = 0; i < fields; ++i) {
+    const uint64_t z = sizes[i];
+    const bool ok = types[i] == "F" ? (z == 4 || z == 8)
+                    : (types[i] == "I" || types[i] == "U")
+                        ? (z == 1 || z == 2 || z == 4 || z == 8)
+                        : false;
+    if (!ok) {
+      return InvalidArgumentError("PCD header: TYPE " + types[i] +
+                                  " with SIZE " + std::to_string(z));
+    }
   }
   if (!have_width) return InvalidArgumentError("PCD header: no WIDTH");
   if (width > kMaxFilePoints || height > kMaxFilePoints ||

@@ -28,6 +28,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <shared_mutex>
 #include <string>
@@ -283,6 +284,7 @@ struct ModelSet::Impl {
     if (!nn.ok()) return nn.status();
     std::vector<Candidate> out;
     out.reserve(nn->size());
+    std::unordered_map<std::string, std::optional<float>> color_memo;
     for (const Neighbor& n : *nn) {
       if (exclude && n.id == *exclude) continue;
       if (out.size() == pool) break;
@@ -297,7 +299,20 @@ struct ModelSet::Impl {
         score += cal.w_geo * c.geometry_distance / cal.s_geo;
       }
       if (UsesColor(opt.stages)) {
-        auto cd = ColorDistance(q, m.descriptor);
+        // Colour is a property of the object more than of one view (a cow
+        // mug's patches come and go with yaw): compare with the object's
+        // closest-coloured view, computed once per object per query.
+        auto memo = color_memo.find(m.object);
+        if (memo == color_memo.end()) {
+          std::optional<float> best_cd;
+          for (int64_t other : by_object.at(m.object)) {
+            if (exclude && other == *exclude) continue;
+            auto d = ColorDistance(q, views.at(other).descriptor);
+            if (d && (!best_cd || *d < *best_cd)) best_cd = d;
+          }
+          memo = color_memo.emplace(m.object, best_cd).first;
+        }
+        auto cd = memo->second;
         if (cd) {
           c.color_distance = *cd;
           score += cal.w_col * *cd / cal.s_col;
@@ -367,7 +382,17 @@ struct ModelSet::Impl {
       Candidate c;
       FillGeometry(v.descriptor, *best, &c);
       dg.push_back(c.geometry_distance);
-      const auto cd = ColorDistance(v.descriptor, best->descriptor);
+      // Object-level colour distance, as Score uses it.
+      auto object_color = [&](const std::string& object) {
+        std::optional<float> out;
+        for (int64_t other : by_object.at(object)) {
+          if (other == id) continue;
+          auto d = ColorDistance(v.descriptor, views.at(other).descriptor);
+          if (d && (!out || *d < *out)) out = d;
+        }
+        return out;
+      };
+      const auto cd = object_color(v.object);
       if (cd) dc.push_back(*cd);
       // The VFH-nearest view of another object: the confuser the later
       // stages must beat.
@@ -387,7 +412,7 @@ struct ModelSet::Impl {
       FillGeometry(v.descriptor, *rival, &cr);
       geo_votes.push_back(Vote(c.geometry_distance, cr.geometry_distance));
       if (cd) {
-        if (auto cdr = ColorDistance(v.descriptor, rival->descriptor)) {
+        if (auto cdr = object_color(rival->object)) {
           col_votes.push_back(Vote(*cd, *cdr));
         }
       }
