@@ -37,6 +37,9 @@ constexpr int kMaxPlaneCandidates = 4;
 // chosen plane whose inliers span this much height, or reach this far below
 // the chosen plane, is a wall, not an object face.
 constexpr float kWallMaxCos = 0.5f;
+// Top-surface rule (ChooseCandidate): planes this parallel, this far apart.
+constexpr float kParallelCos = 0.95f;
+constexpr float kTopSurfaceMarginM = 0.05f;
 constexpr float kWallMinSpanM = 0.40f;
 constexpr float kWallBelowTopM = 0.03f;
 // A later plane must hold at least this share of the first one's points to be
@@ -693,6 +696,21 @@ size_t ChooseCandidate(const Grid& grid, std::vector<Candidate>* cands,
       best_supports = supports;
       best_score = score;
     }
+  }
+  // Objects stand on the top surface: when a parallel plane nearer the
+  // sensor (a table top above the floor) also supports objects, it wins even
+  // though the floor has more points. Without this, a far view picks the
+  // floor and the objects on the table are "too high" to be objects.
+  if (best_supports) {
+    const Eigen::Vector3f n_best = (*cands)[best].plane.head<3>();
+    size_t top = best;
+    for (size_t i = 0; i < cands->size(); ++i) {
+      const Candidate& c = (*cands)[i];
+      if (c.supported < options.min_cluster_points) continue;
+      if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
+      if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
+    }
+    best = top;
   }
   return best;
 }
