@@ -6,7 +6,7 @@
 #
 # The database is the server's default (<data dir>/mugshot/mugshot.db);
 # XDG_DATA_HOME is pointed at out/demo/ so the demo never touches your own
-# model database. MUGSHOT_DEMO_VIEWS sets the views per object (default 20).
+# model database. MUGSHOT_DEMO_VIEWS sets the views per object (default 10).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="$PWD"
@@ -32,7 +32,7 @@ for _ in $(seq 100); do
 done
 "$mugshot" health
 
-views="${MUGSHOT_DEMO_VIEWS:-20}"
+views="${MUGSHOT_DEMO_VIEWS:-10}"
 echo "== synthesising the paper's seven objects: $views views each, train seed 7, test seed 8"
 "$mugshot" synth --objects paper --views "$views" --seed 7 --overwrite "$out/train"
 "$mugshot" synth --objects paper --views "$views" --seed 8 --overwrite "$out/test"

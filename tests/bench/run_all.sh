@@ -44,8 +44,15 @@ for b in knn_bench wire_bench scene_bench; do
     --benchmark_out="$out/$b.json" --benchmark_out_format=json
 done
 echo "== loadgen"
-"$bin/loadgen" --spawn "$build/server/mugshotd" $tiny_flag \
-  --workdir "$out/loadgen" --out "$out/loadgen.json"
+# loadgen replays the real milk scene; without the sensor data it is skipped
+# (the micro-benchmarks above skip their data cases the same way).
+data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}"
+if [ -f "$data/pcl-scenes/milk_cartoon_all_small_clorox.pcd" ]; then
+  "$bin/loadgen" --spawn "$build/server/mugshotd" $tiny_flag \
+    --workdir "$out/loadgen" --out "$out/loadgen.json"
+else
+  echo "loadgen skipped: sensor data not found in $data"
+fi
 echo "== load after: $(uptime)"
 if [ "$tiny" = 0 ] && command -v python3 >/dev/null; then
   python3 "$(dirname "$0")/summarize.py" "$out" > "$out/summary.md"
