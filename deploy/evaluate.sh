@@ -71,7 +71,7 @@ for s in "${scenarios[@]}"; do
   start_server
   "$mugshot" --timeout 120 "${cmd[@]}" --report "$out" >/dev/null
   stop_server
-  printf '%s\n' "mugshot ${cmd[*]} --report $out" > "$out/COMMAND"
+  { printf 'mugshot'; printf ' %q' "${cmd[@]}" --report "$out"; printf '\n'; } > "$out/COMMAND"
 done
 
 {
