@@ -5,6 +5,7 @@ add_library(mugshot_core
   src/metrics.cc
   src/segmentation.cc
   src/descriptors.cc
+  src/planar.cc
   src/index.cc
   src/classifier.cc
   src/pipeline.cc

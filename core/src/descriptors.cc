@@ -16,6 +16,8 @@
 #include <utility>
 #include <vector>
 
+#include "planar.h"
+
 namespace mugshot {
 namespace {
 
@@ -68,72 +70,6 @@ std::optional<Eigen::Vector4d> NormalisePlane(const Eigen::Vector4f& plane) {
 }
 
 using Vec2 = Eigen::Vector2d;
-
-double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
-  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-}
-
-// Andrew's monotone chain; counter-clockwise, no collinear vertices.
-std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
-  std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
-  if (pts.size() < 3) return pts;
-  std::vector<Vec2> hull(2 * pts.size());
-  std::size_t k = 0;
-  for (const auto& p : pts) {  // lower hull
-    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], p) <= 0.0) --k;
-    hull[k++] = p;
-  }
-  for (std::size_t i = pts.size() - 1, lower = k + 1; i-- > 0;) {  // upper
-    while (k >= lower && Cross(hull[k - 2], hull[k - 1], pts[i]) <= 0.0) --k;
-    hull[k++] = pts[i];
-  }
-  hull.resize(k - 1);  // the last point repeats the first
-  return hull;
-}
-
-struct Rectangle {
-  double along = 0.0;   // side length along the chosen hull edge
-  double across = 0.0;  // side length perpendicular to it
-};
-
-// Minimum-area enclosing rectangle. One side of the optimum is collinear with
-// a hull edge (Freeman & Shapira 1975), so trying every edge direction is
-// exact; the O(h^2) scan is cheaper than bookkeeping the four calipers for the
-// few hundred hull vertices a cluster has.
-Rectangle MinAreaRectangle(const std::vector<Vec2>& hull) {
-  Rectangle best;
-  if (hull.size() < 2) return best;
-  double best_area = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < hull.size(); ++i) {
-    const Vec2 edge = hull[(i + 1) % hull.size()] - hull[i];
-    const double len = edge.norm();
-    if (len <= 0.0) continue;
-    const Vec2 u = edge / len;
-    const Vec2 v(-u.y(), u.x());
-    double umin = std::numeric_limits<double>::infinity(), umax = -umin;
-    double vmin = umin, vmax = -umin;
-    for (const auto& p : hull) {
-      const double a = p.dot(u), b = p.dot(v);
-      umin = std::min(umin, a);
-      umax = std::max(umax, a);
-      vmin = std::min(vmin, b);
-      vmax = std::max(vmax, b);
-    }
-    const double area = (umax - umin) * (vmax - vmin);
-    // Ties (a collinear hull has area 0 for every edge) keep the longest
-    // extent so that a segment reports its length.
-    if (area < best_area ||
-        (area == best_area && umax - umin > best.along)) {
-      best_area = area;
-      best.along = umax - umin;
-      best.across = vmax - vmin;
-    }
-  }
-  return best;
-}
 
 // Pair features of Rusu et al. between the centroid frame (p1, n1) and a
 // point (p2, n2), as PCL computed them when VFH was published: the Darboux
@@ -344,9 +280,10 @@ Geometry ComputeGeometry(const Cloud& cluster,
   const double base = pl ? 0.0 : *lowest;
   g.height_m = static_cast<float>(std::max(0.0, *highest - base));
 
-  const Rectangle rect = MinAreaRectangle(ConvexHull(flat));
-  g.major_m = static_cast<float>(std::max(rect.along, rect.across));
-  g.minor_m = static_cast<float>(std::min(rect.along, rect.across));
+  const internal::Rect2D rect =
+      internal::MinAreaRect(internal::ConvexHull(std::move(flat)));
+  g.major_m = static_cast<float>(rect.major);
+  g.minor_m = static_cast<float>(rect.minor);
   return g;
 }
 

@@ -18,6 +18,8 @@
 #include <utility>
 #include <vector>
 
+#include "planar.h"
+
 namespace mugshot {
 namespace {
 
@@ -51,73 +53,6 @@ CameraBox ComputeCameraBox(const Cloud& cloud) {
 }
 
 using Vec2 = Eigen::Vector2d;
-
-double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
-  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-}
-
-// Andrew's monotone chain; counter-clockwise, no repeated end point.
-std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
-  std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
-  if (pts.size() < 3) return pts;
-  std::vector<Vec2> hull(2 * pts.size());
-  std::size_t k = 0;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
-    hull[k++] = pts[i];
-  }
-  for (std::size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
-    while (k >= t && Cross(hull[k - 2], hull[k - 1], pts[i - 1]) <= 0) --k;
-    hull[k++] = pts[i - 1];
-  }
-  hull.resize(k - 1);
-  return hull;
-}
-
-struct Rect2 {
-  Vec2 center = Vec2::Zero();
-  Vec2 major_dir = Vec2::UnitX();
-  double major = 0.0, minor = 0.0;
-};
-
-// Minimum-area enclosing rectangle: one side lies on a hull edge.
-Rect2 MinAreaRect(const std::vector<Vec2>& hull) {
-  Rect2 best;
-  if (hull.empty()) return best;
-  if (hull.size() == 1) {
-    best.center = hull[0];
-    return best;
-  }
-  double best_area = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < hull.size(); ++i) {
-    Vec2 u = hull[(i + 1) % hull.size()] - hull[i];
-    const double len = u.norm();
-    if (len <= 0.0) continue;
-    u /= len;
-    const Vec2 v(-u.y(), u.x());
-    double umin = std::numeric_limits<double>::infinity(), umax = -umin;
-    double vmin = umin, vmax = -umin;
-    for (const Vec2& p : hull) {
-      umin = std::min(umin, p.dot(u));
-      umax = std::max(umax, p.dot(u));
-      vmin = std::min(vmin, p.dot(v));
-      vmax = std::max(vmax, p.dot(v));
-    }
-    const double area = (umax - umin) * (vmax - vmin);
-    if (area < best_area) {
-      best_area = area;
-      best.center = u * (0.5 * (umin + umax)) + v * (0.5 * (vmin + vmax));
-      const double a = umax - umin, b = vmax - vmin;
-      best.major = std::max(a, b);
-      best.minor = std::min(a, b);
-      best.major_dir = a >= b ? u : v;
-    }
-  }
-  return best;
-}
 
 PlaneBox ComputePlaneBox(const Cloud& cloud,
                          const std::optional<Eigen::Vector4f>& plane) {
@@ -155,15 +90,13 @@ PlaneBox ComputePlaneBox(const Cloud& cloud,
   }
   if (flat.empty()) return box;
   const double base = known ? 0.0 : hmin;
-  const Rect2 r = MinAreaRect(ConvexHull(std::move(flat)));
-  double yaw = std::atan2(r.major_dir.y(), r.major_dir.x());
-  if (yaw <= -M_PI / 2) yaw += M_PI;
-  if (yaw > M_PI / 2) yaw -= M_PI;
+  const internal::Rect2D r =
+      internal::MinAreaRect(internal::ConvexHull(std::move(flat)));
   // The point of height `base` above the plane under the rectangle centre.
   const Eigen::Vector3d c =
       e1 * r.center.x() + e2 * r.center.y() + n * (base - d);
   box.base_center = c.cast<float>();
-  box.yaw_rad = static_cast<float>(yaw);
+  box.yaw_rad = static_cast<float>(r.yaw_rad);
   box.extents = Eigen::Vector3f(static_cast<float>(r.major),
                                 static_cast<float>(r.minor),
                                 static_cast<float>(std::max(0.0, hmax - base)));
