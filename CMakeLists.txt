@@ -25,6 +25,12 @@ if(MUGSHOT_SANITIZE)
   add_compile_options(-fsanitize=${MUGSHOT_SANITIZE} -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=${MUGSHOT_SANITIZE})
+  # Eigen turns its glibc "malloc is already aligned" shortcut off under
+  # ASan and switches to its handmade aligned allocator; PCL's prebuilt
+  # libraries use the shortcut. Inline Eigen code instantiated on both sides
+  # would then free with the other side's scheme (ASan: bad-free inside
+  # libpcl_sample_consensus). Keep our code on PCL's scheme.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 # Where the real sensor data lives; tests skip when it is absent.

@@ -464,6 +464,10 @@ std::vector<Candidate> FitCandidates(const Grid& grid,
     pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(
         model, options.plane_distance_threshold_m);
     ransac.setMaxIterations(options.plane_max_iterations);
+    // Serial: PCL's default (-1) runs an OpenMP team per call, which makes
+    // the result depend on thread timing, oversubscribes the server's worker
+    // pool, and trips ASan with a bad free inside libpcl_sample_consensus.
+    ransac.setNumberOfThreads(0);
     if (!ransac.computeModel()) break;
     Eigen::VectorXf coarse;
     ransac.getModelCoefficients(coarse);
