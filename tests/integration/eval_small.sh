@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # CI regression guard for the evaluation (issue 4) on a small synthetic set.
-# The bars sit a margin below what the current code reaches on this set (see
+# The bars sit just below what the current code reaches on this set (paper
+# mean 0.964, 3 objects/scene 1.00, unknown 1.00 with known 0.925; see
 # docs/EVALUATION.md for the full runs); they are not the issue's targets.
 # Steps:
 # synthesise a training set (seed 101) and a test set (seed 202), start the
@@ -28,21 +29,21 @@ case "$scenario" in
     "$mugshot" synth --objects paper --views "$views" --seed 202 "$work/test"
     "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
       --report "$work/report" \
-      --check "mean:vfh+geometry+color>=0.90" --check order
+      --check "mean:vfh+geometry+color>=0.95" --check order
     ;;
   multi)
     "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
     "$mugshot" synth --objects paper --objects-per-scene 3 --scenes "$views" --seed 303 "$work/test"
     "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
       --stages vfh+geometry+color --report "$work/report" \
-      --check "vfh+geometry+color>=0.80"
+      --check "vfh+geometry+color>=0.95"
     ;;
   unknown)
     "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
     "$mugshot" synth --objects paper --views "$views" --seed 202 "$work/test"
     "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
       --stages vfh+geometry+color --holdout teddy_bear --holdout cow_mug \
-      --report "$work/report" --check "unknown>=0.60" --check "known>=0.90"
+      --report "$work/report" --check "unknown>=0.95" --check "known>=0.90"
     ;;
   *) echo "unknown scenario $scenario"; exit 2 ;;
 esac
