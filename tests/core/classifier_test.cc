@@ -13,34 +13,14 @@
 #include <thread>
 #include <vector>
 
+#include "random_histograms.h"
+
 namespace mugshot {
 namespace {
 
-using Hist = std::vector<float>;
-
-Hist RandomHistogram(std::mt19937& rng) {
-  std::gamma_distribution<float> g(0.5f, 1.0f);
-  Hist h(kVfhBins);
-  double sum = 0.0;
-  for (float& v : h) {
-    v = g(rng) + 1e-6f;
-    sum += v;
-  }
-  for (float& v : h) v = static_cast<float>(v / sum);
-  return h;
-}
-
-Hist Perturb(const Hist& center, std::mt19937& rng, float spread) {
-  std::normal_distribution<float> n(0.0f, spread);
-  Hist h(center.size());
-  double sum = 0.0;
-  for (std::size_t i = 0; i < h.size(); ++i) {
-    h[i] = center[i] * std::exp(n(rng)) + 1e-7f;
-    sum += h[i];
-  }
-  for (float& v : h) v = static_cast<float>(v / sum);
-  return h;
-}
+using testing::Hist;
+using testing::Perturb;
+using testing::RandomHistogram;
 
 // 3 blocks x 16 bins, each a noisy bump at the given bin.
 Hist ColorHist(std::mt19937& rng, float r, float g, float b) {

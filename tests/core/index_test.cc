@@ -15,37 +15,14 @@
 #include "mugshot/core/descriptor.h"
 #include "mugshot/core/metrics.h"
 
+#include "random_histograms.h"
+
 namespace mugshot {
 namespace {
 
-using Hist = std::vector<float>;
-
-// A normalised histogram with every bin > 0 (like our epsilon-smoothed VFH).
-Hist RandomHistogram(std::mt19937& rng, int dim = kVfhBins) {
-  std::gamma_distribution<float> g(0.5f, 1.0f);
-  Hist h(dim);
-  double sum = 0.0;
-  for (float& v : h) {
-    v = g(rng) + 1e-6f;
-    sum += v;
-  }
-  for (float& v : h) v = static_cast<float>(v / sum);
-  return h;
-}
-
-// Near `center`: multiplicative noise, renormalised. Low intrinsic
-// dimension, like views of a few objects.
-Hist Perturb(const Hist& center, std::mt19937& rng, float spread) {
-  std::normal_distribution<float> n(0.0f, spread);
-  Hist h(center.size());
-  double sum = 0.0;
-  for (std::size_t i = 0; i < h.size(); ++i) {
-    h[i] = center[i] * std::exp(n(rng)) + 1e-7f;
-    sum += h[i];
-  }
-  for (float& v : h) v = static_cast<float>(v / sum);
-  return h;
-}
+using testing::Hist;
+using testing::Perturb;
+using testing::RandomHistogram;
 
 std::vector<Neighbor> BruteForce(const std::vector<Hist>& data,
                                  const std::vector<int64_t>& ids,
