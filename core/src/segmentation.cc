@@ -21,6 +21,8 @@
 #include <limits>
 #include <memory>
 #include <unordered_map>
+
+#include "planar.h"
 #include <numeric>
 #include <string>
 #include <utility>
@@ -321,26 +323,14 @@ class PlaneFrame {
     return {u_.dot(p), v_.dot(p)};
   }
 
-  void BuildHull(std::vector<Eigen::Vector2f> pts) {
-    // Andrew's monotone chain, counter-clockwise, collinear points dropped.
-    std::sort(pts.begin(), pts.end(),
-              [](const Eigen::Vector2f& a, const Eigen::Vector2f& b) {
-                return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-              });
+  void BuildHull(const std::vector<Eigen::Vector2f>& pts) {
+    std::vector<Eigen::Vector2d> in;
+    in.reserve(pts.size());
+    for (const auto& p : pts) in.push_back(p.cast<double>());
+    const std::vector<Eigen::Vector2d> h = internal::ConvexHull(std::move(in));
     hull_.clear();
-    if (pts.size() < 3) return;
-    std::vector<Eigen::Vector2f> h(2 * pts.size());
-    size_t k = 0;
-    for (size_t i = 0; i < pts.size(); ++i) {
-      while (k >= 2 && Cross(h[k - 2], h[k - 1], pts[i]) <= 0) --k;
-      h[k++] = pts[i];
-    }
-    for (size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
-      while (k >= t && Cross(h[k - 2], h[k - 1], pts[i - 1]) <= 0) --k;
-      h[k++] = pts[i - 1];
-    }
-    h.resize(k - 1);
-    if (h.size() >= 3) hull_ = std::move(h);
+    if (h.size() < 3) return;  // degenerate: nothing is inside
+    for (const auto& p : h) hull_.push_back(p.cast<float>());
   }
 
   bool Inside(const Eigen::Vector2f& q) const {
