@@ -16,8 +16,11 @@
 #include <system_error>
 #include <thread>
 
+#include "access.h"
+#include "follower.h"
 #include "mugshot/core/classifier.h"
 #include "mugshot/db/database.h"
+#include "replication.h"
 #include "service.h"
 #include "startup.h"
 #include "thread_pool.h"
@@ -71,8 +74,10 @@ int Run(int argc, char** argv) {
                  "~/.local/share/mugshot/mugshot.db)")
       ->capture_default_str();
   app.add_option("--listen", listen,
-                 "HOST:PORT to listen on; port 0 picks a free port")
-      ->capture_default_str();
+                 "HOST:PORT to listen on; port 0 picks a free port (given "
+                 "twice, the last wins)")
+      ->capture_default_str()
+      ->take_last();
   app.add_option("--workers", workers,
                  "worker threads doing the recognition and database work "
                  "(default: hardware threads)")
@@ -103,6 +108,28 @@ int Run(int argc, char** argv) {
                  "before they are cancelled")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
+  std::string replica_of;
+  std::string replica_token_file;
+  app.add_option("--replica-of", replica_of,
+                 "run as a read replica of the writer at HOST:PORT: follow "
+                 "its WatchViews stream into --db (which must be empty or a "
+                 "copy made by following the same writer), serve Classify, "
+                 "ListObjects and GetInfo, refuse writes with "
+                 "FAILED_PRECONDITION (docs/DEPLOY.md, Read replicas)");
+  app.add_option("--replica-token-file", replica_token_file,
+                 "file whose first line is the bearer token (role read) the "
+                 "replica sends to a writer that runs --auth-token-file");
+  mugshot::server::ReplicaTls replica_tls;
+  app.add_option("--replica-tls-ca", replica_tls.ca,
+                 "PEM CA that verifies a writer running TLS (turns on TLS "
+                 "towards the writer)");
+  app.add_option("--replica-tls-cert", replica_tls.cert,
+                 "PEM client certificate for a writer that runs mutual TLS "
+                 "(--tls-ca); with --replica-tls-key");
+  app.add_option("--replica-tls-key", replica_tls.key,
+                 "PEM key of --replica-tls-cert");
+  mugshot::server::AccessFlags access_flags;
+  mugshot::server::AddAccessFlags(app, &access_flags);
   app.set_version_flag("--version", MUGSHOT_VERSION);
   CLI11_PARSE(app, argc, argv);
 
@@ -117,6 +144,16 @@ int Run(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  // Before the database: a bad certificate or token file fails fast, and
+  // nothing ever listens with weaker settings than asked for. After the
+  // mask: creating credentials starts gRPC's threads.
+  auto access_or = mugshot::server::LoadAccess(access_flags);
+  if (!access_or.ok()) {
+    spdlog::error("refusing to start: {}", access_or.status().message());
+    return 1;
+  }
+  const mugshot::server::AccessSettings access = std::move(access_or).value();
 
   std::error_code ec;
   const fs::path parent = fs::path(db_path).parent_path();
@@ -138,6 +175,8 @@ int Run(int argc, char** argv) {
   mugshot::server::ServiceConfig config;
   config.version = MUGSHOT_VERSION;
   config.max_message_bytes = static_cast<uint64_t>(max_message_mb) << 20;
+  config.authorizer = access.authorizer;
+  config.replica_of = replica_of;
 
   std::size_t reindexed = 0;
   mugshot::Status s = mugshot::server::CheckDescriptorSettings(
@@ -160,11 +199,23 @@ int Run(int argc, char** argv) {
   mugshot::server::ThreadPool pool(workers, queue_limit);
   mugshot::server::MugshotService service(db.get(), &models, &pool, config);
 
+  // Replication: every server streams its change log (WatchViews); a
+  // replica also follows its writer. See replication.h and follower.h.
+  auto replication_or = mugshot::server::SetUpReplication(
+      db.get(), &models, &service, config.defaults.descriptors.Fingerprint(),
+      config.max_message_bytes, replica_of, replica_token_file, replica_tls);
+  if (!replication_or.ok()) {
+    spdlog::error("refusing to start: {}", replication_or.status().ToString());
+    return 1;
+  }
+  std::unique_ptr<mugshot::server::Replication> replication =
+      std::move(replication_or).value();
+
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(listen, access.credentials, &port);
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
   builder.RegisterService(&service);
@@ -175,6 +226,9 @@ int Run(int argc, char** argv) {
   }
   std::printf("mugshotd listening on %s:%d\n", HostOf(listen).c_str(), port);
   std::fflush(stdout);
+  mugshot::server::LogAccess(access);
+  mugshot::server::WarnIfExposed(HostOf(listen), access);
+  replication->StartFollowing();
   spdlog::info("mugshotd {} serving on {}:{} ({} workers, queue limit {}, "
                "max message {} MiB)",
                MUGSHOT_VERSION, HostOf(listen), port, pool.workers(),
@@ -183,11 +237,13 @@ int Run(int argc, char** argv) {
   int sig = 0;
   sigwait(&signals, &sig);
   spdlog::info("signal {} received: shutting down", sig);
+  replication->BeginShutdown();  // ends the never-ending WatchViews streams
   // Stop accepting; in-flight calls finish (the pool keeps running so that
   // they can) or are cancelled after the grace period.
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
   server->Wait();
+  replication.reset();
   pool.Shutdown();
   server.reset();
   db.reset();

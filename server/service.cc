@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "auth.h"
 #include "convert.h"
 #include "mugshot/core/descriptors.h"
 #include "mugshot/core/segmentation.h"
@@ -218,6 +219,10 @@ MugshotService::MugshotService(db::Database* db, ModelSet* models,
 grpc::ServerUnaryReactor* MugshotService::Classify(
     grpc::CallbackServerContext* ctx, const v1::ClassifyRequest* request,
     v1::ClassifyResponse* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kRead,
+                                "Classify")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "Classify",
                   [this, request, response] {
                     return DoClassify(*request, response);
@@ -227,6 +232,10 @@ grpc::ServerUnaryReactor* MugshotService::Classify(
 grpc::ServerUnaryReactor* MugshotService::AddView(
     grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
     grpc::ByteBuffer* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kWrite,
+                                "AddView")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "AddView", [this, request, response] {
     v1::AddViewRequest req;
     MUGSHOT_RETURN_IF_ERROR(ParseRaw(*request, &req));
@@ -238,12 +247,21 @@ grpc::ServerUnaryReactor* MugshotService::AddView(
 
 grpc::ServerReadReactor<grpc::ByteBuffer>* MugshotService::AddViews(
     grpc::CallbackServerContext* ctx, grpc::ByteBuffer* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kWrite,
+                                "AddViews")) {
+    return denied;
+  }
+  if (!config_.replica_of.empty()) return RefusedAddViews();
   return new AddViewsReactor(this, ctx, response);
 }
 
 grpc::ServerUnaryReactor* MugshotService::ListObjects(
     grpc::CallbackServerContext* ctx, const v1::ListObjectsRequest* /*req*/,
     v1::ListObjectsResponse* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kRead,
+                                "ListObjects")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "ListObjects",
                   [this, response] { return DoListObjects(response); });
 }
@@ -251,6 +269,10 @@ grpc::ServerUnaryReactor* MugshotService::ListObjects(
 grpc::ServerUnaryReactor* MugshotService::DeleteObject(
     grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
     grpc::ByteBuffer* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kWrite,
+                                "DeleteObject")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "DeleteObject", [this, request, response] {
     v1::DeleteObjectRequest req;
     MUGSHOT_RETURN_IF_ERROR(ParseRaw(*request, &req));
@@ -263,6 +285,10 @@ grpc::ServerUnaryReactor* MugshotService::DeleteObject(
 grpc::ServerUnaryReactor* MugshotService::DeleteView(
     grpc::CallbackServerContext* ctx, const v1::DeleteViewRequest* request,
     v1::DeleteViewResponse* /*response*/) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kWrite,
+                                "DeleteView")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "DeleteView",
                   [this, request] { return DoDeleteView(*request); });
 }
@@ -270,6 +296,10 @@ grpc::ServerUnaryReactor* MugshotService::DeleteView(
 grpc::ServerUnaryReactor* MugshotService::GetInfo(
     grpc::CallbackServerContext* ctx, const v1::GetInfoRequest* /*req*/,
     v1::GetInfoResponse* response) {
+  if (auto denied = CheckAccess(config_.authorizer.get(), ctx, Access::kRead,
+                                "GetInfo")) {
+    return denied;
+  }
   return Dispatch(*pool_, ctx, "GetInfo",
                   [this, response] { return DoGetInfo(response); });
 }
@@ -317,6 +347,7 @@ Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
 
 Status MugshotService::DoAddView(const v1::AddViewRequest& req,
                                  v1::AddViewResponse* out) {
+  MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
   MUGSHOT_RETURN_IF_ERROR(ValidateObjectName(req.object()));
   MUGSHOT_RETURN_IF_ERROR(ValidateMetadata(req.metadata()));
   if (!req.has_cloud()) return InvalidArgumentError("request.cloud is missing");
@@ -381,6 +412,7 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
   {
     std::lock_guard<std::mutex> lock(write_mu_);
     MUGSHOT_ASSIGN_OR_RETURN(added, db_->AddView(view));
+    if (added.created) NotifyReplicas();
     if (added.created) {
       Status s = models_->Add({added.view_id, req.object(), descriptor});
       if (!s.ok()) {
@@ -417,18 +449,21 @@ Status MugshotService::DoListObjects(v1::ListObjectsResponse* out) {
 
 Status MugshotService::DoDeleteObject(const v1::DeleteObjectRequest& req,
                                       v1::DeleteObjectResponse* out) {
+  MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
   if (req.name().empty()) return InvalidArgumentError("name is empty");
   std::lock_guard<std::mutex> lock(write_mu_);
   MUGSHOT_ASSIGN_OR_RETURN(int64_t deleted, db_->DeleteObject(req.name()));
   if (deleted == 0) {
     return NotFoundError("object '" + req.name() + "' does not exist");
   }
+  NotifyReplicas();
   models_->RemoveObject(req.name());
   out->set_views_deleted(static_cast<uint32_t>(deleted));
   return OkStatus();
 }
 
 Status MugshotService::DoDeleteView(const v1::DeleteViewRequest& req) {
+  MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
   if (req.view_id() <= 0) {
     return InvalidArgumentError("view_id must be > 0 (got " +
                                 std::to_string(req.view_id()) + ")");
@@ -440,6 +475,7 @@ Status MugshotService::DoDeleteView(const v1::DeleteViewRequest& req) {
                          " does not exist");
   }
   MUGSHOT_RETURN_IF_ERROR(s);
+  NotifyReplicas();
   // The view may be absent from the set only if indexing it failed earlier.
   (void)models_->RemoveView(req.view_id());
   return OkStatus();
@@ -460,6 +496,7 @@ Status MugshotService::DoGetInfo(v1::GetInfoResponse* out) {
   out->set_database_bytes(static_cast<uint64_t>(std::max<int64_t>(0, db_->SizeBytes())));
   out->set_database_path(db_->path());
   out->set_max_message_bytes(config_.max_message_bytes);
+  MUGSHOT_RETURN_IF_ERROR(FillReplicationInfo(out));
   return OkStatus();
 }
 

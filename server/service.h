@@ -18,6 +18,8 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 
@@ -33,11 +35,20 @@
 
 namespace mugshot::server {
 
+class Authorizer;      // auth.h
+class ReplicationHub;  // replication.h
+
 struct ServiceConfig {
   std::string version;
   uint64_t max_message_bytes = 64ull << 20;
   wire::Limits limits;
   PipelineOptions defaults;
+  // Bearer-token check at the top of every handler (auth.h); null (no
+  // --auth-token-file) lets every caller in.
+  std::shared_ptr<const Authorizer> authorizer;
+  // Non-empty: a read replica of this writer HOST:PORT (follower.h); every
+  // write RPC is refused with FAILED_PRECONDITION.
+  std::string replica_of;
 };
 
 using ServiceBase = v1::Mugshot::WithRawCallbackMethod_AddView<
@@ -70,6 +81,20 @@ class MugshotService final : public ServiceBase {
   grpc::ServerUnaryReactor* GetInfo(grpc::CallbackServerContext* ctx,
                                     const v1::GetInfoRequest* request,
                                     v1::GetInfoResponse* response) override;
+  // Defined in replication.cc.
+  grpc::ServerWriteReactor<v1::ViewChange>* WatchViews(
+      grpc::CallbackServerContext* ctx,
+      const v1::WatchViewsRequest* request) override;
+
+  // Replication wiring (replication.cc), before the server starts: the hub
+  // serving WatchViews and told of every committed write (null: WatchViews
+  // is UNIMPLEMENTED), and on a replica the source of GetInfo's replica
+  // status. Both must outlive the grpc::Server.
+  void SetReplication(ReplicationHub* hub,
+                      std::function<void(v1::ReplicaStatus*)> replica_status);
+  // Held while the database and the ModelSet change together; a replica's
+  // follower applies changes under it too.
+  std::mutex& write_mutex() { return write_mu_; }
 
   // The work behind each RPC, on a pool thread. Public for the AddViews
   // reactor.
@@ -84,11 +109,19 @@ class MugshotService final : public ServiceBase {
   ThreadPool& pool() { return *pool_; }
 
  private:
+  // replication.cc
+  Status RefuseWriteOnReplica() const;
+  grpc::ServerReadReactor<grpc::ByteBuffer>* RefusedAddViews() const;
+  void NotifyReplicas();
+  Status FillReplicationInfo(v1::GetInfoResponse* out);
+
   db::Database* db_;
   ModelSet* models_;
   ThreadPool* pool_;
   const ServiceConfig config_;
   std::mutex write_mu_;
+  ReplicationHub* hub_ = nullptr;
+  std::function<void(v1::ReplicaStatus*)> replica_status_;
 };
 
 }  // namespace mugshot::server

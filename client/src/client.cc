@@ -6,7 +6,11 @@
 #include <grpcpp/support/byte_buffer.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
 #include <future>
+#include <sstream>
 #include <utility>
 
 #include "health_codec.h"
@@ -187,6 +191,42 @@ pb::Stages ToProto(Stages s) {
   return pb::STAGES_UNSPECIFIED;
 }
 
+// A PEM field of TlsOptions: the PEM text, or a file holding it.
+StatusOr<std::string> LoadPem(const char* what, const std::string& value) {
+  if (value.find("-----BEGIN") != std::string::npos) return value;
+  std::ifstream in(value, std::ios::binary);
+  if (!in) {
+    return InvalidArgumentError(std::string("TLS ") + what + " " + value +
+                                ": cannot read: " + std::strerror(errno));
+  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (text.str().find("-----BEGIN") == std::string::npos) {
+    return InvalidArgumentError(std::string("TLS ") + what + " " + value +
+                                ": not a PEM file");
+  }
+  return text.str();
+}
+
+StatusOr<std::shared_ptr<grpc::ChannelCredentials>> TlsCredentials(
+    const TlsOptions& tls) {
+  if (tls.client_cert.empty() != tls.client_key.empty()) {
+    return InvalidArgumentError(
+        "TLS client certificate and key go together: set both or neither");
+  }
+  grpc::SslCredentialsOptions ssl;
+  if (!tls.root_ca.empty()) {
+    MUGSHOT_ASSIGN_OR_RETURN(ssl.pem_root_certs, LoadPem("CA", tls.root_ca));
+  }
+  if (!tls.client_cert.empty()) {
+    MUGSHOT_ASSIGN_OR_RETURN(ssl.pem_cert_chain,
+                             LoadPem("client certificate", tls.client_cert));
+    MUGSHOT_ASSIGN_OR_RETURN(ssl.pem_private_key,
+                             LoadPem("client key", tls.client_key));
+  }
+  return grpc::SslCredentials(ssl);
+}
+
 std::chrono::system_clock::time_point FromProto(
     const google::protobuf::Timestamp& t) {
   return std::chrono::system_clock::time_point(
@@ -247,29 +287,57 @@ struct Client::Impl {
 
   // Every call gets a deadline; wait_for_ready stays false so a down server
   // fails at once with UNAVAILABLE instead of hanging until the deadline.
-  void Prepare(grpc::ClientContext* ctx, const CallOptions& call) const {
+  // The token is plain metadata rather than grpc::CallCredentials, which
+  // gRPC would refuse to send over a plaintext channel (loopback use).
+  Status Prepare(grpc::ClientContext* ctx, const CallOptions& call) const {
+    MUGSHOT_RETURN_IF_ERROR(init_error);
     const std::chrono::milliseconds t = call.timeout.value_or(options.timeout);
     ctx->set_deadline(std::chrono::system_clock::now() + t);
+    if (!options.bearer_token.empty()) {
+      ctx->AddMetadata("authorization", "Bearer " + options.bearer_token);
+    }
+    return OkStatus();
   }
 
   std::shared_ptr<grpc::ChannelInterface> channel;
   std::unique_ptr<pb::Mugshot::Stub> stub;
   grpc::GenericStub generic;
   ClientOptions options;
+  // Set by Create when the TLS files could not be loaded.
+  Status init_error;
 };
 
 Client::Client(std::shared_ptr<grpc::ChannelInterface> channel,
                ClientOptions options)
     : impl_(std::make_unique<Impl>(std::move(channel), options)) {}
 
-std::unique_ptr<Client> Client::Create(const std::string& target,
-                                       ClientOptions options) {
+StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
+                                                  ClientOptions options) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
+  std::shared_ptr<grpc::ChannelCredentials> credentials =
+      grpc::InsecureChannelCredentials();
+  if (options.tls.active()) {
+    MUGSHOT_ASSIGN_OR_RETURN(credentials, TlsCredentials(options.tls));
+    if (!options.tls.server_name_override.empty()) {
+      args.SetSslTargetNameOverride(options.tls.server_name_override);
+    }
+  }
   return std::make_unique<Client>(
-      grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(),
-                                args),
+      grpc::CreateCustomChannel(target, credentials, args), options);
+}
+
+std::unique_ptr<Client> Client::Create(const std::string& target,
+                                       ClientOptions options) {
+  StatusOr<std::unique_ptr<Client>> client = Connect(target, options);
+  if (client.ok()) return std::move(client).value();
+  // Channels connect lazily, and Prepare fails every call before this one
+  // is used, so it never carries a byte.
+  auto broken = std::make_unique<Client>(
+      grpc::CreateChannel(target, grpc::InsecureChannelCredentials()),
       options);
+  broken->impl_->init_error = client.status();
+  return broken;
 }
 
 Client::~Client() = default;
@@ -290,7 +358,7 @@ StatusOr<ClassifyResult> Client::Classify(const CloudInput& cloud,
   o->set_include_indices(options.include_indices);
 
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::ClassifyResponse resp;
   MUGSHOT_RETURN_IF_ERROR(FromGrpc(impl_->stub->Classify(&ctx, req, &resp)));
 
@@ -322,7 +390,7 @@ StatusOr<AddViewResult> Client::AddView(
   for (const auto& [k, v] : metadata) (*req.mutable_metadata())[k] = v;
 
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::AddViewResponse resp;
   MUGSHOT_RETURN_IF_ERROR(FromGrpc(impl_->stub->AddView(&ctx, req, &resp)));
   return AddViewResult{resp.view_id(), resp.created(),
@@ -333,7 +401,7 @@ StatusOr<BulkResult> Client::AddViews(
     const std::function<bool(ViewUpload* out)>& next,
     const ProgressCallback& progress, const CallOptions& call) const {
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::AddViewsResponse resp;
   std::unique_ptr<grpc::ClientWriter<pb::AddViewRequest>> writer(
       impl_->stub->AddViews(&ctx, &resp));
@@ -408,7 +476,7 @@ StatusOr<BulkResult> Client::AddViews(const std::vector<ViewUpload>& views,
 StatusOr<std::vector<ObjectInfo>> Client::ListObjects(
     const CallOptions& call) const {
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::ListObjectsResponse resp;
   MUGSHOT_RETURN_IF_ERROR(FromGrpc(
       impl_->stub->ListObjects(&ctx, pb::ListObjectsRequest(), &resp)));
@@ -425,7 +493,7 @@ StatusOr<std::vector<ObjectInfo>> Client::ListObjects(
 StatusOr<uint32_t> Client::DeleteObject(const std::string& name,
                                         const CallOptions& call) const {
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::DeleteObjectRequest req;
   req.set_name(name);
   pb::DeleteObjectResponse resp;
@@ -436,7 +504,7 @@ StatusOr<uint32_t> Client::DeleteObject(const std::string& name,
 
 Status Client::DeleteView(int64_t view_id, const CallOptions& call) const {
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::DeleteViewRequest req;
   req.set_view_id(view_id);
   pb::DeleteViewResponse resp;
@@ -445,7 +513,7 @@ Status Client::DeleteView(int64_t view_id, const CallOptions& call) const {
 
 StatusOr<Info> Client::GetInfo(const CallOptions& call) const {
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   pb::GetInfoResponse resp;
   MUGSHOT_RETURN_IF_ERROR(
       FromGrpc(impl_->stub->GetInfo(&ctx, pb::GetInfoRequest(), &resp)));
@@ -459,6 +527,14 @@ StatusOr<Info> Client::GetInfo(const CallOptions& call) const {
   info.database_bytes = resp.database_bytes();
   info.database_path = resp.database_path();
   info.max_message_bytes = resp.max_message_bytes();
+  info.change_seq = resp.change_seq();
+  if (resp.has_replica()) {
+    const pb::ReplicaStatus& r = resp.replica();
+    info.replica = Info::Replica{r.writer(),       r.connected(),
+                                 r.applied_seq(),  r.writer_seq(),
+                                 r.lag_changes(),  r.last_contact_ms_ago(),
+                                 r.last_error()};
+  }
   return info;
 }
 
@@ -472,7 +548,7 @@ StatusOr<HealthStatus> Client::CheckHealth(const std::string& service,
   grpc::ByteBuffer request(&slice, 1);
   grpc::ByteBuffer response;
   grpc::ClientContext ctx;
-  impl_->Prepare(&ctx, call);
+  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
   std::promise<grpc::Status> done;
   impl_->generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check",
                            grpc::StubOptions(), &request, &response,

@@ -79,6 +79,22 @@ CREATE TABLE settings (
   value TEXT NOT NULL
 );
 )sql",
+    // v2: the change log read replicas follow (Database::ChangesSince). Every
+    // view insert and delete appends one row in its own transaction. Views
+    // stored before v2 are logged as adds, in id order, so an existing
+    // database can be replicated from the start.
+    R"sql(
+CREATE TABLE changes (
+  seq        INTEGER PRIMARY KEY AUTOINCREMENT,
+  kind       TEXT    NOT NULL CHECK (kind IN ('add_view', 'delete_view')),
+  view_id    INTEGER NOT NULL,
+  object     TEXT    NOT NULL,
+  created_ms INTEGER NOT NULL
+);
+INSERT INTO changes(kind, view_id, object, created_ms)
+  SELECT 'add_view', v.id, o.name, v.created_ms
+  FROM views v JOIN objects o ON o.id = v.object_id ORDER BY v.id;
+)sql",
 };
 constexpr int kSchemaVersion =
     static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
@@ -434,6 +450,20 @@ struct Database::Impl {
   Status Configure();
   Status Migrate();
 
+  // Appends to the change log; seq 0 lets SQLite pick the next one (the
+  // writer), a positive seq keeps the writer's (a replica). Call inside the
+  // transaction of the change itself.
+  Status LogChange(int64_t seq, const char* kind, int64_t view_id,
+                   const std::string& object);
+  // The body of AddView and of a replicated add: id 0 lets SQLite pick the
+  // id and treats a repeated (object, content_hash) as a duplicate; a
+  // positive id is the writer's and any conflict is kFailedPrecondition.
+  // Call inside a transaction.
+  StatusOr<AddResult> InsertView(const StoredView& view, int64_t id);
+  // Deletes the view, and its object when that was its last view. Call
+  // inside a transaction.
+  Status RemoveView(int64_t object_id, int64_t view_id);
+
   // RAII write transaction: rolls back unless Commit() succeeded.
   class Txn {
    public:
@@ -604,6 +634,35 @@ Status Database::PutSetting(const std::string& key, const std::string& value) {
 
 StatusOr<AddResult> Database::AddView(const StoredView& view) {
   MUGSHOT_RETURN_IF_ERROR(ValidateView(view));
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  Impl::Txn txn(impl_.get());
+  MUGSHOT_RETURN_IF_ERROR(txn.Begin());
+  MUGSHOT_ASSIGN_OR_RETURN(AddResult result, impl_->InsertView(view, 0));
+  if (result.created) {
+    MUGSHOT_RETURN_IF_ERROR(
+        impl_->LogChange(0, "add_view", result.view_id, view.object));
+  }
+  MUGSHOT_RETURN_IF_ERROR(txn.Commit());
+  return result;
+}
+
+Status Database::Impl::LogChange(int64_t seq, const char* kind, int64_t view_id,
+                                 const std::string& object) {
+  MUGSHOT_ASSIGN_OR_RETURN(
+      Stmt st, Prepare("INSERT INTO changes(seq, kind, view_id, object, "
+                       "created_ms) VALUES(?1, ?2, ?3, ?4, ?5)"));
+  if (seq > 0) st.Int(1, seq);  // unbound stays NULL: SQLite picks the seq
+  st.Text(2, kind);
+  st.Int(3, view_id);
+  st.Text(4, object);
+  st.Int(5, NowUnixMs());
+  const int rc = st.Step();
+  if (rc != SQLITE_DONE) return Error(rc, "log change");
+  return OkStatus();
+}
+
+StatusOr<AddResult> Database::Impl::InsertView(const StoredView& view,
+                                               int64_t id) {
   MUGSHOT_ASSIGN_OR_RETURN(std::string metadata, MetadataToJson(view.metadata));
   const std::string content_hash =
       view.content_hash.empty() ? DeriveContentHash(view) : view.content_hash;
@@ -613,39 +672,43 @@ StatusOr<AddResult> Database::AddView(const StoredView& view) {
   const std::string color = EncodeFloats(view.descriptor.color);
   const std::string plane = EncodeFloats(view.plane);
 
-  std::lock_guard<std::mutex> lock(impl_->mu);
-  Impl::Txn txn(impl_.get());
-  MUGSHOT_RETURN_IF_ERROR(txn.Begin());
-
   int64_t object_id = 0;
   {
     MUGSHOT_ASSIGN_OR_RETURN(
-        Stmt st,
-        impl_->Prepare("INSERT INTO objects(name, created_ms) VALUES(?1, ?2) "
-                       "ON CONFLICT(name) DO NOTHING"));
+        Stmt st, Prepare("INSERT INTO objects(name, created_ms) VALUES(?1, ?2) "
+                         "ON CONFLICT(name) DO NOTHING"));
     st.Text(1, view.object);
     st.Int(2, created_ms);
     const int rc = st.Step();
-    if (rc != SQLITE_DONE) return impl_->Error(rc, "insert object");
+    if (rc != SQLITE_DONE) return Error(rc, "insert object");
   }
   {
-    MUGSHOT_ASSIGN_OR_RETURN(
-        Stmt st, impl_->Prepare("SELECT id FROM objects WHERE name = ?1"));
+    MUGSHOT_ASSIGN_OR_RETURN(Stmt st,
+                             Prepare("SELECT id FROM objects WHERE name = ?1"));
     st.Text(1, view.object);
     const int rc = st.Step();
-    if (rc != SQLITE_ROW) return impl_->Error(rc, "find object");
+    if (rc != SQLITE_ROW) return Error(rc, "find object");
     object_id = sqlite3_column_int64(st.get(), 0);
   }
   AddResult result;
   {
+    // With an explicit id there is no ON CONFLICT clause: a replica must
+    // store exactly the writer's view or fail loudly.
     MUGSHOT_ASSIGN_OR_RETURN(
         Stmt st,
-        impl_->Prepare(
-            "INSERT INTO views(object_id, content_hash, vfh, color, height_m, "
-            "major_m, minor_m, plane_known, range_m, num_points, cluster, "
-            "cluster_points, cluster_quantum_m, plane, metadata, created_ms) "
-            "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, "
-            "?14, ?15, ?16) ON CONFLICT(object_id, content_hash) DO NOTHING"));
+        Prepare(id > 0
+                    ? "INSERT INTO views(object_id, content_hash, vfh, color, "
+                      "height_m, major_m, minor_m, plane_known, range_m, "
+                      "num_points, cluster, cluster_points, cluster_quantum_m, "
+                      "plane, metadata, created_ms, id) VALUES(?1, ?2, ?3, ?4, "
+                      "?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, "
+                      "?17)"
+                    : "INSERT INTO views(object_id, content_hash, vfh, color, "
+                      "height_m, major_m, minor_m, plane_known, range_m, "
+                      "num_points, cluster, cluster_points, cluster_quantum_m, "
+                      "plane, metadata, created_ms) VALUES(?1, ?2, ?3, ?4, ?5, "
+                      "?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16) ON "
+                      "CONFLICT(object_id, content_hash) DO NOTHING"));
     const ViewDescriptor& d = view.descriptor;
     st.Int(1, object_id);
     st.Text(2, content_hash);
@@ -663,22 +726,28 @@ StatusOr<AddResult> Database::AddView(const StoredView& view) {
     st.Blob(14, plane);
     st.Text(15, metadata);
     st.Int(16, created_ms);
+    if (id > 0) st.Int(17, id);
     const int rc = st.Step();
-    if (rc != SQLITE_DONE) return impl_->Error(rc, "insert view");
-    result.created = sqlite3_changes(impl_->db) > 0;
-    if (result.created) result.view_id = sqlite3_last_insert_rowid(impl_->db);
+    if (id > 0 && (rc & 0xFF) == SQLITE_CONSTRAINT) {
+      return FailedPreconditionError(
+          "replicated view " + std::to_string(id) + " of '" + view.object +
+          "' conflicts with a view already stored in " + path +
+          ": this database has diverged from the writer's");
+    }
+    if (rc != SQLITE_DONE) return Error(rc, "insert view");
+    result.created = sqlite3_changes(db) > 0;
+    if (result.created) result.view_id = sqlite3_last_insert_rowid(db);
   }
   if (!result.created) {
     MUGSHOT_ASSIGN_OR_RETURN(
-        Stmt st, impl_->Prepare("SELECT id FROM views WHERE object_id = ?1 "
-                                "AND content_hash = ?2"));
+        Stmt st, Prepare("SELECT id FROM views WHERE object_id = ?1 "
+                         "AND content_hash = ?2"));
     st.Int(1, object_id);
     st.Text(2, content_hash);
     const int rc = st.Step();
-    if (rc != SQLITE_ROW) return impl_->Error(rc, "find existing view");
+    if (rc != SQLITE_ROW) return Error(rc, "find existing view");
     result.view_id = sqlite3_column_int64(st.get(), 0);
   }
-  MUGSHOT_RETURN_IF_ERROR(txn.Commit());
   return result;
 }
 
@@ -731,6 +800,27 @@ StatusOr<int64_t> Database::DeleteObject(const std::string& name) {
     views = sqlite3_column_int64(st.get(), 1);
   }
   {
+    // One delete_view per view, so that replicas apply a single kind of
+    // delete. Collected first: the cached statement must finish before
+    // LogChange prepares another.
+    std::vector<int64_t> view_ids;
+    {
+      MUGSHOT_ASSIGN_OR_RETURN(
+          Stmt st, impl_->Prepare("SELECT id FROM views WHERE object_id = ?1 "
+                                  "ORDER BY id"));
+      st.Int(1, object_id);
+      for (;;) {
+        const int rc = st.Step();
+        if (rc == SQLITE_DONE) break;
+        if (rc != SQLITE_ROW) return impl_->Error(rc, "list object views");
+        view_ids.push_back(sqlite3_column_int64(st.get(), 0));
+      }
+    }
+    for (int64_t id : view_ids) {
+      MUGSHOT_RETURN_IF_ERROR(impl_->LogChange(0, "delete_view", id, name));
+    }
+  }
+  {
     // Views go with it through ON DELETE CASCADE.
     MUGSHOT_ASSIGN_OR_RETURN(
         Stmt st, impl_->Prepare("DELETE FROM objects WHERE id = ?1"));
@@ -747,9 +837,12 @@ Status Database::DeleteView(int64_t view_id) {
   Impl::Txn txn(impl_.get());
   MUGSHOT_RETURN_IF_ERROR(txn.Begin());
   int64_t object_id = 0;
+  std::string object;
   {
     MUGSHOT_ASSIGN_OR_RETURN(
-        Stmt st, impl_->Prepare("SELECT object_id FROM views WHERE id = ?1"));
+        Stmt st, impl_->Prepare("SELECT v.object_id, o.name FROM views v JOIN "
+                                "objects o ON o.id = v.object_id WHERE "
+                                "v.id = ?1"));
     st.Int(1, view_id);
     const int rc = st.Step();
     if (rc == SQLITE_DONE) {
@@ -757,26 +850,33 @@ Status Database::DeleteView(int64_t view_id) {
     }
     if (rc != SQLITE_ROW) return impl_->Error(rc, "find view");
     object_id = sqlite3_column_int64(st.get(), 0);
+    object = ColumnText(st.get(), 1);
   }
+  MUGSHOT_RETURN_IF_ERROR(impl_->LogChange(0, "delete_view", view_id, object));
+  MUGSHOT_RETURN_IF_ERROR(impl_->RemoveView(object_id, view_id));
+  return txn.Commit();
+}
+
+Status Database::Impl::RemoveView(int64_t object_id, int64_t view_id) {
   {
     MUGSHOT_ASSIGN_OR_RETURN(Stmt st,
-                             impl_->Prepare("DELETE FROM views WHERE id = ?1"));
+                             Prepare("DELETE FROM views WHERE id = ?1"));
     st.Int(1, view_id);
     const int rc = st.Step();
-    if (rc != SQLITE_DONE) return impl_->Error(rc, "delete view");
+    if (rc != SQLITE_DONE) return Error(rc, "delete view");
   }
   {
     // An object exists only while it has views (AddView creates it), so the
     // last view takes the object with it.
     MUGSHOT_ASSIGN_OR_RETURN(
-        Stmt st, impl_->Prepare("DELETE FROM objects WHERE id = ?1 AND NOT "
-                                "EXISTS (SELECT 1 FROM views WHERE "
-                                "object_id = ?1)"));
+        Stmt st, Prepare("DELETE FROM objects WHERE id = ?1 AND NOT "
+                         "EXISTS (SELECT 1 FROM views WHERE "
+                         "object_id = ?1)"));
     st.Int(1, object_id);
     const int rc = st.Step();
-    if (rc != SQLITE_DONE) return impl_->Error(rc, "delete empty object");
+    if (rc != SQLITE_DONE) return Error(rc, "delete empty object");
   }
-  return txn.Commit();
+  return OkStatus();
 }
 
 StatusOr<std::vector<ObjectSummary>> Database::ListObjects() {
@@ -842,6 +942,113 @@ StatusOr<std::optional<StoredView>> Database::GetView(int64_t view_id,
   if (rc != SQLITE_ROW) return impl_->Error(rc, "read view");
   MUGSHOT_ASSIGN_OR_RETURN(StoredView view, RowToView(st.get()));
   return std::optional<StoredView>(std::move(view));
+}
+
+StatusOr<std::vector<Change>> Database::ChangesSince(int64_t after_seq,
+                                                     int limit) {
+  if (limit < 1) return InvalidArgumentError("limit must be >= 1");
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  // One read transaction, so the log and the views it names are one
+  // snapshot even when another process writes the file meanwhile.
+  MUGSHOT_RETURN_IF_ERROR(impl_->Exec("BEGIN"));
+  struct EndRead {
+    Impl* impl;
+    ~EndRead() { sqlite3_exec(impl->db, "COMMIT", nullptr, nullptr, nullptr); }
+  } end_read{impl_.get()};
+  std::vector<Change> out;
+  {
+    MUGSHOT_ASSIGN_OR_RETURN(
+        Stmt st,
+        impl_->Prepare("SELECT seq, kind, view_id, object FROM changes "
+                       "WHERE seq > ?1 ORDER BY seq LIMIT ?2"));
+    st.Int(1, after_seq);
+    st.Int(2, limit);
+    for (;;) {
+      const int rc = st.Step();
+      if (rc == SQLITE_DONE) break;
+      if (rc != SQLITE_ROW) return impl_->Error(rc, "read changes");
+      Change c;
+      c.seq = sqlite3_column_int64(st.get(), 0);
+      const std::string kind = ColumnText(st.get(), 1);
+      if (kind == "add_view") {
+        c.kind = Change::Kind::kAddView;
+      } else if (kind == "delete_view") {
+        c.kind = Change::Kind::kDeleteView;
+      } else {
+        return DataLossError("change " + std::to_string(c.seq) +
+                             " has unknown kind '" + kind + "'");
+      }
+      c.view_id = sqlite3_column_int64(st.get(), 2);
+      c.object = ColumnText(st.get(), 3);
+      out.push_back(std::move(c));
+    }
+  }
+  for (Change& c : out) {
+    if (c.kind != Change::Kind::kAddView) continue;
+    MUGSHOT_ASSIGN_OR_RETURN(Stmt st, impl_->Prepare(kSelectOneWithBlob));
+    st.Int(1, c.view_id);
+    const int rc = st.Step();
+    if (rc == SQLITE_DONE) continue;  // deleted since; its delete follows
+    if (rc != SQLITE_ROW) return impl_->Error(rc, "read changed view");
+    MUGSHOT_ASSIGN_OR_RETURN(StoredView view, RowToView(st.get()));
+    c.view = std::move(view);
+  }
+  return out;
+}
+
+StatusOr<int64_t> Database::LatestSeq() {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  return impl_->QueryInt("SELECT COALESCE(MAX(seq), 0) FROM changes");
+}
+
+StatusOr<bool> Database::ApplyChange(const Change& change) {
+  if (change.seq <= 0) return InvalidArgumentError("change seq must be > 0");
+  if (change.view_id <= 0) {
+    return InvalidArgumentError("change view_id must be > 0");
+  }
+  const bool add_view =
+      change.kind == Change::Kind::kAddView && change.view.has_value();
+  if (add_view) {
+    MUGSHOT_RETURN_IF_ERROR(ValidateView(*change.view));
+    if (change.view->id != change.view_id ||
+        change.view->object != change.object) {
+      return InvalidArgumentError("change " + std::to_string(change.seq) +
+                                  ": view does not match view_id/object");
+    }
+  }
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  Impl::Txn txn(impl_.get());
+  MUGSHOT_RETURN_IF_ERROR(txn.Begin());
+  MUGSHOT_ASSIGN_OR_RETURN(
+      int64_t latest,
+      impl_->QueryInt("SELECT COALESCE(MAX(seq), 0) FROM changes"));
+  if (change.seq <= latest) return false;  // already applied
+  if (add_view) {
+    MUGSHOT_RETURN_IF_ERROR(
+        impl_->InsertView(*change.view, change.view_id).status());
+  } else if (change.kind == Change::Kind::kDeleteView) {
+    int64_t object_id = 0;  // 0: not here (e.g. its add was skipped)
+    {
+      MUGSHOT_ASSIGN_OR_RETURN(
+          Stmt st, impl_->Prepare("SELECT object_id FROM views WHERE id = ?1"));
+      st.Int(1, change.view_id);
+      const int rc = st.Step();
+      if (rc == SQLITE_ROW) {
+        object_id = sqlite3_column_int64(st.get(), 0);
+      } else if (rc != SQLITE_DONE) {
+        return impl_->Error(rc, "find view");
+      }
+    }
+    if (object_id != 0) {
+      MUGSHOT_RETURN_IF_ERROR(impl_->RemoveView(object_id, change.view_id));
+    }
+  }
+  MUGSHOT_RETURN_IF_ERROR(impl_->LogChange(
+      change.seq,
+      change.kind == Change::Kind::kAddView ? "add_view" : "delete_view",
+      change.view_id, change.object));
+  MUGSHOT_RETURN_IF_ERROR(txn.Commit());
+  return true;
 }
 
 StatusOr<int64_t> Database::ViewCount() {

@@ -141,9 +141,9 @@ TEST_F(DatabaseTest, OpenCreatesSchemaInWalMode) {
   RawDb raw(path_);
   ASSERT_TRUE(raw.ok());
   EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
-  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 1);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 2);
   EXPECT_EQ(raw.QueryInt("PRAGMA application_id"), 0x4D554753);
-  for (const char* table : {"objects", "views", "settings"}) {
+  for (const char* table : {"objects", "views", "settings", "changes"}) {
     EXPECT_EQ(raw.QueryInt(std::string("SELECT COUNT(*) FROM sqlite_schema "
                                        "WHERE type='table' AND name='") +
                            table + "'"),
@@ -190,7 +190,7 @@ TEST_F(DatabaseTest, ReopenIsIdempotentAndKeepsEverything) {
     EXPECT_EQ(db->GetSetting("vfh.radius")->value_or("absent"), "0.03");
   }
   RawDb raw(path_);
-  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 1);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 2);
   EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM sqlite_schema"), schema_rows);
 }
 
@@ -790,6 +790,152 @@ TEST(DatabaseMemoryTest, InMemoryDatabaseWorks) {
   EXPECT_EQ(*(*db)->ViewCount(), 1);
   EXPECT_GT((*db)->SizeBytes(), 0);
   EXPECT_TRUE((*db)->IntegrityCheck().ok());
+}
+
+// ------------------------------------------------------------ change log
+
+TEST_F(DatabaseTest, ChangeLogRecordsEveryAddAndDeleteInOrder) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(*db->LatestSeq(), 0);
+  const int64_t a = db->AddView(MakeView("mug", 1))->view_id;
+  const int64_t b = db->AddView(MakeView("mug", 2))->view_id;
+  ASSERT_FALSE(db->AddView(MakeView("mug", 2))->created);  // no log entry
+  const int64_t c = db->AddView(MakeView("bowl", 3))->view_id;
+  ASSERT_TRUE(db->DeleteView(c).ok());
+  ASSERT_EQ(*db->DeleteObject("mug"), 2);
+  EXPECT_EQ(*db->LatestSeq(), 6);
+
+  auto changes = db->ChangesSince(0, 100);
+  ASSERT_TRUE(changes.ok()) << changes.status();
+  ASSERT_EQ(changes->size(), 6u);
+  using K = Change::Kind;
+  const std::vector<std::pair<K, int64_t>> want = {
+      {K::kAddView, a},    {K::kAddView, b},    {K::kAddView, c},
+      {K::kDeleteView, c}, {K::kDeleteView, a}, {K::kDeleteView, b}};
+  for (size_t i = 0; i < want.size(); ++i) {
+    EXPECT_EQ((*changes)[i].seq, static_cast<int64_t>(i + 1));
+    EXPECT_EQ((*changes)[i].kind, want[i].first) << i;
+    EXPECT_EQ((*changes)[i].view_id, want[i].second) << i;
+    // Every view was deleted since: adds come without their view.
+    EXPECT_FALSE((*changes)[i].view.has_value()) << i;
+  }
+  EXPECT_EQ((*changes)[4].object, "mug");
+  auto tail = db->ChangesSince(4, 1);
+  ASSERT_TRUE(tail.ok());
+  ASSERT_EQ(tail->size(), 1u);
+  EXPECT_EQ((*tail)[0].seq, 5);
+  EXPECT_EQ(db->ChangesSince(0, 0).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST_F(DatabaseTest, ChangesSinceCarriesTheFullView) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  const StoredView v = MakeView("mug", 4);
+  const int64_t id = db->AddView(v)->view_id;
+  auto changes = db->ChangesSince(0, 10);
+  ASSERT_TRUE(changes.ok()) << changes.status();
+  ASSERT_EQ(changes->size(), 1u);
+  ASSERT_TRUE((*changes)[0].view.has_value());
+  EXPECT_EQ((*changes)[0].view->id, id);
+  ExpectSameView(v, *(*changes)[0].view, true);
+}
+
+TEST_F(DatabaseTest, ApplyChangeReplicatesIdsAndIsIdempotent) {
+  auto writer = Database::Open(":memory:");
+  ASSERT_TRUE(writer.ok());
+  Database& w = **writer;
+  const StoredView v1 = MakeView("mug", 5);
+  ASSERT_TRUE(w.AddView(MakeView("junk", 9)).ok());
+  ASSERT_TRUE(w.DeleteObject("junk").ok());  // ids 1 and seq 1,2 are gone
+  const int64_t id1 = w.AddView(v1)->view_id;
+  const int64_t id2 = w.AddView(MakeView("bowl", 6))->view_id;
+  ASSERT_TRUE(w.DeleteView(id2).ok());
+  auto changes = w.ChangesSince(0, 100);
+  ASSERT_TRUE(changes.ok());
+  ASSERT_EQ(changes->size(), 5u);
+
+  auto replica = OpenOrDie();
+  ASSERT_NE(replica, nullptr);
+  for (const Change& c : *changes) {
+    auto applied = replica->ApplyChange(c);
+    ASSERT_TRUE(applied.ok()) << applied.status();
+    EXPECT_TRUE(*applied) << c.seq;
+  }
+  for (const Change& c : *changes) {  // again: all no-ops
+    auto applied = replica->ApplyChange(c);
+    ASSERT_TRUE(applied.ok()) << applied.status();
+    EXPECT_FALSE(*applied) << c.seq;
+  }
+  EXPECT_EQ(*replica->LatestSeq(), 5);
+  EXPECT_EQ(*replica->ViewCount(), 1);
+  EXPECT_EQ(*replica->ObjectCount(), 1);
+  auto got = replica->GetView(id1, true);
+  ASSERT_TRUE(got.ok() && got->has_value());
+  ExpectSameView(v1, **got, true);
+  // The replica's log mirrors the writer's seqs, so it can resume from it.
+  auto mirrored = replica->ChangesSince(0, 100);
+  ASSERT_TRUE(mirrored.ok());
+  ASSERT_EQ(mirrored->size(), 5u);
+  EXPECT_EQ((*mirrored)[2].view_id, id1);
+  EXPECT_EQ((*mirrored)[2].seq, 3);
+
+  // A later add that collides with a stored view id is refused, not merged.
+  Change bad;
+  bad.seq = 6;
+  bad.kind = Change::Kind::kAddView;
+  bad.view_id = id1;
+  bad.object = "mug";
+  bad.view = MakeView("mug", 7);
+  bad.view->id = id1;
+  EXPECT_EQ(replica->ApplyChange(bad).status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(*replica->LatestSeq(), 5);  // rolled back with it
+  EXPECT_EQ(*replica->ViewCount(), 1);
+}
+
+TEST_F(DatabaseTest, MigrationFromV1LogsExistingViews) {
+  {  // a file as schema v1 left it, with two views and no change log
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+    const char* v1 = R"sql(
+CREATE TABLE objects (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE,
+  created_ms INTEGER NOT NULL);
+CREATE TABLE views (id INTEGER PRIMARY KEY AUTOINCREMENT,
+  object_id INTEGER NOT NULL REFERENCES objects(id) ON DELETE CASCADE,
+  content_hash TEXT NOT NULL, vfh BLOB NOT NULL, color BLOB NOT NULL,
+  height_m REAL NOT NULL, major_m REAL NOT NULL, minor_m REAL NOT NULL,
+  plane_known INTEGER NOT NULL, range_m REAL NOT NULL,
+  num_points INTEGER NOT NULL, cluster BLOB NOT NULL,
+  cluster_points INTEGER NOT NULL, cluster_quantum_m REAL NOT NULL,
+  plane BLOB NOT NULL, metadata TEXT NOT NULL, created_ms INTEGER NOT NULL,
+  UNIQUE (object_id, content_hash));
+CREATE TABLE settings (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+INSERT INTO objects VALUES (1, 'mug', 5);
+INSERT INTO views(id, object_id, content_hash, vfh, color, height_m, major_m,
+  minor_m, plane_known, range_m, num_points, cluster, cluster_points,
+  cluster_quantum_m, plane, metadata, created_ms)
+  VALUES (7, 1, 'h7', zeroblob(1232), x'', 0.1, 0.1, 0.1, 0, 1, 10, x'00', 1,
+          0.001, x'', '{}', 5),
+         (9, 1, 'h9', zeroblob(1232), x'', 0.1, 0.1, 0.1, 0, 1, 10, x'00', 1,
+          0.001, x'', '{}', 5);
+PRAGMA user_version=1; PRAGMA application_id=1297434451;
+)sql";
+    ASSERT_EQ(sqlite3_exec(db, v1, nullptr, nullptr, nullptr), SQLITE_OK)
+        << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(*db->LatestSeq(), 2);
+  auto changes = db->ChangesSince(0, 10);
+  ASSERT_TRUE(changes.ok()) << changes.status();
+  ASSERT_EQ(changes->size(), 2u);
+  EXPECT_EQ((*changes)[0].view_id, 7);
+  EXPECT_EQ((*changes)[1].view_id, 9);
+  ASSERT_TRUE((*changes)[1].view.has_value());
+  EXPECT_EQ((*changes)[1].view->object, "mug");
 }
 
 }  // namespace

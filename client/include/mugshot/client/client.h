@@ -11,6 +11,9 @@
 // per call) and fails fast with kUnavailable when the server is down: the
 // client does not wait for the channel to become ready. gRPC status codes are
 // returned unchanged as mugshot::Status codes (they match one to one).
+//
+// A server run with --tls-cert / --auth-token-file needs ClientOptions::tls
+// (its CA) and ClientOptions::bearer_token (docs/RELIABILITY.md, "Access").
 #pragma once
 
 #include <chrono>
@@ -27,10 +30,37 @@ class ChannelInterface;
 
 namespace mugshot::client {
 
+// Transport security of Client::Create. Each PEM field holds either the PEM
+// text itself (it contains "-----BEGIN") or the path of a file holding it.
+struct TlsOptions {
+  // TLS is used when this is true or any PEM field below is set.
+  bool enabled = false;
+  // CA certificates that verify the server; empty: the system's roots.
+  std::string root_ca;
+  // Client certificate chain and its unencrypted private key, for a server
+  // that requires mutual TLS (mugshotd --tls-ca). Both or neither.
+  std::string client_cert;
+  std::string client_key;
+  // Name expected in the server certificate instead of the target's host
+  // (tests, or reaching a server by IP whose certificate names a host).
+  std::string server_name_override;
+
+  bool active() const {
+    return enabled || !root_ca.empty() || !client_cert.empty() ||
+           !client_key.empty();
+  }
+};
+
 struct ClientOptions {
   std::chrono::milliseconds timeout{30'000};  // deadline of every call
   // Largest reply accepted; Classify replies with point indices can be big.
   int max_receive_message_bytes = 64 << 20;
+  // Used by Create only (an injected channel brings its own credentials).
+  TlsOptions tls;
+  // Sent as "authorization: Bearer <token>" on every call, injected channel
+  // or not (mugshotd --auth-token-file). Empty: no authorization metadata.
+  // It travels in the clear unless the channel uses TLS.
+  std::string bearer_token;
 };
 
 // Thread-safe: one Client may be shared by many threads (gRPC stubs are).
@@ -41,10 +71,17 @@ class Client {
   // channel must not be null.
   explicit Client(std::shared_ptr<grpc::ChannelInterface> channel,
                   ClientOptions options = {});
-  // An insecure channel to "host:port" (what mugshotd listens on). Never
-  // fails: connection problems surface as kUnavailable on the first call.
+  // A channel to "host:port" (what mugshotd listens on): TLS when
+  // options.tls.active(), else plaintext. Never fails: connection problems
+  // surface as kUnavailable on the first call, and TLS files that cannot be
+  // read (or a cert without its key) make every call return that
+  // kInvalidArgument. Use Connect to see such errors up front.
   static std::unique_ptr<Client> Create(const std::string& target,
                                         ClientOptions options = {});
+  // Like Create, but a TLS file problem is returned here (kInvalidArgument
+  // naming the file) instead of on every call.
+  static StatusOr<std::unique_ptr<Client>> Connect(const std::string& target,
+                                                   ClientOptions options = {});
   ~Client();
   Client(Client&&) noexcept;
   Client& operator=(Client&&) noexcept;

@@ -205,6 +205,19 @@ struct Info {
   uint64_t database_bytes = 0;
   std::string database_path;
   uint64_t max_message_bytes = 0;
+  // Highest seq of the server's change log (what read replicas follow).
+  uint64_t change_seq = 0;
+  // Set only when the server is a read replica (mugshotd --replica-of).
+  struct Replica {
+    std::string writer;  // HOST:PORT it follows
+    bool connected = false;
+    uint64_t applied_seq = 0;
+    uint64_t writer_seq = 0;   // as last heard from the writer
+    uint64_t lag_changes = 0;  // writer_seq - applied_seq
+    uint64_t last_contact_ms_ago = 0;  // 0: never heard from the writer
+    std::string last_error;
+  };
+  std::optional<Replica> replica;
 };
 
 // grpc.health.v1 serving status.

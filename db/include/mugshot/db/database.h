@@ -55,6 +55,22 @@ struct AddResult {
   bool created = false;  // false: (object, content_hash) was already stored
 };
 
+// One entry of the change log (the `changes` table), which read replicas
+// follow. Every view insert and delete writes one entry in the same
+// transaction; DeleteObject writes one kDeleteView per view it deletes (so a
+// replica only ever applies two kinds of change). seq grows strictly and is
+// never reused. view: for a kAddView read by ChangesSince, the full view
+// (with its cluster blob) when it still exists; nullopt when it was deleted
+// since (a later kDeleteView follows, so the add may be skipped).
+struct Change {
+  enum class Kind { kAddView, kDeleteView };
+  int64_t seq = 0;
+  Kind kind = Kind::kAddView;
+  int64_t view_id = 0;
+  std::string object;
+  std::optional<StoredView> view;
+};
+
 // Ownership: owns one SQLite connection, closed by the destructor.
 // Thread-safety: all methods are thread-safe (calls are serialised on an
 // internal mutex; one connection, so calls do not run in parallel). Several
@@ -102,6 +118,20 @@ class Database {
                      const std::function<void(StoredView&&)>& fn);
   // nullopt when there is no such view.
   StatusOr<std::optional<StoredView>> GetView(int64_t view_id, bool with_blob);
+
+  // Replication (see Change). Up to `limit` (>= 1) changes with
+  // seq > after_seq, in seq order.
+  StatusOr<std::vector<Change>> ChangesSince(int64_t after_seq, int limit);
+  // The highest seq in the change log; 0 when it is empty.
+  StatusOr<int64_t> LatestSeq();
+  // Replica side: applies a change read from a writer's ChangesSince, keeping
+  // the writer's seq and view id, in one transaction with its log entry.
+  // Returns false (and changes nothing) when change.seq <= LatestSeq(), so
+  // re-applying is a no-op. An add without a view, or a delete of a view that
+  // is not here, only records the seq. kFailedPrecondition when the view id
+  // or (object, content_hash) is already taken by another view (the replica
+  // has diverged from the writer).
+  StatusOr<bool> ApplyChange(const Change& change);
 
   StatusOr<int64_t> ViewCount();
   StatusOr<int64_t> ObjectCount();
