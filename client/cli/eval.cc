@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <set>
@@ -57,6 +58,40 @@ std::vector<int32_t> DecodeRle(const json& rle) {
     for (int32_t k = 0; k < len; ++k) out.push_back(start + k);
   }
   return out;
+}
+
+// The 308-bin descriptor PCL wrote beside a cluster (`x.pcd` ->
+// `x_vfh.pcd`, one point with a `vfh` field, ASCII), or nullopt.
+std::optional<std::vector<float>> ReadPclVfh(const std::string& cluster) {
+  fs::path p(cluster);
+  p.replace_filename(p.stem().string() + "_vfh.pcd");
+  std::ifstream in(p);
+  if (!in) return std::nullopt;
+  std::string line;
+  bool has_vfh = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("FIELDS", 0) == 0) has_vfh = line.find("vfh") != line.npos;
+    if (line.rfind("DATA", 0) == 0) {
+      if (line.find("ascii") == line.npos) return std::nullopt;
+      break;
+    }
+  }
+  if (!has_vfh) return std::nullopt;
+  std::vector<float> h;
+  float v = 0;
+  while (h.size() < 308 && in >> v) h.push_back(v);
+  if (h.size() != 308) return std::nullopt;
+  return h;
+}
+
+// PCL's tutorial distance (FLANN ChiSquareDistance): sum (a-b)^2 / (a+b).
+double ChiSquare(const std::vector<float>& a, const std::vector<float>& b) {
+  double d = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const double s = double(a[i]) + b[i];
+    if (s > 0) d += (double(a[i]) - b[i]) * (double(a[i]) - b[i]) / s;
+  }
+  return d;
 }
 
 // Reads a dataset folder (see eval.h); errors go to `error`.
@@ -317,7 +352,7 @@ int RunEval(const EvalFlags& flags) {
     test->resize(flags.max_samples);
   }
 
-  mc::ClientOptions copts;
+  mc::ClientOptions copts = flags.client_options;
   copts.timeout = std::chrono::milliseconds(
       static_cast<int64_t>(flags.timeout_s * 1000));
   auto client = mc::Client::Create(flags.server, copts);
@@ -492,6 +527,49 @@ int RunEval(const EvalFlags& flags) {
     }
   }
 
+  // --- PCL's tutorial method on the same split, when PCL's descriptors
+  // are there (vfh-kitchen). Single-object samples of non-held-out objects
+  // train it, as they train the server.
+  std::optional<BaselineEntry> baseline;
+  {
+    std::vector<std::pair<std::string, std::vector<float>>> db;
+    std::vector<int> db_sample;
+    for (int i : train_index) {
+      if (auto h = ReadPclVfh(train[i].file)) {
+        db.emplace_back(train[i].objects[0].label, std::move(*h));
+        db_sample.push_back(i);
+      }
+    }
+    Tally t;
+    int n = 0;
+    for (size_t si = 0; si < test->size() && !db.empty(); ++si) {
+      const Sample& s = (*test)[si];
+      if (!s.single_object() || s.objects[0].distractor) continue;
+      auto q = ReadPclVfh(s.file);
+      if (!q) continue;
+      double best = std::numeric_limits<double>::infinity();
+      std::string pred = kMissed;
+      for (size_t j = 0; j < db.size(); ++j) {
+        if (flags.leave_one_out && db_sample[j] == static_cast<int>(si)) {
+          continue;
+        }
+        const double d = ChiSquare(*q, db[j].second);
+        if (d < best) {
+          best = d;
+          pred = db[j].first;
+        }
+      }
+      t.Add(s.objects[0].label, pred, holdout.count(s.objects[0].label) > 0,
+            false);
+      ++n;
+    }
+    if (n > 0) {
+      baseline = BaselineEntry{
+          "PCL tutorial: PCL's VFH (`*_vfh.pcd`), chi2, 1-NN", n,
+          t.accuracy(), t.mean_recognition(holdout)};
+    }
+  }
+
   // --- Report
   Report report;
   report.title = flags.title.empty() ? "mugshot evaluation" : flags.title;
@@ -503,6 +581,7 @@ int RunEval(const EvalFlags& flags) {
   report.unknown_enabled = unknown_on;
   report.holdout.assign(holdout.begin(), holdout.end());
   report.matrix_metric = flags.matrix_metric;
+  if (baseline) report.baselines.push_back(*baseline);
   report.stages = stages;
   report.metrics = metrics;
   std::vector<std::string> cols(labels.begin(), labels.end());
@@ -552,6 +631,21 @@ int RunEval(const EvalFlags& flags) {
         std::snprintf(buf, sizeof(buf), "%.4f < %.4f < %.4f",
                       a->mean_recognition, b->mean_recognition,
                       d->mean_recognition);
+        cr.detail = buf;
+      }
+      results.push_back(cr);
+      continue;
+    }
+    if (c == "baseline") {
+      // The full meta-classifier must beat PCL's tutorial method.
+      const ReportEntry* d = entry("vfh+geometry+color");
+      if (!d || !baseline) {
+        cr.detail = !d ? "needs vfh+geometry+color" : "no PCL descriptors";
+      } else {
+        cr.passed = d->accuracy > baseline->accuracy;
+        char buf[160];
+        std::snprintf(buf, sizeof(buf), "%.4f > %.4f (PCL tutorial)",
+                      d->accuracy, baseline->accuracy);
         cr.detail = buf;
       }
       results.push_back(cr);

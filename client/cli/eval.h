@@ -15,11 +15,15 @@
 #include <string>
 #include <vector>
 
+#include "mugshot/client/client.h"
+
 namespace mugshot::cli {
 
 struct EvalFlags {
   std::string server;
   double timeout_s = 60.0;
+  // TLS and token of the global flags; timeout_s overrides its timeout.
+  mugshot::client::ClientOptions client_options;
   std::string train_dir;  // empty with leave_one_out
   std::string test_dir;   // or the single folder with leave_one_out
   bool leave_one_out = false;

@@ -15,12 +15,15 @@
 #include <cstring>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include "eval.h"
@@ -58,13 +61,25 @@ bulk-upload DIR expects DIR/<object name>/<view>.pcd|.ply; other files are
 ignored. Re-running it is safe: views the server already stores (same
 content) are skipped and counted as such.
 
-Environment: MUGSHOT_SERVER sets the default of --server.
+Security: --tls-ca CA.pem talks TLS to a mugshotd started with --tls-cert
+(add --tls-cert/--tls-key when it requires client certificates, --tls-ca on
+the server); --token-file FILE sends the token in FILE as
+"authorization: Bearer <token>" (mugshotd --auth-token-file).
+
+Environment: MUGSHOT_SERVER sets the default of --server; MUGSHOT_TOKEN is
+the token when --token-file is not given.
 Exit codes: 0 success, 1 server error (or server unreachable), 2 usage error
 (bad flags, unreadable or unparsable input file).)";
 
 struct Globals {
   std::string server = "localhost:50051";
   double timeout_s = 30.0;
+  // PEM files as given; LoadSecurity replaces them with their contents.
+  std::string tls_ca;
+  std::string tls_cert;
+  std::string tls_key;
+  std::string token_file;
+  std::string token;  // from token_file, else $MUGSHOT_TOKEN
 };
 
 // Flags shared by every command that reads clouds.
@@ -231,6 +246,16 @@ std::chrono::milliseconds Timeout(const Globals& g, double factor = 1.0) {
   return std::chrono::milliseconds(static_cast<int64_t>(std::llround(ms)));
 }
 
+mc::ClientOptions ClientOptionsOf(const Globals& g) {
+  mc::ClientOptions o;
+  o.timeout = Timeout(g);
+  o.tls.root_ca = g.tls_ca;
+  o.tls.client_cert = g.tls_cert;
+  o.tls.client_key = g.tls_key;
+  o.bearer_token = g.token;
+  return o;
+}
+
 void PrintServerError(const Globals& g, const std::string& what,
                       const Status& s) {
   std::string reason = s.ToString();
@@ -323,7 +348,7 @@ int AddViewCommand(const Globals& g, const std::string& object,
     }
     clouds.push_back(std::move(*c));
   }
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   int rc = kExitOk;
   for (size_t i = 0; i < specs.size(); ++i) {
     StatusOr<mc::AddViewResult> r = client->AddView(
@@ -432,7 +457,7 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
   }
 
   const mc::PclAdapterOptions options = AdapterOptions(flags);
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   std::vector<const ViewFile*> sent;  // stream position -> file
   size_t next = 0;
   size_t unreadable = 0;
@@ -537,7 +562,7 @@ int ClassifyCommand(const Globals& g, const std::vector<std::string>& files,
   mugshot::wire::Intrinsics k;
   if (!CollectInputs(files, flags, &specs, &k)) return kExitUsage;
   const mc::PclAdapterOptions options = AdapterOptions(flags);
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   bool usage_error = false, server_error = false;
   for (const InputSpec& s : specs) {
     StatusOr<mc::CloudInput> c = LoadInput(s, options, k);
@@ -587,7 +612,7 @@ int ClassifyCommand(const Globals& g, const std::vector<std::string>& files,
 }
 
 int ListCommand(const Globals& g, bool as_json) {
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   StatusOr<std::vector<mc::ObjectInfo>> r = client->ListObjects();
   if (!r.ok()) {
     PrintServerError(g, "list", r.status());
@@ -626,7 +651,7 @@ int ListCommand(const Globals& g, bool as_json) {
 }
 
 int DeleteCommand(const Globals& g, const std::string& name) {
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   StatusOr<uint32_t> r = client->DeleteObject(name);
   if (!r.ok()) {
     PrintServerError(g, "delete " + name, r.status());
@@ -637,7 +662,7 @@ int DeleteCommand(const Globals& g, const std::string& name) {
 }
 
 int DeleteViewCommand(const Globals& g, int64_t id) {
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   Status s = client->DeleteView(id);
   if (!s.ok()) {
     PrintServerError(g, "delete-view " + std::to_string(id), s);
@@ -648,7 +673,7 @@ int DeleteViewCommand(const Globals& g, int64_t id) {
 }
 
 int InfoCommand(const Globals& g, bool as_json) {
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   StatusOr<mc::Info> r = client->GetInfo();
   if (!r.ok()) {
     PrintServerError(g, "info", r.status());
@@ -658,18 +683,27 @@ int InfoCommand(const Globals& g, bool as_json) {
   if (as_json) {
     json settings = json::parse(i.descriptor_settings, nullptr, false);
     if (settings.is_discarded()) settings = i.descriptor_settings;
-    std::printf("%s\n", json{{"server", g.server},
-                             {"version", i.version},
-                             {"descriptor_settings", settings},
-                             {"metrics", i.metrics},
-                             {"stages", i.stages},
-                             {"object_count", i.object_count},
-                             {"view_count", i.view_count},
-                             {"database_bytes", i.database_bytes},
-                             {"database_path", i.database_path},
-                             {"max_message_bytes", i.max_message_bytes}}
-                            .dump()
-                            .c_str());
+    json out{{"server", g.server},
+             {"version", i.version},
+             {"descriptor_settings", settings},
+             {"metrics", i.metrics},
+             {"stages", i.stages},
+             {"object_count", i.object_count},
+             {"view_count", i.view_count},
+             {"database_bytes", i.database_bytes},
+             {"database_path", i.database_path},
+             {"max_message_bytes", i.max_message_bytes},
+             {"change_seq", i.change_seq}};
+    if (i.replica) {
+      out["replica"] = {{"writer", i.replica->writer},
+                        {"connected", i.replica->connected},
+                        {"applied_seq", i.replica->applied_seq},
+                        {"writer_seq", i.replica->writer_seq},
+                        {"lag_changes", i.replica->lag_changes},
+                        {"last_contact_ms_ago", i.replica->last_contact_ms_ago},
+                        {"last_error", i.replica->last_error}};
+    }
+    std::printf("%s\n", out.dump().c_str());
     return kExitOk;
   }
   auto join = [](const std::vector<std::string>& v) {
@@ -689,11 +723,26 @@ int InfoCommand(const Globals& g, bool as_json) {
   std::printf("max message:  %llu bytes\n",
               static_cast<unsigned long long>(i.max_message_bytes));
   std::printf("descriptors:  %s\n", i.descriptor_settings.c_str());
+  std::printf("change seq:   %llu\n",
+              static_cast<unsigned long long>(i.change_seq));
+  if (i.replica) {
+    const mc::Info::Replica& r = *i.replica;
+    std::printf("replica of:   %s (%s), applied seq %llu, writer seq %llu, "
+                "lag %llu changes, last contact %llu ms ago\n",
+                r.writer.c_str(), r.connected ? "connected" : "disconnected",
+                static_cast<unsigned long long>(r.applied_seq),
+                static_cast<unsigned long long>(r.writer_seq),
+                static_cast<unsigned long long>(r.lag_changes),
+                static_cast<unsigned long long>(r.last_contact_ms_ago));
+    if (!r.last_error.empty()) {
+      std::printf("replica error: %s\n", r.last_error.c_str());
+    }
+  }
   return kExitOk;
 }
 
 int HealthCommand(const Globals& g, const std::string& service) {
-  auto client = mc::Client::Create(g.server, {Timeout(g)});
+  auto client = mc::Client::Create(g.server, ClientOptionsOf(g));
   StatusOr<mc::HealthStatus> r = client->CheckHealth(service);
   if (!r.ok()) {
     PrintServerError(g, "health", r.status());
@@ -701,6 +750,56 @@ int HealthCommand(const Globals& g, const std::string& service) {
   }
   std::printf("%s\n", mc::HealthStatusName(*r));
   return *r == mc::HealthStatus::kServing ? kExitOk : kExitServer;
+}
+
+// Reads the --tls-* files and the token before any request, so that a typo
+// is a usage error rather than a failure on the first call. Prints the
+// problem and returns false.
+bool LoadSecurity(Globals* g) {
+  if (g->tls_cert.empty() != g->tls_key.empty()) {
+    PrintError("--tls-cert", "--tls-cert and --tls-key go together");
+    return false;
+  }
+  for (auto [flag, value] : {std::pair{"--tls-ca", &g->tls_ca},
+                             std::pair{"--tls-cert", &g->tls_cert},
+                             std::pair{"--tls-key", &g->tls_key}}) {
+    if (value->empty()) continue;
+    std::ifstream in(*value, std::ios::binary);
+    std::ostringstream text;
+    if (in) text << in.rdbuf();
+    if (!in || text.str().find("-----BEGIN") == std::string::npos) {
+      const std::string err = ReadableError(*value);
+      PrintError(flag, *value + ": " + (err.empty() ? "not a PEM file" : err));
+      return false;
+    }
+    *value = text.str();
+  }
+  if (!g->token_file.empty()) {
+    std::ifstream in(g->token_file, std::ios::binary);
+    std::ostringstream text;
+    if (in) text << in.rdbuf();
+    if (!in) {
+      PrintError("--token-file", g->token_file + ": " +
+                                     ReadableError(g->token_file));
+      return false;
+    }
+    g->token = text.str();
+  } else if (const char* env = std::getenv("MUGSHOT_TOKEN")) {
+    g->token = env;
+  }
+  // A trailing newline (echo ... > file) is not part of the token.
+  const auto space = [](char c) {
+    return c == ' ' || c == '\t' || c == '\r' || c == '\n';
+  };
+  while (!g->token.empty() && space(g->token.back())) g->token.pop_back();
+  size_t start = 0;
+  while (start < g->token.size() && space(g->token[start])) ++start;
+  g->token.erase(0, start);
+  if (!g->token_file.empty() && g->token.empty()) {
+    PrintError("--token-file", g->token_file + ": empty");
+    return false;
+  }
+  return true;
 }
 
 }  // namespace
@@ -721,6 +820,13 @@ int main(int argc, char** argv) {
                  "Deadline of each request in seconds (bulk-upload: per view)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--tls-ca", g.tls_ca,
+                 "Use TLS; PEM CA certificates that verify mugshotd");
+  app.add_option("--tls-cert", g.tls_cert,
+                 "Use TLS with this PEM client certificate (mutual TLS)");
+  app.add_option("--tls-key", g.tls_key, "PEM private key of --tls-cert");
+  app.add_option("--token-file", g.token_file,
+                 "File holding the bearer token (default: $MUGSHOT_TOKEN)");
 
   // add-view
   InputFlags add_flags;
@@ -851,14 +957,17 @@ int main(int argc, char** argv) {
   eval->add_option("--title", ef.title, "Report title");
   eval->add_option("--check", ef.checks,
                    "Bar to enforce (exit 3 if missed): 'STAGES>=X', "
-                   "'mean:STAGES>=X', 'unknown>=X', 'known>=X', 'order'");
+                   "'mean:STAGES>=X', 'unknown>=X', 'known>=X', 'order', "
+                   "'baseline' (vfh+geometry+color beats PCL's tutorial "
+                   "method, when the data has PCL's *_vfh.pcd)");
   eval->add_option("--max-samples", ef.max_samples,
                    "Classify at most this many test samples (0 = all)");
 
   // CLI11 reports an unknown command as "a subcommand is required"; name it.
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--server" || a == "--timeout") {
+    if (a == "--server" || a == "--timeout" || a == "--tls-ca" ||
+        a == "--tls-cert" || a == "--tls-key" || a == "--token-file") {
       ++i;  // its value
       continue;
     }
@@ -882,6 +991,8 @@ int main(int argc, char** argv) {
     return rc == 0 ? kExitOk : kExitUsage;
   }
 
+  if (!LoadSecurity(&g)) return kExitUsage;
+
   if (add->parsed()) return AddViewCommand(g, add_object, add_files, add_flags);
   if (bulk->parsed()) return BulkUploadCommand(g, bulk_dir, bulk_flags);
   if (cls->parsed()) return ClassifyCommand(g, cls_files, cls_flags, cf);
@@ -894,6 +1005,7 @@ int main(int argc, char** argv) {
   if (eval->parsed()) {
     ef.server = g.server;
     ef.timeout_s = g.timeout_s;
+    ef.client_options = ClientOptionsOf(g);
     return mugshot::cli::RunEval(ef);
   }
   return kExitUsage;

@@ -87,6 +87,15 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
        << Fixed(e.latency_p95_ms, 1) << " | " << Fixed(e.server_p50_ms, 1)
        << " |\n";
   }
+  if (!r.baselines.empty()) {
+    md << "\n## Baseline in the same run\n\n";
+    md << "| method | samples | mean recognition | accuracy |\n";
+    md << "|---|---|---|---|\n";
+    for (const BaselineEntry& b : r.baselines) {
+      md << "| " << b.method << " | " << b.samples << " | "
+         << Pct(b.mean_recognition) << " | " << Pct(b.accuracy) << " |\n";
+    }
+  }
   md << "\n## Accuracy per distance metric (role of the paper's Table 2)\n\n";
   md << "| metric |";
   for (const auto& st : r.stages) md << " " << st << " |";
@@ -217,6 +226,12 @@ Status WriteReport(const Report& r, const std::string& dir) {
   j["unknown_enabled"] = r.unknown_enabled;
   j["holdout"] = r.holdout;
   j["matrix_metric"] = r.matrix_metric;
+  for (const BaselineEntry& b : r.baselines) {
+    j["baselines"].push_back({{"method", b.method},
+                              {"samples", b.samples},
+                              {"accuracy", b.accuracy},
+                              {"mean_recognition", b.mean_recognition}});
+  }
   for (const auto& [key, e] : r.entries) {
     nlohmann::json je;
     je["accuracy"] = e.accuracy;

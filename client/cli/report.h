@@ -28,6 +28,17 @@ struct ReportCheck {
   std::string detail;
 };
 
+// PCL's tutorial recogniser on the same samples, run by `mugshot eval`
+// itself (no server): the descriptors PCL computed (`<cluster>_vfh.pcd`
+// beside each cluster), chi2, 1-nearest neighbour, the same train/test
+// split (leave-one-out when eval runs leave-one-out).
+struct BaselineEntry {
+  std::string method;
+  int samples = 0;  // test samples that had a PCL descriptor
+  double accuracy = 0;
+  double mean_recognition = 0;
+};
+
 struct Report {
   std::string title, server, train, test;
   int train_views = 0, test_samples = 0;
@@ -38,6 +49,7 @@ struct Report {
   std::vector<std::string> rows, columns;  // confusion-matrix labels
   std::map<std::string, ReportEntry> entries;  // key "stages/metric"
   std::vector<ReportCheck> checks;
+  std::vector<BaselineEntry> baselines;  // empty when no data for one
 };
 
 std::string RenderMarkdown(const Report& report, bool with_images);

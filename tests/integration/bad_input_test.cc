@@ -9,6 +9,7 @@
 #include <chrono>
 #include <filesystem>
 #include <memory>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -580,6 +581,58 @@ TEST_F(BadInputTest, SceneFrameClassifies) {
   for (int i = 1; i < resp.objects_size(); ++i) {
     EXPECT_GE(resp.objects(i - 1).point_count(), resp.objects(i).point_count());
   }
+  EXPECT_TRUE(server_->Take() == *baseline_);
+}
+
+// A frame of random depths (fixed seed): nothing in it is an object standing
+// on a support (RANSAC may still fit some plane through the noise, so the
+// plane is not asserted). Classify answers "no objects" (OK, empty); AddView
+// refuses it.
+TEST_F(BadInputTest, SceneWithNoPlane) {
+  auto frame = MakeSceneFrame(160, 120);
+  std::mt19937 rng(4242);
+  std::uniform_int_distribution<int> mm(500, 2500);
+  for (auto& d : frame.depth.data) d = static_cast<uint16_t>(mm(rng));
+  v1::ClassifyRequest req;
+  *req.mutable_cloud() = FrameCloud(frame);
+  v1::ClassifyResponse resp;
+  grpc::Status s = server_->Classify(req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.objects_size(), 0);
+  v1::AddViewResponse add;
+  ExpectRejected(server_->AddView("noplane", FrameCloud(frame), &add),
+                 StatusCode::INVALID_ARGUMENT, "plane");
+  EXPECT_TRUE(server_->Take() == *baseline_);
+}
+
+// The table alone (the box is 2 mm, below the smallest object): the plane
+// comes back, with no objects; AddView refuses it.
+TEST_F(BadInputTest, SceneWithNoObject) {
+  auto frame = MakeSceneFrame(160, 120, 0.002f, 0.002f, 0.002f);
+  v1::ClassifyRequest req;
+  *req.mutable_cloud() = FrameCloud(frame);
+  v1::ClassifyResponse resp;
+  grpc::Status s = server_->Classify(req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.objects_size(), 0);
+  EXPECT_EQ(resp.plane_size(), 4);
+  v1::AddViewResponse add;
+  ExpectRejected(server_->AddView("noobject", FrameCloud(frame), &add),
+                 StatusCode::INVALID_ARGUMENT, "no object");
+  EXPECT_TRUE(server_->Take() == *baseline_);
+}
+
+// 10 million points declared (the data is a stub: the count is checked
+// before anything is decoded or allocated).
+TEST_F(BadInputTest, TenMillionPointCluster) {
+  v1::ClassifyRequest req;
+  auto* pc = req.mutable_cloud()->mutable_cluster();
+  pc->set_point_count(10'000'000);
+  pc->set_quantum_m(0.001f);
+  pc->set_data(std::string(1024, '\0'));
+  v1::ClassifyResponse resp;
+  ExpectRejected(server_->Classify(req, &resp), StatusCode::INVALID_ARGUMENT,
+                 "limit");
   EXPECT_TRUE(server_->Take() == *baseline_);
 }
 
