@@ -31,6 +31,13 @@ if(MUGSHOT_SANITIZE)
   # would then free with the other side's scheme (ASan: bad-free inside
   # libpcl_sample_consensus). Keep our code on PCL's scheme.
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+  # -fsanitize=thread links every listed library, used or not; pcl_io then
+  # drags in libOpenNI2, whose static destructors unlock destroyed mutexes,
+  # and TSan fails every binary at exit (code 66). Link only what is used,
+  # as the default build does.
+  if(MUGSHOT_SANITIZE STREQUAL "thread")
+    add_link_options(-Wl,--as-needed)
+  endif()
 endif()
 
 # Where the real sensor data lives; tests skip when it is absent.

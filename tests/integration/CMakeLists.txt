@@ -71,3 +71,36 @@ foreach(scenario paper multi unknown)
   set_tests_properties(eval_small_${scenario} PROPERTIES
     TIMEOUT 900 LABELS "integration;eval")
 endforeach()
+
+# --- reliability tests (issue 6: crash safety, concurrency, overload) ---
+# Each spawns the build tree's mugshotd; concurrency_test is the TSan job's
+# (.ci/run), crash_test and overload_test also run under ASan.
+foreach(t crash_test concurrency_test overload_test)
+  mugshot_add_test(${t}
+    SOURCES ${t}.cc
+    LIBS mugshot::client mugshot::core mugshot::wire PkgConfig::SQLITE3
+         Eigen3::Eigen
+    LABELS integration reliability
+    TIMEOUT 600)
+  add_dependencies(${t} mugshotd)
+endforeach()
+# --- end reliability tests ---
+
+# --- access tests (issue 6: TLS, mutual TLS, bearer tokens) ---
+# Certificates are made at run time with the openssl CLI.
+mugshot_add_test(access_test
+  SOURCES access_test.cc
+  LIBS mugshot::client mugshot::wire
+  LABELS integration
+  TIMEOUT 300)
+add_dependencies(access_test mugshotd mugshot)
+# --- end access tests ---
+
+# --- replication tests (issue 7: read replicas over WatchViews) ---
+mugshot_add_test(replication_test
+  SOURCES replication_test.cc
+  LIBS mugshot::client mugshot::wire mugshot::proto gRPC::grpc++
+  LABELS integration
+  TIMEOUT 300)
+add_dependencies(replication_test mugshotd)
+# --- end replication tests ---
