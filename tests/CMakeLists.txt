@@ -29,6 +29,7 @@ add_subdirectory(wire)
 add_subdirectory(db)
 add_subdirectory(sim)
 add_subdirectory(integration)
+add_subdirectory(deploy)
 
 if(MUGSHOT_BUILD_BENCHMARKS)
   add_subdirectory(bench)
