@@ -8,8 +8,10 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <exception>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <numeric>
 #include <string>
@@ -177,6 +179,132 @@ std::vector<float> OriginalVfh(const Cloud& points,
     vp_hist[Bin(alpha, kViewBins)] += vp_incr;
   }
   return h;
+}
+
+// Normals of `queries` from the neighbours within `radius` in `surface`
+// (finite, dense), oriented towards the origin: what pcl::NormalEstimation
+// with a KdTree radius search computes (same neighbour set: squared distance
+// strictly below radius^2, as FLANN's RadiusResultSet tests it; the nearest
+// neighbour first, as FLANN's sorted result puts it, because PCL's
+// covariance shifts the data by its first point; PCL's covariance and
+// eigen-solver), only without the kd-tree: the surface is bucketed into a
+// dense grid of cells of half the radius, so a query visits a 5x5x5 block
+// ((2.5 r)^3, 58 % of the 3x3x3 block of r-sized cells). Callgrind put
+// ~75 % of ComputeDescriptors in the kd-tree searches and their result sets.
+// Returns false (and leaves `normals` untouched) when the cluster's bounding
+// box would need too many cells, e.g. a huge sparse cluster; the caller then
+// uses pcl::NormalEstimation.
+bool GridNormals(const Cloud& queries, const Cloud& surface, float radius,
+                 pcl::PointCloud<pcl::Normal>* normals) {
+  if (surface.empty()) return false;
+  Eigen::Vector3f lo = surface[0].getVector3fMap(), hi = lo;
+  for (const auto& p : surface) {
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+  }
+  // Cells of r/2: a neighbour (distance < r) is at most 2 cells away.
+  constexpr int kReach = 2;
+  const float inv = 2.0f / radius;
+  const Eigen::Vector3f extent = (hi - lo) * inv;
+  constexpr float kMaxCellsPerAxis = 4096.0f;
+  if (!(extent.maxCoeff() < kMaxCellsPerAxis)) return false;
+  const int nx = static_cast<int>(extent.x()) + 1;
+  const int ny = static_cast<int>(extent.y()) + 1;
+  const int nz = static_cast<int>(extent.z()) + 1;
+  constexpr std::int64_t kMaxCells = std::int64_t{1} << 22;  // 16 MB of offsets
+  if (static_cast<std::int64_t>(nx) * ny * nz > kMaxCells) return false;
+  auto cell_of = [&](const Eigen::Vector3f& p, int* c) {
+    const Eigen::Vector3f f = (p - lo) * inv;
+    c[0] = static_cast<int>(std::floor(f.x()));
+    c[1] = static_cast<int>(std::floor(f.y()));
+    c[2] = static_cast<int>(std::floor(f.z()));
+  };
+  auto linear = [&](int x, int y, int z) { return (x * ny + y) * nz + z; };
+  const std::size_t n = surface.size();
+  std::vector<int> start(static_cast<std::size_t>(nx) * ny * nz + 1, 0);
+  std::vector<int> cell(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    int c[3];
+    cell_of(surface[i].getVector3fMap(), c);
+    c[0] = std::clamp(c[0], 0, nx - 1);
+    c[1] = std::clamp(c[1], 0, ny - 1);
+    c[2] = std::clamp(c[2], 0, nz - 1);
+    cell[i] = linear(c[0], c[1], c[2]);
+    ++start[cell[i] + 1];
+  }
+  for (std::size_t c = 1; c < start.size(); ++c) start[c] += start[c - 1];
+  // Points sorted by cell, positions copied contiguously for the scan.
+  std::vector<int> order(n);
+  std::vector<Eigen::Vector3f> pos(n);
+  {
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) {
+      const int k = fill[cell[i]]++;
+      order[k] = static_cast<int>(i);
+      pos[k] = surface[i].getVector3fMap();
+    }
+  }
+
+  const float r_sq = static_cast<float>(static_cast<double>(radius) * radius);
+  normals->resize(queries.size());
+  normals->width = static_cast<std::uint32_t>(queries.size());
+  normals->height = 1;
+  normals->is_dense = true;
+  pcl::Indices nn;
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    const Eigen::Vector3f p = queries[q].getVector3fMap();
+    int c[3];
+    cell_of(p, c);
+    nn.clear();
+    int nearest = -1;
+    float nearest_d = std::numeric_limits<float>::infinity();
+    for (int x = std::max(c[0] - kReach, 0);
+         x <= std::min(c[0] + kReach, nx - 1); ++x) {
+      for (int y = std::max(c[1] - kReach, 0);
+           y <= std::min(c[1] + kReach, ny - 1); ++y) {
+        const int z0 = std::max(c[2] - kReach, 0);
+        const int z1 = std::min(c[2] + kReach, nz - 1);
+        if (z0 > z1) continue;
+        // Cells along z are adjacent in memory: one contiguous run.
+        const int b = start[linear(x, y, z0)], e = start[linear(x, y, z1) + 1];
+        for (int k = b; k < e; ++k) {
+          const float dx = p.x() - pos[k].x(), dy = p.y() - pos[k].y(),
+                      dz = p.z() - pos[k].z();
+          const float d = dx * dx + dy * dy + dz * dz;
+          if (d < r_sq) {
+            if (d < nearest_d) {
+              nearest_d = d;
+              nearest = static_cast<int>(nn.size());
+            }
+            nn.push_back(order[k]);
+          }
+        }
+      }
+    }
+    pcl::Normal& out = (*normals)[q];
+    if (nn.empty()) {
+      out.normal_x = out.normal_y = out.normal_z = out.curvature =
+          std::numeric_limits<float>::quiet_NaN();
+      normals->is_dense = false;
+      continue;
+    }
+    std::swap(nn[0], nn[nearest]);
+    Eigen::Vector4f plane;
+    float curvature = 0.0f;
+    if (!pcl::computePointNormal(surface, nn, plane, curvature)) {
+      out.normal_x = out.normal_y = out.normal_z = out.curvature =
+          std::numeric_limits<float>::quiet_NaN();
+      normals->is_dense = false;
+      continue;
+    }
+    pcl::flipNormalTowardsViewpoint(queries[q], 0.0f, 0.0f, 0.0f, plane[0],
+                                    plane[1], plane[2]);
+    out.normal_x = plane[0];
+    out.normal_y = plane[1];
+    out.normal_z = plane[2];
+    out.curvature = curvature;
+  }
+  return true;
 }
 
 }  // namespace
@@ -374,13 +502,15 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     // down-sampling then only thins the VFH's input, not the normals'
     // support. NormalEstimation flips them towards the viewpoint.
     pcl::PointCloud<pcl::Normal> normals;
-    pcl::NormalEstimation<Point, pcl::Normal> ne;
-    ne.setInputCloud(sampled);
-    ne.setSearchSurface(finite);
-    ne.setSearchMethod(std::make_shared<pcl::search::KdTree<Point>>());
-    ne.setRadiusSearch(options.normal_radius_m);
-    ne.setViewPoint(0.0f, 0.0f, 0.0f);
-    ne.compute(normals);
+    if (!GridNormals(*sampled, *finite, options.normal_radius_m, &normals)) {
+      pcl::NormalEstimation<Point, pcl::Normal> ne;
+      ne.setInputCloud(sampled);
+      ne.setSearchSurface(finite);
+      ne.setSearchMethod(std::make_shared<pcl::search::KdTree<Point>>());
+      ne.setRadiusSearch(options.normal_radius_m);
+      ne.setViewPoint(0.0f, 0.0f, 0.0f);
+      ne.compute(normals);
+    }
 
     auto vfh = ComputeVfh(*sampled, normals, options, /*renormalize=*/true);
     if (!vfh.ok()) {

@@ -18,6 +18,29 @@ double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
 }  // namespace
 
 std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
+  // Akl-Toussaint: points strictly inside the quadrilateral of the four
+  // axis-extreme points cannot be hull vertices. Dropping them first leaves
+  // the same hull but sorts a few percent of the points: the sort was ~10 %
+  // of a frame's instructions (cluster and plane hulls of 10^4-10^5 points).
+  if (pts.size() > 64) {
+    std::size_t e[4] = {0, 0, 0, 0};  // min x, min y, max x, max y
+    for (std::size_t i = 1; i < pts.size(); ++i) {
+      if (pts[i].x() < pts[e[0]].x()) e[0] = i;
+      if (pts[i].y() < pts[e[1]].y()) e[1] = i;
+      if (pts[i].x() > pts[e[2]].x()) e[2] = i;
+      if (pts[i].y() > pts[e[3]].y()) e[3] = i;
+    }
+    const Vec2 quad[4] = {pts[e[0]], pts[e[1]], pts[e[2]], pts[e[3]]};
+    auto strictly_inside = [&](const Vec2& p) {
+      for (int j = 0; j < 4; ++j) {
+        // Counter-clockwise quad; a zero-length edge keeps every point.
+        if (!(Cross(quad[j], quad[(j + 1) % 4], p) > 0.0)) return false;
+      }
+      return true;
+    };
+    pts.erase(std::remove_if(pts.begin(), pts.end(), strictly_inside),
+              pts.end());
+  }
   std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
     return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
   });

@@ -205,13 +205,22 @@ void BuildGrid(const Cloud& scene, float max_range, float leaf, Grid* grid) {
     sums.reserve(n / 2 + 16);
     grid->weight.reserve(n / 2 + 16);
     grid->cell.reserve(n / 2 + 16);
+    // Neighbouring pixels of an organized frame mostly share a voxel: the
+    // previous point's voxel is reused without a hash lookup.
+    Eigen::Vector3i last_cell(std::numeric_limits<int>::min(), 0, 0);
+    int last_id = -1;
     for (size_t k = 0; k < n; ++k) {
       const Point& p = scene[grid->point_index[k]];
       const Eigen::Vector3i c = CellOf(p, inv_leaf);
       bool inserted = false;
-      const int id =
-          grid->table->FindOrInsert(PackKey(c.x(), c.y(), c.z()),
-                                    static_cast<int>(sums.size()), &inserted);
+      int id = last_id;
+      if (c != last_cell) {
+        id = grid->table->FindOrInsert(PackKey(c.x(), c.y(), c.z()),
+                                       static_cast<int>(sums.size()),
+                                       &inserted);
+        last_cell = c;
+        last_id = id;
+      }
       if (inserted) {
         sums.emplace_back(Eigen::Vector3f::Zero());
         grid->weight.push_back(0);
