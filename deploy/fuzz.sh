@@ -36,6 +36,8 @@ rss_limit_mb=1536   # ASan roughly doubles memory; malloc_limit follows it
 timeout_s=25        # one input; ASan+UBSan builds are ~3x slower
 
 export CCACHE_DIR="${CCACHE_DIR:-$HOME/.cache/ccache}"
+# Let clones in different folders share the cache (CI builds a fresh clone).
+export CCACHE_BASEDIR="$root" CCACHE_NOHASHDIR=1
 if [ ! -f "$build/build.ninja" ]; then
   cmake -G Ninja -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
