@@ -75,12 +75,12 @@ podman image exists debian:bookworm-slim || ./deploy/container/make-base.sh
 if [ "${MUGSHOT_SMOKE_NO_BUILD:-0}" != 1 ]; then
   step "image build ($IMAGE)"
   mkdir -p "$CCACHE_HOST"
-  # --jobs 2: the runtime stage's apt install runs beside the compile.
+  # --jobs 2: independent stages may build side by side.
   build_args=(--format docker --jobs 2 -v "$CCACHE_HOST:/ccache" -f deploy/Containerfile -t "$IMAGE")
   if [ -n "${MUGSHOT_BUILD_ISOLATION:-}" ]; then build_args+=(--isolation "$MUGSHOT_BUILD_ISOLATION"); fi
   podman build "${build_args[@]}" . > "$tmp/build.log" 2>&1 \
     || { tail -60 "$tmp/build.log" >&2; fail "podman build"; }
-  grep -E 'runtime-deps:' "$tmp/build.log" || true
+  grep -E 'bundle-libs:' "$tmp/build.log" || true
 fi
 size=$(podman image inspect -f '{{.Size}}' "$IMAGE")
 echo "[figure] image size: $(( size / 1000000 )) MB ($IMAGE)"
