@@ -36,6 +36,8 @@
 #include <unordered_map>
 #include <utility>
 
+#include <Eigen/Core>
+
 #include "mugshot/core/index.h"
 
 namespace mugshot {
@@ -187,6 +189,21 @@ bool ParseStages(const std::string& name, Stages* out) {
   return true;
 }
 
+// sqrt of every stored colour histogram, per object, as contiguous rows, so
+// that an object-level colour distance (the minimum over the object's views
+// of ColorDistance) costs one dot product per view and block instead of
+// 3 bins square roots and 3 logs. Built once per calibration, which asks
+// for ~5 object-level distances per sampled view (O(views of the object)
+// each: 100k views of 12 objects made that ~10^9 bin operations).
+struct ColorTable {
+  std::size_t bins = 0;  // per block; rows hold 3 * bins values
+  struct Object {
+    std::vector<int64_t> ids;
+    std::vector<float> sqrt_rows;
+  };
+  std::unordered_map<std::string, Object> objects;
+};
+
 struct ModelSet::Impl {
   // Writer preference over glibc's reader-preferring rwlock: writers hold
   // the turnstile while waiting for mu, readers pass through it first.
@@ -205,26 +222,38 @@ struct ModelSet::Impl {
   mutable std::mutex cache_mu;
   mutable std::map<std::tuple<int, int, int>, Calibration> cache;
 
-  void UpdateSpread(const std::string& object) {
+  // Running per-object sums of height/major/minor (mm) and their squares,
+  // so that Add and RemoveView update the spread in O(1): re-summing every
+  // view of the object made loading N views O(N^2) (68 s for 100k views).
+  struct GeometrySums {
+    double sum[3] = {0.0, 0.0, 0.0};
+    double sum2[3] = {0.0, 0.0, 0.0};
+  };
+  std::map<std::string, GeometrySums> geometry_sums;
+
+  // sign +1 when the view joins its object, -1 when it leaves.
+  void UpdateSpread(const std::string& object, const Geometry& g,
+                    double sign) {
     auto it = by_object.find(object);
     if (it == by_object.end() || it->second.empty()) {
       spreads.erase(object);
+      geometry_sums.erase(object);
       return;
     }
+    GeometrySums& sums = geometry_sums[object];
+    const double v[3] = {1000.0 * g.height_m, 1000.0 * g.major_m,
+                         1000.0 * g.minor_m};
+    for (int d = 0; d < 3; ++d) {
+      sums.sum[d] += sign * v[d];
+      sums.sum2[d] += sign * v[d] * v[d];
+    }
     Spread s;
-    const auto& ids = it->second;
-    if (ids.size() >= 2) {
+    const std::size_t count = it->second.size();
+    if (count >= 2) {
+      const double n = static_cast<double>(count);
       for (int d = 0; d < 3; ++d) {
-        double sum = 0.0, sum2 = 0.0;
-        for (int64_t id : ids) {
-          const Geometry& g = views.at(id).descriptor.geometry;
-          const double v =
-              1000.0 * (d == 0 ? g.height_m : d == 1 ? g.major_m : g.minor_m);
-          sum += v;
-          sum2 += v * v;
-        }
-        const double n = static_cast<double>(ids.size());
-        const double var = std::max(0.0, (sum2 - sum * sum / n) / (n - 1.0));
+        const double var = std::max(
+            0.0, (sums.sum2[d] - sums.sum[d] * sums.sum[d] / n) / (n - 1.0));
         s.mm[d] = static_cast<float>(std::sqrt(var));
       }
     }
@@ -267,12 +296,128 @@ struct ModelSet::Impl {
     return std::sqrt(nq * nq + nm * nm + sp * sp);
   }
 
+  ColorTable BuildColorTable() const {
+    ColorTable t;
+    for (const auto& [id, v] : views) {
+      if (!v.descriptor.color.empty() && v.descriptor.color.size() % 3 == 0) {
+        t.bins = v.descriptor.color.size() / 3;
+        break;
+      }
+    }
+    if (t.bins == 0) return t;
+    for (const auto& [object, ids] : by_object) {
+      ColorTable::Object& o = t.objects[object];
+      for (int64_t id : ids) {
+        const std::vector<float>& c = views.at(id).descriptor.color;
+        if (c.size() != 3 * t.bins) continue;  // ColorDistance: nullopt
+        o.ids.push_back(id);
+        for (float x : c) o.sqrt_rows.push_back(std::sqrt(std::max(0.0f, x)));
+      }
+    }
+    return t;
+  }
+
+  // min over the views of `object` (but *exclude) of ColorDistance(q, view);
+  // nullopt when none can be measured. With a table: for views whose three
+  // block coefficients BC_b are all inside (2e-3, 0.9999), ColorDistance is
+  // -ln(BC_0 BC_1 BC_2) / 3 (no cap, no clamp), so among them the minimum is
+  // at the largest product; views near a cap or the clamp get the capped
+  // formula from the same float coefficients. Only the winner goes through
+  // ColorDistance, so the result equals the plain loop's up to float
+  // rounding in near ties.
+  std::optional<float> ObjectColor(const ViewDescriptor& q,
+                                   const std::string& object,
+                                   const int64_t* exclude,
+                                   const ColorTable* table) const {
+    std::optional<float> best;
+    auto consider = [&](int64_t other) {
+      auto d = ColorDistance(q, views.at(other).descriptor);
+      if (d && (!best || *d < *best)) best = d;
+    };
+    const ColorTable::Object* o = nullptr;
+    if (table && table->bins > 0 && q.color.size() == 3 * table->bins) {
+      auto it = table->objects.find(object);
+      if (it != table->objects.end()) o = &it->second;
+    }
+    if (!o) {
+      for (int64_t other : by_object.at(object)) {
+        if (exclude && other == *exclude) continue;
+        consider(other);
+      }
+      return best;
+    }
+    const std::size_t bins = table->bins, row = 3 * bins;
+    std::vector<float> qs(row);
+    for (std::size_t i = 0; i < row; ++i) {
+      qs[i] = std::sqrt(std::max(0.0f, q.color[i]));
+    }
+    double best_prod = -1.0;  // over the plain views
+    int64_t best_prod_id = 0;
+    double best_capped = std::numeric_limits<double>::infinity();
+    int64_t best_capped_id = 0;
+    for (std::size_t r = 0; r < o->ids.size(); ++r) {
+      if (exclude && o->ids[r] == *exclude) continue;
+      const float* x = o->sqrt_rows.data() + r * row;
+      double bc[3];
+      double prod = 1.0;
+      bool plain = true;
+      for (std::size_t b = 0; b < 3; ++b) {
+        const Eigen::Index nb = static_cast<Eigen::Index>(bins);
+        const float s =
+            Eigen::Map<const Eigen::VectorXf>(x + b * bins, nb)
+                .dot(Eigen::Map<const Eigen::VectorXf>(qs.data() + b * bins,
+                                                       nb));
+        bc[b] = s;
+        if (!(s > 2e-3f && s < 0.9999f)) plain = false;
+        prod *= s;
+      }
+      if (plain) {
+        if (prod > best_prod) {
+          best_prod = prod;
+          best_prod_id = o->ids[r];
+        }
+        continue;
+      }
+      double d = 0.0;
+      for (double c : bc) {
+        double db = c > 0.0 ? -std::log(c) : kMaxColorDistance;
+        d += std::clamp(db, 0.0, double(kMaxColorDistance));
+      }
+      d /= 3.0;
+      if (d < best_capped) {
+        best_capped = d;
+        best_capped_id = o->ids[r];
+      }
+    }
+    const bool have_plain = best_prod >= 0.0;
+    const bool have_capped = std::isfinite(best_capped);
+    if (have_plain && have_capped) {
+      // Compare both on the same (float-coefficient) scale, then evaluate
+      // the winner exactly; near a tie evaluate both.
+      const double d_plain = -std::log(best_prod) / 3.0;
+      if (std::fabs(d_plain - best_capped) < 1e-4) {
+        consider(best_prod_id);
+        consider(best_capped_id);
+      } else {
+        consider(d_plain < best_capped ? best_prod_id : best_capped_id);
+      }
+    } else if (have_plain) {
+      consider(best_prod_id);
+    } else if (have_capped) {
+      consider(best_capped_id);
+    }
+    return best;
+  }
+
   // Candidates for q (best score first), all stage distances filled.
   // exclude: a view id left out (leave-one-out), or -1... any id not stored.
+  // colors: optional precomputed colour table (see ColorTable).
   StatusOr<std::vector<Candidate>> Score(const ViewDescriptor& q,
                                          const ClassifyOptions& opt,
                                          const Calibration& cal,
-                                         const int64_t* exclude) const {
+                                         const int64_t* exclude,
+                                         const ColorTable* colors =
+                                             nullptr) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
     // With geometry or colour on, the later stages re-rank a VFH shortlist
     // of kShortlistFactor * k views and keep the best k. VFH alone cannot
@@ -304,13 +449,10 @@ struct ModelSet::Impl {
         // closest-coloured view, computed once per object per query.
         auto memo = color_memo.find(m.object);
         if (memo == color_memo.end()) {
-          std::optional<float> best_cd;
-          for (int64_t other : by_object.at(m.object)) {
-            if (exclude && other == *exclude) continue;
-            auto d = ColorDistance(q, views.at(other).descriptor);
-            if (d && (!best_cd || *d < *best_cd)) best_cd = d;
-          }
-          memo = color_memo.emplace(m.object, best_cd).first;
+          memo = color_memo
+                     .emplace(m.object, ObjectColor(q, m.object, exclude,
+                                                    colors))
+                     .first;
         }
         auto cd = memo->second;
         if (cd) {
@@ -348,6 +490,8 @@ struct ModelSet::Impl {
       std::sort(ids.begin(), ids.end());
     }
 
+    const ColorTable colors = BuildColorTable();
+
     // Scales: for every view, its VFH-nearest same-object view.
     std::vector<double> dv, dg, dc, d_any, geo_votes, col_votes;
     // 1 when the stage ranks the same-object view closer than the rival.
@@ -367,14 +511,51 @@ struct ModelSet::Impl {
       const auto& same = by_object.at(v.object);
       const View* best = nullptr;
       float best_d = std::numeric_limits<float>::infinity();
-      for (int64_t other : same) {
-        if (other == id) continue;
-        const View& o = views.at(other);
-        const float d = HistogramDistance(opt.metric, v.descriptor.vfh.data(),
-                                          o.descriptor.vfh.data(), kVfhBins);
-        if (!best || d < best_d) {
-          best = &o;
-          best_d = d;
+      const View* rival = nullptr;
+      float rival_d = std::numeric_limits<float>::infinity();
+      // Both the VFH-nearest same-object view and the VFH-nearest view of
+      // another object come from the index's kNN, k grown until both are
+      // found: scanning every view for each sampled view made the first
+      // Classify O(1000 N) (75 s at 100k views). Below exact_search_max the
+      // kNN is exact with ties by ascending id, i.e. the same views the
+      // scans below pick (by_object lists are ascending).
+      const bool want_same = same.size() >= 2;
+      const bool want_rival = by_object.size() >= 2;
+      for (std::size_t k = 32; want_same || want_rival; k *= 4) {
+        const std::size_t kk = std::min(k, views.size());
+        auto nn = index.Search(v.descriptor.vfh, kk, opt.metric);
+        if (!nn.ok()) break;
+        for (const Neighbor& n : *nn) {
+          if (n.id == id) continue;
+          const View& o = views.at(n.id);
+          if (o.object == v.object) {
+            if (!best) {
+              best = &o;
+              best_d = n.distance;
+            }
+          } else if (!rival) {
+            rival = &o;
+            rival_d = n.distance;
+          }
+          if ((best || !want_same) && (rival || !want_rival)) break;
+        }
+        if ((best || !want_same) && (rival || !want_rival)) break;
+        // The approximate path returns at most its re-ranked candidates:
+        // growing k further would not help, the scans below finish the job.
+        if (kk >= views.size() || nn->size() < kk) break;
+      }
+      // Fallback scans (the original definition), only when the kNN missed.
+      if (!best && want_same) {
+        for (int64_t other : same) {
+          if (other == id) continue;
+          const View& o = views.at(other);
+          const float d = HistogramDistance(
+              opt.metric, v.descriptor.vfh.data(), o.descriptor.vfh.data(),
+              kVfhBins);
+          if (!best || d < best_d) {
+            best = &o;
+            best_d = d;
+          }
         }
       }
       if (!best) continue;
@@ -384,27 +565,22 @@ struct ModelSet::Impl {
       dg.push_back(c.geometry_distance);
       // Object-level colour distance, as Score uses it.
       auto object_color = [&](const std::string& object) {
-        std::optional<float> out;
-        for (int64_t other : by_object.at(object)) {
-          if (other == id) continue;
-          auto d = ColorDistance(v.descriptor, views.at(other).descriptor);
-          if (d && (!out || *d < *out)) out = d;
-        }
-        return out;
+        return ObjectColor(v.descriptor, object, &id, &colors);
       };
       const auto cd = object_color(v.object);
       if (cd) dc.push_back(*cd);
       // The VFH-nearest view of another object: the confuser the later
       // stages must beat.
-      const View* rival = nullptr;
-      float rival_d = std::numeric_limits<float>::infinity();
-      for (const auto& [other_id, o] : views) {
-        if (o.object == v.object) continue;
-        const float d = HistogramDistance(opt.metric, v.descriptor.vfh.data(),
-                                          o.descriptor.vfh.data(), kVfhBins);
-        if (!rival || d < rival_d || (d == rival_d && other_id < rival->id)) {
-          rival = &o;
-          rival_d = d;
+      if (!rival && want_rival) {
+        for (const auto& [other_id, o] : views) {
+          if (o.object == v.object) continue;
+          const float d = HistogramDistance(
+              opt.metric, v.descriptor.vfh.data(), o.descriptor.vfh.data(),
+              kVfhBins);
+          if (!rival || d < rival_d || (d == rival_d && other_id < rival->id)) {
+            rival = &o;
+            rival_d = d;
+          }
         }
       }
       if (!rival) continue;
@@ -443,7 +619,7 @@ struct ModelSet::Impl {
     std::vector<double> lv, lg, lc, ls;
     for (int64_t id : ids) {
       const View& v = views.at(id);
-      auto cands = Score(v.descriptor, opt, cal, &id);
+      auto cands = Score(v.descriptor, opt, cal, &id, &colors);
       if (!cands.ok() || cands->empty()) continue;
       float min_vfh = std::numeric_limits<float>::infinity();
       for (const Candidate& c : *cands) min_vfh = std::min(min_vfh, c.vfh_distance);
@@ -509,10 +685,17 @@ Status ModelSet::Add(View view) {
   MUGSHOT_RETURN_IF_ERROR(im.index.Add(view.id, view.descriptor.vfh));
   const std::string object = view.object;
   const int64_t id = view.id;
+  const Geometry geometry = view.descriptor.geometry;
   im.views.emplace(id, std::move(view));
   auto& ids = im.by_object[object];
-  ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
-  im.UpdateSpread(object);
+  // Ids usually arrive ascending (the database loads them in id order):
+  // append instead of an O(n) insert.
+  if (ids.empty() || ids.back() < id) {
+    ids.push_back(id);
+  } else {
+    ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
+  }
+  im.UpdateSpread(object, geometry, +1.0);
   im.Changed();
   return OkStatus();
 }
@@ -528,11 +711,12 @@ Status ModelSet::RemoveView(int64_t id) {
   }
   MUGSHOT_RETURN_IF_ERROR(im.index.Remove(id));
   const std::string object = it->second.object;
+  const Geometry geometry = it->second.descriptor.geometry;
   im.views.erase(it);
   auto& ids = im.by_object[object];
   ids.erase(std::remove(ids.begin(), ids.end(), id), ids.end());
   if (ids.empty()) im.by_object.erase(object);
-  im.UpdateSpread(object);
+  im.UpdateSpread(object, geometry, -1.0);
   im.Changed();
   return OkStatus();
 }
@@ -552,6 +736,7 @@ std::size_t ModelSet::RemoveObject(const std::string& object) {
   }
   im.by_object.erase(object);
   im.spreads.erase(object);
+  im.geometry_sums.erase(object);
   im.Changed();
   return ids.size();
 }
