@@ -5,12 +5,16 @@
 #include <flann/util/matrix.h>
 #include <flann/util/params.h>
 
+#include <Eigen/Core>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <exception>
 #include <limits>
 #include <mutex>
+#include <numeric>
+#include <random>
 #include <shared_mutex>
 #include <string>
 #include <unordered_map>
@@ -152,6 +156,110 @@ std::unique_ptr<Tree> MakeTree(Family f, float* base, std::size_t rows,
   return nullptr;
 }
 
+using RowMatrixXf =
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// Inverted file over one space (the sqrt vectors, or the raw ones for L2):
+// k-means centroids, and per list the member rows with a contiguous copy of
+// their vectors (so a probe reads memory sequentially) and their squared
+// norms. Row numbers are those of the index's matrices; dead rows stay
+// listed and are skipped.
+struct Clusters {
+  int dim = 0;
+  RowMatrixXf centroids;      // nlist x dim
+  Eigen::VectorXf half_norm2;  // 0.5 |c|^2
+  std::vector<std::vector<uint32_t>> rows;
+  std::vector<std::vector<float>> data;
+  std::vector<std::vector<float>> norm2;
+
+  int nlist() const { return static_cast<int>(centroids.rows()); }
+
+  // Index of the centroid nearest (L2 in sqrt space) to each row of `x`.
+  void Assign(const Eigen::Ref<const RowMatrixXf>& x,
+              std::vector<int>* out) const {
+    const Eigen::MatrixXf dots = x * centroids.transpose();  // m x nlist
+    out->resize(x.rows());
+    for (Eigen::Index i = 0; i < x.rows(); ++i) {
+      // argmin |c|^2 / 2 - x.c  ==  argmin |x - c|^2
+      Eigen::Index best = 0;
+      (half_norm2.transpose() - dots.row(i)).minCoeff(&best);
+      (*out)[i] = static_cast<int>(best);
+    }
+  }
+
+  void Insert(int list, uint32_t row, const float* s) {
+    rows[list].push_back(row);
+    data[list].insert(data[list].end(), s, s + dim);
+    double n2 = 0.0;
+    for (int i = 0; i < dim; ++i) n2 += double(s[i]) * s[i];
+    norm2[list].push_back(static_cast<float>(n2));
+  }
+
+  void AddRow(uint32_t row, const float* s) {
+    std::vector<int> a;
+    Assign(Eigen::Map<const RowMatrixXf>(s, 1, dim), &a);
+    Insert(a[0], row, s);
+  }
+};
+
+// Lloyd's k-means on a fixed-seed sample of the live rows, then every live
+// row assigned; about sqrt(N) lists so a list holds about sqrt(N) rows.
+std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
+                                        const std::vector<char>& dead) {
+  std::vector<uint32_t> live;
+  for (std::size_t r = 0; r < dead.size(); ++r) {
+    if (!dead[r]) live.push_back(static_cast<uint32_t>(r));
+  }
+  auto c = std::make_unique<Clusters>();
+  c->dim = dim;
+  const std::size_t n = live.size();
+  const int nlist = static_cast<int>(std::clamp<double>(
+      std::round(std::sqrt(double(n))), 1.0, 2048.0));
+  std::mt19937 rng(0x76666869u);  // fixed: the same lists every build
+  std::vector<uint32_t> sample = live;
+  std::shuffle(sample.begin(), sample.end(), rng);
+  sample.resize(std::min<std::size_t>(n, std::size_t(32) * nlist));
+  RowMatrixXf x(sample.size(), dim);
+  for (std::size_t i = 0; i < sample.size(); ++i) {
+    x.row(i) = Eigen::Map<const Eigen::RowVectorXf>(
+        space_rows + std::size_t(sample[i]) * dim, dim);
+  }
+  c->centroids = x.topRows(nlist);
+  std::vector<int> assign;
+  for (int iter = 0; iter < 8; ++iter) {
+    c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+    c->Assign(x, &assign);
+    RowMatrixXf sum = RowMatrixXf::Zero(nlist, dim);
+    std::vector<int> count(nlist, 0);
+    for (std::size_t i = 0; i < sample.size(); ++i) {
+      sum.row(assign[i]) += x.row(i);
+      ++count[assign[i]];
+    }
+    for (int j = 0; j < nlist; ++j) {
+      // An empty list keeps its centroid (it may attract rows added later).
+      if (count[j] > 0) c->centroids.row(j) = sum.row(j) / float(count[j]);
+    }
+  }
+  c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+  c->rows.assign(nlist, {});
+  c->data.assign(nlist, {});
+  c->norm2.assign(nlist, {});
+  // Blocks of contiguous rows (dead ones included and skipped) through one
+  // matrix product each.
+  constexpr std::size_t kBlock = 4096;
+  for (std::size_t b = 0; b < dead.size(); b += kBlock) {
+    const std::size_t m = std::min(kBlock, dead.size() - b);
+    c->Assign(Eigen::Map<const RowMatrixXf>(space_rows + b * dim, m, dim),
+              &assign);
+    for (std::size_t i = 0; i < m; ++i) {
+      if (dead[b + i]) continue;
+      c->Insert(assign[i], static_cast<uint32_t>(b + i),
+                space_rows + (b + i) * dim);
+    }
+  }
+  return c;
+}
+
 // A row-major float matrix whose storage never moves once allocated: FLANN
 // keeps raw row pointers. Growing past capacity allocates a bigger block and
 // the caller must drop every tree (they are rebuilt lazily by Search).
@@ -226,6 +334,15 @@ struct VfhIndex::Impl {
   // only under the exclusive lock, when no Search runs.
   mutable std::mutex tree_mu;
   mutable std::array<std::unique_ptr<Tree>, kNumFamilies> trees;
+  // Lazily built inverted file (Options::Approximate::kClusters), same
+  // locking as the trees. It holds row numbers, not pointers, so it survives
+  // the matrices moving; compaction renumbers rows and drops it.
+  // [0]: sqrt space (every metric but L2), [1]: raw space (L2).
+  mutable std::array<std::unique_ptr<Clusters>, 2> clusters;
+
+  void DropClusters() {
+    for (auto& c : clusters) c.reset();
+  }
 
   std::size_t live() const { return ids.size() - dead_count; }
 
@@ -252,7 +369,15 @@ struct VfhIndex::Impl {
     dead.assign(ids.size(), 0);
     dead_count = 0;
     DropTrees();
+    DropClusters();
   }
+
+  std::vector<Neighbor> SearchClusters(const Clusters& cl,
+                                       const std::vector<float>& query,
+                                       const std::vector<int>& q_nonzero,
+                                       const std::vector<double>& q_sqrt,
+                                       const std::vector<double>& q_log,
+                                       std::size_t want, Metric metric) const;
 
   // Exact distance of the query to row r, equal to HistogramDistance up to
   // float rounding (double accumulators throughout).
@@ -368,10 +493,18 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
         if (t) t->AddRows(im.values.data(), row, 1);
       }
     }
+    if (im.clusters[0]) {
+      im.clusters[0]->AddRow(static_cast<uint32_t>(row),
+                             im.sqrt_values.row(row));
+    }
+    if (im.clusters[1]) {
+      im.clusters[1]->AddRow(static_cast<uint32_t>(row), im.values.row(row));
+    }
   } catch (const std::exception& e) {
     // Leave a consistent state: the trees are rebuilt on demand.
     std::lock_guard tl(im.tree_mu);
     im.DropTrees();
+    im.DropClusters();
     return InternalError(std::string("index add failed: ") + e.what());
   }
   return OkStatus();
@@ -405,6 +538,7 @@ Status VfhIndex::Remove(int64_t id) {
       im.dead.clear();
       im.dead_count = 0;
       im.DropTrees();
+      im.DropClusters();
     } else {
       for (auto& t : im.trees) {
         if (t) t->RemoveRow(row);
@@ -412,9 +546,66 @@ Status VfhIndex::Remove(int64_t id) {
     }
   } catch (const std::exception& e) {
     im.DropTrees();
+    im.DropClusters();
     return InternalError(std::string("index remove failed: ") + e.what());
   }
   return OkStatus();
+}
+
+// Inverted-file search (see Options::Approximate::kClusters). The proxy is
+// a dot product: -sqrt(q).sqrt(x) ranks exactly like Bhattacharyya and
+// Hellinger and, since every f-divergence is locally a multiple of the
+// squared Hellinger distance, closely like chi2 and KL; L2 uses
+// |x|^2 - 2 q.x, which ranks exactly like L2. The exact metric then orders
+// the best max(rerank, 4k) proxy candidates.
+std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
+    const Clusters& cl, const std::vector<float>& query,
+    const std::vector<int>& q_nonzero, const std::vector<double>& q_sqrt,
+    const std::vector<double>& q_log, std::size_t want, Metric metric) const {
+  const Impl& im = *this;
+  const int dim = im.dim;
+  const bool l2 = metric == Metric::kL2;
+  // The query in the clusters' space.
+  Eigen::RowVectorXf qv(dim);
+  for (int i = 0; i < dim; ++i) {
+    qv[i] = l2 ? query[i] : static_cast<float>(q_sqrt[i]);
+  }
+  const int nlist = cl.nlist();
+  const int probes = std::clamp(im.options.cluster_probes, 1, nlist);
+  Eigen::VectorXf key = cl.half_norm2 - cl.centroids * qv.transpose();
+  std::vector<int> order(nlist);
+  std::iota(order.begin(), order.end(), 0);
+  std::partial_sort(order.begin(), order.begin() + probes, order.end(),
+                    [&](int a, int b) { return key[a] < key[b]; });
+  std::vector<std::pair<float, uint32_t>> cand;
+  for (int p = 0; p < probes; ++p) {
+    const int j = order[p];
+    const std::vector<uint32_t>& rows = cl.rows[j];
+    const float* data = cl.data[j].data();
+    const float* norm2 = cl.norm2[j].data();
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      if (im.dead[rows[i]]) continue;
+      const float dot =
+          Eigen::Map<const Eigen::RowVectorXf>(data + i * dim, dim).dot(qv);
+      cand.emplace_back(l2 ? norm2[i] - 2.0f * dot : -dot, rows[i]);
+    }
+  }
+  const std::size_t keep =
+      std::min(cand.size(), std::max(im.options.rerank, 4 * want));
+  std::nth_element(cand.begin(), cand.begin() + keep, cand.end());
+  std::vector<Neighbor> out;
+  out.reserve(keep);
+  for (std::size_t i = 0; i < keep; ++i) {
+    const uint32_t r = cand[i].second;
+    out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
+                                       q_sqrt, q_log, r)});
+  }
+  std::sort(out.begin(), out.end(), [](const Neighbor& a, const Neighbor& b) {
+    if (a.distance != b.distance) return a.distance < b.distance;
+    return a.id < b.id;
+  });
+  if (out.size() > want) out.resize(want);
+  return out;
 }
 
 StatusOr<std::vector<Neighbor>> VfhIndex::Search(
@@ -458,6 +649,26 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
                       by_distance_then_id);
     out.resize(want);
     return out;
+  }
+
+  if (im.options.approximate == Options::Approximate::kClusters) {
+    const Clusters* cl = nullptr;
+    try {
+      std::lock_guard tl(im.tree_mu);
+      const bool raw = metric == Metric::kL2;
+      auto& slot = im.clusters[raw ? 1 : 0];
+      if (!slot) {
+        const Matrix& space = raw ? im.values : im.sqrt_values;
+        slot = BuildClusters(const_cast<Matrix&>(space).data(), im.dim,
+                             im.dead);
+      }
+      cl = slot.get();
+    } catch (const std::exception& e) {
+      return InternalError(std::string("building the clusters failed: ") +
+                           e.what());
+    }
+    return im.SearchClusters(*cl, query, q_nonzero, q_sqrt, q_log, want,
+                          metric);
   }
 
   const Family fam = FamilyOf(metric);

@@ -15,6 +15,7 @@
 #include <unordered_set>
 
 #include "bench_common.h"
+#include "mugshot/core/classifier.h"
 #include "mugshot/core/descriptor.h"
 #include "mugshot/core/index.h"
 #include "mugshot/core/metrics.h"
@@ -217,6 +218,75 @@ void BM_FlannLinear(benchmark::State& state, std::size_t n, std::size_t q,
   }
 }
 
+// Cold-start bulk load in process: ModelSet::Add of n views (12 objects,
+// ids ascending as the database streams them) into an empty set, i.e. what
+// mugshotd's LoadModels does after the SQLite read. Per iteration: a fresh
+// set. No baseline in process (the old per-Add re-summing is gone); the
+// load generator's cold.serving_ms is the end-to-end figure.
+std::vector<ModelSet::View> MakeViews(const Dataset& d, std::size_t n) {
+  std::vector<ModelSet::View> views(n);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  for (std::size_t i = 0; i < n; ++i) {
+    ModelSet::View& v = views[i];
+    v.id = static_cast<int64_t>(i + 1);
+    v.object = "object_" + std::to_string(i % 12);
+    v.descriptor.vfh.assign(&d.views[i * kDim], &d.views[(i + 1) * kDim]);
+    v.descriptor.geometry.height_m = 0.1f + 0.01f * (i % 12) + 0.002f * u(rng);
+    v.descriptor.geometry.major_m = 0.08f + 0.002f * u(rng);
+    v.descriptor.geometry.minor_m = 0.06f + 0.002f * u(rng);
+    v.descriptor.geometry.plane_known = true;
+    v.descriptor.range_m = 1.0f;
+    v.descriptor.color.assign(48, 1.0f / 16.0f);
+  }
+  return views;
+}
+
+void BM_ModelSetLoad(benchmark::State& state, std::size_t n) {
+  Dataset& d = GetDataset(n, 1);
+  const std::vector<ModelSet::View> views = MakeViews(d, n);
+  for (auto _ : state) {
+    ModelSet models;
+    for (const ModelSet::View& v : views) {
+      ModelSet::View copy = v;
+      if (!models.Add(std::move(copy)).ok()) state.SkipWithError("Add failed");
+    }
+    benchmark::DoNotOptimize(models.size());
+  }
+  state.counters["views"] = static_cast<double>(n);
+}
+
+// The first Classify after a change: it runs the leave-one-out calibration
+// (<= 1000 sampled views, each needing its VFH-nearest same-object and
+// other-object views) and then one query, default options (chi2, all
+// stages). Per iteration the set is changed (one view removed and re-added,
+// untimed) so the calibration cache is invalidated.
+void BM_ModelSetFirstClassify(benchmark::State& state, std::size_t n) {
+  Dataset& d = GetDataset(n, 1);
+  std::vector<ModelSet::View> views = MakeViews(d, n);
+  ModelSet models;
+  for (const ModelSet::View& v : views) {
+    if (!models.Add(v).ok()) {
+      state.SkipWithError("Add failed");
+      return;
+    }
+  }
+  ViewDescriptor query = views[n / 2].descriptor;
+  ClassifyOptions opt;
+  for (auto _ : state) {
+    state.PauseTiming();
+    if (!models.RemoveView(views[0].id).ok() || !models.Add(views[0]).ok()) {
+      state.SkipWithError("RemoveView/Add failed");
+      return;
+    }
+    state.ResumeTiming();
+    auto r = models.Classify(query, opt);
+    if (!r.ok()) state.SkipWithError(r.status().ToString().c_str());
+    benchmark::DoNotOptimize(r);
+  }
+  state.counters["views"] = static_cast<double>(n);
+}
+
 }  // namespace
 }  // namespace mugshot::bench
 
@@ -239,6 +309,18 @@ int main(int argc, char** argv) {
                                    bench::BM_FlannLinear, n, q, m)
           ->Unit(benchmark::kMicrosecond);
     }
+  }
+  const std::size_t load_n = tiny ? 200 : 100000;
+  benchmark::RegisterBenchmark(
+      ("model/load/" + std::to_string(load_n)).c_str(), bench::BM_ModelSetLoad,
+      load_n)
+      ->Unit(benchmark::kMillisecond);
+  for (std::size_t n : tiny ? std::vector<std::size_t>{200}
+                            : std::vector<std::size_t>{10000, 100000}) {
+    benchmark::RegisterBenchmark(
+        ("model/first_classify/" + std::to_string(n)).c_str(),
+        bench::BM_ModelSetFirstClassify, n)
+        ->Unit(benchmark::kMillisecond);
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;

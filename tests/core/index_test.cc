@@ -111,9 +111,8 @@ TEST(VfhIndexTest, EmptyIndexReturnsEmptyOk) {
   EXPECT_EQ(index.dim(), kVfhBins);
 }
 
-TEST(VfhIndexTest, ApproximatePathHasHighRecallAndExactDistances) {
-  VfhIndex::Options opt;
-  opt.exact_search_max = 100;
+void CheckApproximateRecall(const VfhIndex::Options& opt, const char* label,
+                            double min_recall) {
   VfhIndex index(kVfhBins, opt);
   std::mt19937 rng(2024);
   // 50 "objects" x 100 views: clustered like real VFH data.
@@ -150,11 +149,72 @@ TEST(VfhIndexTest, ApproximatePathHasHighRecallAndExactDistances) {
       total += want.size();
     }
     const double recall = double(hits) / double(total);
-    std::printf("[figure] VfhIndex FLANN recall@10 metric=%s: %.3f (5000 "
-                "points, 4 trees, 512 checks)\n",
-                std::string(MetricName(m)).c_str(), recall);
-    EXPECT_GE(recall, 0.9) << MetricName(m);
+    std::printf("[figure] VfhIndex %s recall@10 metric=%s: %.3f (5000 "
+                "points)\n",
+                label, std::string(MetricName(m)).c_str(), recall);
+    EXPECT_GE(recall, min_recall) << MetricName(m);
   }
+}
+
+TEST(VfhIndexTest, ApproximatePathHasHighRecallAndExactDistances) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 100;
+  ASSERT_EQ(opt.approximate, VfhIndex::Options::Approximate::kClusters);
+  CheckApproximateRecall(opt, "clusters (12 probes, rerank 64)", 0.99);
+}
+
+TEST(VfhIndexTest, KdTreePathHasHighRecallAndExactDistances) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 100;
+  opt.approximate = VfhIndex::Options::Approximate::kKdTree;
+  CheckApproximateRecall(opt, "FLANN kd-tree (4 trees, 512 checks)", 0.9);
+}
+
+// With every list probed and every candidate re-ranked, the clustered path
+// must be exactly the brute force, also for rows added after the lists were
+// built and after removals (dead rows stay listed).
+TEST(VfhIndexTest, ClusteredPathProbingEverythingIsExact) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 50;
+  opt.cluster_probes = 1 << 20;
+  opt.rerank = 1 << 20;
+  VfhIndex index(kVfhBins, opt);
+  std::mt19937 rng(99);
+  std::vector<Hist> centers;
+  for (int c = 0; c < 10; ++c) centers.push_back(RandomHistogram(rng));
+  std::vector<Hist> data;
+  std::vector<int64_t> ids;
+  auto add = [&](int count) {
+    for (int i = 0; i < count; ++i) {
+      data.push_back(Perturb(centers[data.size() % 10], rng, 0.3f));
+      ids.push_back(static_cast<int64_t>(5 + 3 * data.size()));
+      ASSERT_TRUE(index.Add(ids.back(), data.back()).ok());
+    }
+  };
+  std::vector<bool> alive;
+  auto check = [&](const char* phase) {
+    alive.resize(data.size(), true);
+    for (int qi = 0; qi < 6; ++qi) {
+      Hist q = qi % 2 ? RandomHistogram(rng)
+                      : Perturb(data[rng() % data.size()], rng, 0.2f);
+      for (Metric m : kAllMetrics) {
+        SCOPED_TRACE(::testing::Message() << phase << " metric="
+                                          << MetricName(m) << " q=" << qi);
+        auto got = index.Search(q, 10, m);
+        ASSERT_TRUE(got.ok()) << got.status();
+        ExpectSameNeighbors(*got, BruteForce(data, ids, alive, q, 10, m));
+      }
+    }
+  };
+  add(600);
+  check("built");  // the first search builds both cluster spaces
+  add(200);        // joins existing lists
+  check("grown");
+  for (std::size_t i = 0; i < data.size(); i += 5) {
+    ASSERT_TRUE(index.Remove(ids[i]).ok());
+    alive[i] = false;
+  }
+  check("removed");
 }
 
 TEST(VfhIndexTest, RejectsBadInput) {

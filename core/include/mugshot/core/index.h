@@ -21,9 +21,9 @@ struct Neighbor {
 //
 // Search is exact (a linear scan with the requested metric) while the index
 // holds at most Options::exact_search_max descriptors, because at a few
-// thousand views that is sub-millisecond and always right. Above it, FLANN
-// randomized kd-trees (one per metric family, built on first use and grown
-// with addPoints, never fully rebuilt on Add) return approximate results.
+// thousand views that is a few milliseconds and always right. Above it the
+// results are approximate (see Options::Approximate); reported distances are
+// always the exact metric.
 //
 // Thread-safety: every method may be called concurrently. Search takes a
 // shared lock, Add and Remove an exclusive one, so a Search sees the index
@@ -32,7 +32,21 @@ struct Neighbor {
 class VfhIndex {
  public:
   struct Options {
-    std::size_t exact_search_max = 20000;
+    // Exact scans cost ~0.4 us per stored view (~1.6 ms at 4096); the
+    // clustered path ~0.1 ms at 10k and ~0.3 ms at 100k, recall@10 >= 0.99.
+    std::size_t exact_search_max = 4096;
+    // How searches above exact_search_max run. kClusters: an inverted file
+    // over the sqrt (Hellinger) vectors, over the raw ones for L2: k-means
+    // lists (about sqrt(N), built on first use with a fixed seed; rows added
+    // later join their nearest list), the cluster_probes nearest lists
+    // scanned with a dot-product proxy (-sqrt(q).sqrt(x), or |x|^2 - 2 q.x
+    // for L2), the best max(rerank, 4k) re-ranked with the exact metric.
+    // kKdTree: FLANN randomized kd-trees (the old path; recall@10 ~0.5 at
+    // 100k VFH views).
+    enum class Approximate { kClusters, kKdTree };
+    Approximate approximate = Approximate::kClusters;
+    int cluster_probes = 12;
+    std::size_t rerank = 64;
     int kdtree_count = 4;
     int kdtree_checks = 512;
   };
