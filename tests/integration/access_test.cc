@@ -12,6 +12,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "../support/server_process.h"
@@ -472,6 +473,44 @@ TEST_F(AccessTest, TokensOverMutualTls) {
   EXPECT_TRUE(Make(WithToken(kWriteToken, robot))
                   ->AddView("can", Cluster(Shape::kCylinder, 1))
                   .ok());
+}
+
+// A read replica follows a writer that runs mutual TLS and tokens: it
+// verifies the writer with --replica-tls-ca, presents the client
+// certificate, and sends a read token (--replica-token-file).
+TEST_F(AccessTest, ReplicaFollowsAWriterOverMutualTlsWithAReadToken) {
+  ASSERT_NO_FATAL_FAILURE(MakePki());
+  std::vector<std::string> flags = TlsFlags();
+  flags.insert(flags.end(),
+               {"--tls-ca", pki_.Path("ca.pem"), "--auth-token-file", tokens_});
+  ASSERT_NO_FATAL_FAILURE(StartServer(flags));
+  const std::string replica_token = (tmp_.path() / "replica.token").string();
+  WriteFile(replica_token, std::string(kReadToken) + "\n");
+  ServerProcess replica;
+  ASSERT_TRUE(replica.Start(
+      tmp_.path() / "replica.db",
+      {"--replica-of", server_.address(), "--replica-tls-ca",
+       pki_.Path("ca.pem"), "--replica-tls-cert", pki_.Path("client.pem"),
+       "--replica-tls-key", pki_.Path("client.key"), "--replica-token-file",
+       replica_token}))
+      << replica.log();
+
+  ClientOptions writer_opts = Tls();
+  writer_opts.tls.client_cert = pki_.Path("client.pem");
+  writer_opts.tls.client_key = pki_.Path("client.key");
+  ASSERT_TRUE(Make(WithToken(kWriteToken, writer_opts))
+                  ->AddView("can", Cluster(Shape::kCylinder, 1))
+                  .ok());
+  ClientOptions plain;
+  plain.timeout = std::chrono::milliseconds(20'000);
+  auto reader = Client::Create(replica.address(), plain);
+  std::map<std::string, uint32_t> seen;
+  for (int i = 0; i < 100 && seen["can"] != 1; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    seen = ViewCounts(*reader);
+  }
+  EXPECT_EQ(seen["can"], 1u) << replica.log();
+  EXPECT_EQ(replica.Stop(), 0) << replica.log();
 }
 
 TEST_F(AccessTest, BadTokenFilesStopTheServer) {
