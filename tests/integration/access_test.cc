@@ -17,7 +17,7 @@
 
 #include "../support/server_process.h"
 #include "mugshot/client/client.h"
-#include "synthetic_views.h"
+#include "client_views.h"
 
 namespace mugshot::client {
 namespace {
@@ -48,12 +48,7 @@ void WriteFile(const fs::path& path, const std::string& text) {
 }
 
 CloudInput Cluster(Shape shape, uint32_t seed) {
-  CloudInput in;
-  ClusterInput c;
-  c.points = SyntheticView(shape, seed);
-  in.data = std::move(c);
-  in.kind = CloudKind::kCluster;
-  return in;
+  return ::mugshot::testing::ClusterOf(shape, seed);
 }
 
 // A CA, a server certificate for IP:127.0.0.1 and DNS:localhost and a client
@@ -176,13 +171,7 @@ class AccessTest : public ::testing::Test {
     return RunProcess(argv, {}, std::chrono::seconds(60));
   }
   std::map<std::string, uint32_t> ViewCounts(const Client& c) {
-    StatusOr<std::vector<ObjectInfo>> list = c.ListObjects();
-    EXPECT_TRUE(list.ok()) << list.status();
-    std::map<std::string, uint32_t> out;
-    if (list.ok()) {
-      for (const ObjectInfo& o : *list) out[o.name] = o.view_count;
-    }
-    return out;
+    return ::mugshot::testing::ViewCounts(c);
   }
 
   TempDir tmp_;

@@ -19,7 +19,7 @@
 // Spelled out: tests/integration/server_process.h (the server tests' own)
 // would shadow tests/support/server_process.h for a quoted include.
 #include "../support/server_process.h"
-#include "synthetic_views.h"
+#include "client_views.h"
 #include "test_data.h"
 
 namespace mugshot::client {
@@ -32,12 +32,7 @@ using ::mugshot::testing::SyntheticView;
 using ::mugshot::testing::TempDir;
 
 CloudInput Cluster(Shape shape, uint32_t seed) {
-  CloudInput in;
-  ClusterInput c;
-  c.points = SyntheticView(shape, seed);
-  in.data = std::move(c);
-  in.kind = CloudKind::kCluster;
-  return in;
+  return ::mugshot::testing::ClusterOf(shape, seed);
 }
 
 // The finite points of a kitchen PCD (x y z rgb + extra fields) as a cluster.
@@ -88,13 +83,7 @@ class ClientTest : public ::testing::Test {
     StartServer();
   }
   std::map<std::string, uint32_t> ViewCounts() {
-    StatusOr<std::vector<ObjectInfo>> list = client_->ListObjects();
-    EXPECT_TRUE(list.ok()) << list.status();
-    std::map<std::string, uint32_t> out;
-    if (list.ok()) {
-      for (const ObjectInfo& o : *list) out[o.name] = o.view_count;
-    }
-    return out;
+    return ::mugshot::testing::ViewCounts(*client_);
   }
 
   TempDir tmp_;

@@ -18,7 +18,7 @@
 #include "../support/server_process.h"
 #include "mugshot/client/client.h"
 #include "mugshot/v1/mugshot.grpc.pb.h"
-#include "synthetic_views.h"
+#include "client_views.h"
 
 namespace mugshot::client {
 namespace {
@@ -36,12 +36,7 @@ constexpr std::chrono::milliseconds kVisible{5000};
 constexpr std::chrono::milliseconds kReconnect{15000};
 
 CloudInput Cluster(Shape shape, uint32_t seed) {
-  CloudInput in;
-  ClusterInput c;
-  c.points = SyntheticView(shape, seed);
-  in.data = std::move(c);
-  in.kind = CloudKind::kCluster;
-  return in;
+  return ::mugshot::testing::ClusterOf(shape, seed);
 }
 
 // Polls pred every 5 ms; the milliseconds it took, or -1 on timeout.
