@@ -7,6 +7,7 @@
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
@@ -134,19 +135,37 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
         Complete(grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled"));
         return;
       }
-      Complete(ToGrpcStatus(SerializeRaw(summary_, response_)));
+      Status serialized;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        serialized = SerializeRaw(summary_, response_);
+      }
+      Complete(ToGrpcStatus(serialized));
       return;
     }
-    grpc::ByteBuffer message(buffer_);
-    buffer_.Clear();
+    grpc::ByteBuffer message;
+    {
+      // Reads and the Process jobs are strictly sequential (each Process
+      // starts the next read), but that order passes through gRPC's own
+      // threads, which TSan cannot see in Debian's uninstrumented libgrpc.
+      // The lock makes the hand-over explicit; it is never contended.
+      std::lock_guard<std::mutex> lock(mu_);
+      message = buffer_;
+      buffer_.Clear();
+    }
     std::size_t queued = 0;
-    if (!service_->pool().TrySubmit(
-            [this, message] { Process(message); }, &queued)) {
+    if (!service_->pool().TrySubmit([this, message] { Process(message); },
+                                    &queued)) {
       grpc::Status busy = Busy(queued);
-      Complete(grpc::Status(
-          busy.error_code(),
-          busy.error_message() + " (after " +
-              std::to_string(summary_.received()) + " views of the stream)"));
+      uint32_t received = 0;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        received = summary_.received();
+      }
+      Complete(grpc::Status(busy.error_code(), busy.error_message() +
+                                                   " (after " +
+                                                   std::to_string(received) +
+                                                   " views of the stream)"));
     }
   }
 
@@ -158,8 +177,12 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Complete(*gone);
       return;
     }
-    const uint32_t index = summary_.received();
-    summary_.set_received(index + 1);
+    uint32_t index = 0;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      index = summary_.received();
+      summary_.set_received(index + 1);
+    }
     v1::AddViewRequest req;
     v1::AddViewResponse resp;
     Status s = ParseRaw(message, &req);
@@ -170,6 +193,16 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
         s = InternalError(std::string("unexpected exception: ") + e.what());
       }
     }
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      Record(index, s, resp);
+    }
+    StartRead(&buffer_);  // outside the lock: a reaction may run inline
+  }
+
+  // Requires mu_.
+  void Record(uint32_t index, const Status& s,
+              const v1::AddViewResponse& resp) {
     if (s.ok()) {
       summary_.add_view_ids(resp.view_id());
       if (resp.created()) {
@@ -183,13 +216,15 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       summary_.add_errors("view " + std::to_string(index) + ": " +
                           s.ToString());
     }
-    StartRead(&buffer_);
   }
 
   void Complete(const grpc::Status& status) {
-    spdlog::info("AddViews received={} created={} duplicates={} failed={}",
-                 summary_.received(), summary_.created(),
-                 summary_.duplicates(), summary_.failed());
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      spdlog::info("AddViews received={} created={} duplicates={} failed={}",
+                   summary_.received(), summary_.created(),
+                   summary_.duplicates(), summary_.failed());
+    }
     LogRequest("AddViews", peer_, t0_, status);
     Finish(status);
   }
@@ -199,8 +234,9 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   grpc::ByteBuffer* response_;
   const std::string peer_;
   const Clock::time_point t0_;
-  grpc::ByteBuffer buffer_;
-  v1::AddViewsResponse summary_;
+  std::mutex mu_;
+  grpc::ByteBuffer buffer_;       // guarded by mu_ outside gRPC's read
+  v1::AddViewsResponse summary_;  // guarded by mu_
 };
 
 v1::Geometry* SetGeometry(const Geometry& g, v1::Geometry* out) {
@@ -223,10 +259,9 @@ grpc::ServerUnaryReactor* MugshotService::Classify(
                                 "Classify")) {
     return denied;
   }
-  return Dispatch(*pool_, ctx, "Classify",
-                  [this, request, response] {
-                    return DoClassify(*request, response);
-                  });
+  return Dispatch(*pool_, ctx, "Classify", [this, request, response] {
+    return DoClassify(*request, response);
+  });
 }
 
 grpc::ServerUnaryReactor* MugshotService::AddView(
@@ -379,28 +414,28 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
   // request's floats, so that --reindex reproduces them exactly.
   wire::Points points = PointsFromCloud(*cluster);
   if (points.size() < static_cast<std::size_t>(kMinClusterPoints)) {
-    return InvalidArgumentError(
-        "view has " + std::to_string(points.size()) +
-        " finite points; at least " + std::to_string(kMinClusterPoints) +
-        " are needed");
+    return InvalidArgumentError("view has " + std::to_string(points.size()) +
+                                " finite points; at least " +
+                                std::to_string(kMinClusterPoints) +
+                                " are needed");
   }
   MUGSHOT_ASSIGN_OR_RETURN(std::string blob,
                            wire::EncodeCluster(points, quantum_m));
   const auto count = static_cast<uint32_t>(points.size());
-  MUGSHOT_ASSIGN_OR_RETURN(wire::Points stored,
-                           wire::DecodeCluster(blob, count, quantum_m,
-                                               config_.limits));
   MUGSHOT_ASSIGN_OR_RETURN(
-      ViewDescriptor descriptor,
-      ComputeDescriptors(*CloudFromPoints(stored), plane,
-                         config_.defaults.descriptors));
+      wire::Points stored,
+      wire::DecodeCluster(blob, count, quantum_m, config_.limits));
+  MUGSHOT_ASSIGN_OR_RETURN(ViewDescriptor descriptor,
+                           ComputeDescriptors(*CloudFromPoints(stored), plane,
+                                              config_.defaults.descriptors));
 
   db::StoredView view;
   view.object = req.object();
   view.descriptor = descriptor;
   view.cluster_points = count;
   view.cluster_quantum_m = quantum_m;
-  if (plane.has_value()) view.plane = {(*plane)[0], (*plane)[1], (*plane)[2], (*plane)[3]};
+  if (plane.has_value())
+    view.plane = {(*plane)[0], (*plane)[1], (*plane)[2], (*plane)[3]};
   std::string keyed = req.object();
   keyed.push_back('\0');
   keyed += blob;
@@ -416,9 +451,9 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
     if (added.created) {
       Status s = models_->Add({added.view_id, req.object(), descriptor});
       if (!s.ok()) {
-        return InternalError("view " + std::to_string(added.view_id) +
-                             " is stored but could not be indexed: " +
-                             s.ToString());
+        return InternalError(
+            "view " + std::to_string(added.view_id) +
+            " is stored but could not be indexed: " + s.ToString());
       }
     }
   }
@@ -485,15 +520,16 @@ Status MugshotService::DoGetInfo(v1::GetInfoResponse* out) {
   out->set_version(config_.version);
   out->set_descriptor_settings(config_.defaults.descriptors.Fingerprint());
   for (Metric m : kAllMetrics) out->add_metrics(std::string(MetricName(m)));
-  for (Stages s : {Stages::kVfh, Stages::kVfhGeometry,
-                   Stages::kVfhGeometryColor}) {
+  for (Stages s :
+       {Stages::kVfh, Stages::kVfhGeometry, Stages::kVfhGeometryColor}) {
     out->add_stages(StagesName(s));
   }
   MUGSHOT_ASSIGN_OR_RETURN(int64_t objects, db_->ObjectCount());
   MUGSHOT_ASSIGN_OR_RETURN(int64_t views, db_->ViewCount());
   out->set_object_count(static_cast<uint32_t>(objects));
   out->set_view_count(static_cast<uint64_t>(views));
-  out->set_database_bytes(static_cast<uint64_t>(std::max<int64_t>(0, db_->SizeBytes())));
+  out->set_database_bytes(
+      static_cast<uint64_t>(std::max<int64_t>(0, db_->SizeBytes())));
   out->set_database_path(db_->path());
   out->set_max_message_bytes(config_.max_message_bytes);
   MUGSHOT_RETURN_IF_ERROR(FillReplicationInfo(out));
