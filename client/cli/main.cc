@@ -920,6 +920,15 @@ int main(int argc, char** argv) {
   synth->add_flag("--no-clutter", sf.no_clutter, "No clutter on the floor");
   synth->add_flag("--uncompressed", sf.uncompressed,
                   "Write binary PCDs (~4.9 MB/frame) instead of LZF");
+  synth->add_option("--sensor", sf.sensor,
+                    "Sensor model: kinect (Kinect v1 VGA), ideal, noisy, qvga "
+                    "(320x240), d435 (848x480 active stereo)")
+      ->capture_default_str();
+  synth->add_option("--camera-distance", sf.camera_distance_m,
+                    "MIN,MAX camera distance from the table centre in metres "
+                    "(default 0.6,1.4)")
+      ->delimiter(',')
+      ->expected(2);
   synth->add_flag("--overwrite", sf.overwrite,
                   "Replace an existing dataset in OUT");
   synth->add_option("OUT", sf.out, "Output folder")->required();

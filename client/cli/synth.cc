@@ -22,6 +22,24 @@ int RunSynth(const SynthFlags& f) {
   // hundreds of MB instead of 1.4 GB, and PCL still reads it.
   spec.compress_pcd = !f.uncompressed;
   spec.overwrite = f.overwrite;
+  StatusOr<sim::SensorModel> sensor = sim::SensorModel::Preset(f.sensor);
+  if (!sensor.ok()) {
+    std::cerr << "mugshot: synth: --sensor: " << sensor.status().message()
+              << "\n";
+    return 2;
+  }
+  spec.sensor = *sensor;
+  if (!f.camera_distance_m.empty()) {
+    if (f.camera_distance_m.size() != 2 ||
+        !(f.camera_distance_m[0] > 0.0f) ||
+        !(f.camera_distance_m[1] >= f.camera_distance_m[0])) {
+      std::cerr << "mugshot: synth: --camera-distance wants MIN,MAX in metres "
+                   "with 0 < MIN <= MAX\n";
+      return 2;
+    }
+    spec.scene.camera_distance_min_m = f.camera_distance_m[0];
+    spec.scene.camera_distance_max_m = f.camera_distance_m[1];
+  }
   const Status st = sim::WriteDataset(spec, f.out);
   if (!st.ok()) {
     std::cerr << "mugshot: synth: " << f.out << ": " << st.message() << "\n";

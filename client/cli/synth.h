@@ -21,6 +21,11 @@ struct SynthFlags {
   bool no_clutter = false;
   bool uncompressed = false;
   bool overwrite = false;
+  // sim::SensorModel::Preset name.
+  std::string sensor = "kinect";
+  // Camera distance range from the table-top centre; empty = the scene
+  // default (0.6-1.4 m).
+  std::vector<float> camera_distance_m;
   std::string out;
 };
 

@@ -325,4 +325,46 @@ TEST(RenderTest, NearClippedFloorRendersWithoutGaps) {
 }
 
 }  // namespace
+TEST(SensorPresetTest, NamesResolveAndDiffer) {
+  for (const std::string& name : SensorModel::PresetNames()) {
+    EXPECT_TRUE(SensorModel::Preset(name).ok()) << name;
+  }
+  const SensorModel kinect = *SensorModel::Preset("kinect");
+  const SensorModel noisy = *SensorModel::Preset("noisy");
+  const SensorModel qvga = *SensorModel::Preset("qvga");
+  const SensorModel d435 = *SensorModel::Preset("d435");
+  EXPECT_EQ(kinect.intrinsics.width, SensorModel().intrinsics.width);
+  EXPECT_NEAR(noisy.AxialSigma(1.0f), 2.5f * kinect.AxialSigma(1.0f), 1e-6f);
+  EXPECT_EQ(qvga.intrinsics.width, 320);
+  EXPECT_EQ(qvga.intrinsics.height, 240);
+  EXPECT_FLOAT_EQ(qvga.intrinsics.fx, kinect.intrinsics.fx / 2.0f);
+  EXPECT_EQ(d435.intrinsics.width, 848);
+  EXPECT_LT(d435.intrinsics.fx, kinect.intrinsics.fx);  // wider view
+  EXPECT_EQ(SensorModel::Preset("ideal")->AxialSigma(1.0f), 0.0f);
+  const StatusOr<SensorModel> bad = SensorModel::Preset("kinect2");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("d435"), std::string::npos);
+}
+
+// A QVGA sensor renders a quarter of the VGA points of the same object.
+TEST(SensorPresetTest, QvgaSeesAQuarterOfThePoints) {
+  const Scene scene =
+      OneMesh(MakeBox({0.2f, 0.2f, 0.2f}, {0.8f, 0.2f, 0.2f}, 0.05f),
+              Eigen::Affine3f(Eigen::Translation3f(0, 0, 1.0f)));
+  SensorModel qvga = SensorModel::Ideal();
+  qvga.intrinsics = SensorModel::Preset("qvga")->intrinsics;
+  auto a = RenderScene(scene, SensorModel::Ideal(), 1);
+  auto b = RenderScene(scene, qvga, 1);
+  ASSERT_TRUE(a.ok() && b.ok());
+  auto finite = [](const Frame& f) {
+    int n = 0;
+    for (const auto& p : f.cloud->points) n += std::isfinite(p.z) ? 1 : 0;
+    return n;
+  };
+  ASSERT_EQ(b->cloud->width, 320u);
+  ASSERT_GT(finite(*b), 1000);
+  EXPECT_NEAR(static_cast<double>(finite(*a)) / finite(*b), 4.0, 0.2);
+}
+
 }  // namespace mugshot::sim

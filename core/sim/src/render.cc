@@ -30,6 +30,57 @@ SensorModel SensorModel::Ideal() {
   return s;
 }
 
+std::vector<std::string> SensorModel::PresetNames() {
+  return {"kinect", "ideal", "noisy", "qvga", "d435"};
+}
+
+StatusOr<SensorModel> SensorModel::Preset(std::string_view name) {
+  SensorModel s;
+  if (name == "kinect") return s;
+  if (name == "ideal") return Ideal();
+  if (name == "noisy") {
+    s.axial_noise_base_m *= 2.5f;
+    s.axial_noise_quadratic_m *= 2.5f;
+    s.lateral_jitter_px = 1.0f;
+    s.dropout_probability = 0.03f;
+    s.depth_edge_band_px = 2;
+    s.max_incidence_deg = 70.0f;
+    s.color_noise_sigma = 0.045f;
+    s.white_balance_sigma = 0.15f;
+    s.gain_min = 0.6f;
+    s.gain_max = 1.4f;
+    return s;
+  }
+  if (name == "qvga") {
+    s.intrinsics = {320, 240, 262.5f, 262.5f, 159.5f, 119.5f};
+    return s;
+  }
+  if (name == "d435") {
+    s.intrinsics = {848, 480, 430.0f, 430.0f, 423.5f, 239.5f};
+    s.min_range_m = 0.2f;
+    s.max_range_m = 6.0f;
+    s.axial_noise_base_m = 0.001f;
+    s.axial_noise_quadratic_m = 0.0045f;
+    s.axial_noise_reference_m = 0.0f;
+    s.disparity_step_px = 1.0f / 16.0f;
+    s.baseline_m = 0.05f;
+    s.lateral_jitter_px = 0.7f;
+    s.max_incidence_deg = 80.0f;
+    s.dropout_probability = 0.002f;
+    s.color_noise_sigma = 0.02f;
+    s.white_balance_sigma = 0.1f;
+    s.ambient_min = 0.3f;
+    s.ambient_max = 0.5f;
+    return s;
+  }
+  std::string names;
+  for (const std::string& n : PresetNames()) {
+    names += names.empty() ? n : ", " + n;
+  }
+  return InvalidArgumentError("unknown sensor '" + std::string(name) +
+                              "' (known: " + names + ")");
+}
+
 float SensorModel::AxialSigma(float z) const {
   const float dz = z - axial_noise_reference_m;
   return axial_noise_base_m + axial_noise_quadratic_m * dz * dz;

@@ -4,6 +4,12 @@
 
 #include <Eigen/Core>
 
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "mugshot/core/status.h"
+
 namespace mugshot::sim {
 
 // Pinhole intrinsics of the depth/colour camera (registered, so one model).
@@ -86,6 +92,24 @@ struct SensorModel {
   // A noise-free, effect-free sensor: exact depth, no dropout, fixed lighting
   // from above. For tests and for rendering ground truth.
   static SensorModel Ideal();
+
+  // Named sensor models, for training on one camera and testing on another
+  // (`mugshot synth --sensor NAME`, docs/EVALUATION.md "Sensor shift"):
+  //   kinect  the defaults above (Kinect v1, VGA);
+  //   ideal   Ideal();
+  //   noisy   a worn Kinect in bad light: 2.5x axial noise, 1 px lateral
+  //           jitter, 3 % dropout, 2 px edge band, 70 deg incidence limit,
+  //           3x colour noise, white balance sigma 0.15, gain 0.6-1.4;
+  //   qvga    Kinect v1 in its 320x240 mode (fx = fy = 262.5): a quarter of
+  //           the points per object;
+  //   d435    an active-stereo camera in the RealSense D435 class: 848x480,
+  //           fx = fy = 430 (wider field of view), 5 cm baseline, noise
+  //           growing as 1 mm + 4.5 mm * z^2, finer disparity steps (1/16 px),
+  //           less dropout, brighter ambient light, white balance sigma 0.1.
+  // The figures of noisy and d435 are plausible values, not a calibration
+  // of a particular unit. Unknown name: kInvalidArgument listing the names.
+  static StatusOr<SensorModel> Preset(std::string_view name);
+  static std::vector<std::string> PresetNames();
 
   // Standard deviation of the axial noise at depth z (metres).
   float AxialSigma(float z) const;
