@@ -1,5 +1,6 @@
 #include "service.h"
 
+#include <grpcpp/alarm.h>
 #include <grpcpp/support/proto_buffer_reader.h>
 #include <spdlog/spdlog.h>
 
@@ -114,9 +115,32 @@ grpc::ServerUnaryReactor* Dispatch(ThreadPool& pool,
   return reactor;
 }
 
-// Client-streaming AddViews: each view is parsed and stored on the pool,
-// one at a time, and the next read starts only when it is done, so a stream
-// never holds more than one view in memory or more than one pool slot.
+// Client-streaming AddViews with group commit.
+//
+// Each view is parsed and prepared (segmentation, descriptors:
+// MugshotService::PrepareView) on the pool, one at a time in stream order,
+// and buffered. A commit stores buffered views in ONE database transaction,
+// i.e. one fsync (MugshotService::CommitViews), and only after it succeeds
+// adds them to the ModelSet. A batch is committed when it holds kMaxBatch
+// views, when its first view has waited kMaxBatchDelay (checked when a view
+// arrives, when a commit ends, and by an alarm for a stream that pauses),
+// and at the end of the stream. The summary is sent only after the last
+// commit, and a view counts as acknowledged only through the summary, so a
+// crash at any point loses nothing that was acknowledged.
+//
+// Pipelining and bounds: commits run one at a time in stream order (so ids
+// grow with the position in the stream), each as a pool job that mostly
+// waits for fsync; meanwhile reading and preparing go on into the next
+// batch. When that one is full too, the next read waits for the commit. A
+// stream thus holds at most two batches plus one message, and at most two
+// pool slots (one prepare, one commit).
+//
+// An aborted stream (cancelled, deadline passed, pool full) finishes with
+// that error once a running commit is done, and drops the views it had
+// buffered but not committed (none of them was acknowledged).
+//
+// Lifetime: OnDone is not the end: each pool job and the pending alarm hold
+// a reference (holds_), and whoever drops the last one deletes the reactor.
 class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
   AddViewsReactor(MugshotService* service, grpc::CallbackServerContext* ctx,
@@ -130,51 +154,104 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   }
 
   void OnReadDone(bool ok) override {
+    Hold();
     if (!ok) {  // end of stream, or the call was cancelled
-      if (ctx_->IsCancelled()) {
-        Complete(grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled"));
-        return;
-      }
-      Status serialized;
       {
         std::lock_guard<std::mutex> lock(mu_);
-        serialized = SerializeRaw(summary_, response_);
+        ended_ = true;
+        if (ctx_->IsCancelled() && !abort_) {
+          abort_ = grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled");
+        }
       }
-      Complete(ToGrpcStatus(serialized));
+      Drive();
+      Release();
       return;
     }
     grpc::ByteBuffer message;
     {
       // Reads and the Process jobs are strictly sequential (each Process
-      // starts the next read), but that order passes through gRPC's own
-      // threads, which TSan cannot see in Debian's uninstrumented libgrpc.
-      // The lock makes the hand-over explicit; it is never contended.
+      // starts the next read, or hands that to the running commit), but
+      // that order passes through gRPC's own threads, which TSan cannot see
+      // in Debian's uninstrumented libgrpc. The lock makes the hand-over
+      // explicit; it is never contended.
       std::lock_guard<std::mutex> lock(mu_);
       message = buffer_;
       buffer_.Clear();
+      ++holds_;  // the Process job's
     }
     std::size_t queued = 0;
-    if (!service_->pool().TrySubmit([this, message] { Process(message); },
-                                    &queued)) {
+    if (!service_->pool().TrySubmit(
+            [this, message] {
+              Process(message);
+              Release();
+            },
+            &queued)) {
       grpc::Status busy = Busy(queued);
-      uint32_t received = 0;
       {
         std::lock_guard<std::mutex> lock(mu_);
-        received = summary_.received();
+        --holds_;  // the job never ran
+        ended_ = true;
+        if (!abort_) {
+          abort_ = grpc::Status(busy.error_code(),
+                                busy.error_message() + " (after " +
+                                    std::to_string(summary_.received()) +
+                                    " views of the stream)");
+        }
       }
-      Complete(grpc::Status(busy.error_code(), busy.error_message() +
-                                                   " (after " +
-                                                   std::to_string(received) +
-                                                   " views of the stream)"));
+      Drive();
     }
+    Release();
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      done_ = true;
+      last = holds_ == 0;
+    }
+    if (last) delete this;
+  }
 
  private:
+  // A batch commits at this size or age, whichever comes first. 64 views of
+  // ~4k points are ~4 MB of blobs; 25 ms bounds how long a prepared view
+  // waits before Classify and the replicas can see it.
+  static constexpr std::size_t kMaxBatch = 64;
+  static constexpr std::chrono::milliseconds kMaxBatchDelay{25};
+
+  struct Prepared {
+    uint32_t index = 0;  // position in the stream
+    db::StoredView view;
+  };
+  struct AlarmSlot {
+    grpc::Alarm alarm;
+    bool set = false;    // Set() has returned
+    bool fired = false;  // its callback has run
+  };
+
+  void Hold() {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++holds_;
+  }
+  // Must be the caller's last use of this.
+  void Release() {
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      last = --holds_ == 0 && done_;
+    }
+    if (last) delete this;
+  }
+
   void Process(const grpc::ByteBuffer& message) {
     if (auto gone = Abandoned(ctx_)) {
-      Complete(*gone);
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        ended_ = true;
+        if (!abort_) abort_ = *gone;
+      }
+      Drive();
       return;
     }
     uint32_t index = 0;
@@ -182,40 +259,178 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       std::lock_guard<std::mutex> lock(mu_);
       index = summary_.received();
       summary_.set_received(index + 1);
+      summary_.add_view_ids(0);  // set by the view's commit
     }
     v1::AddViewRequest req;
-    v1::AddViewResponse resp;
+    db::StoredView view;
     Status s = ParseRaw(message, &req);
     if (s.ok()) {
       try {
-        s = service_->DoAddView(req, &resp);
+        s = service_->PrepareView(req, &view);
       } catch (const std::exception& e) {
         s = InternalError(std::string("unexpected exception: ") + e.what());
       }
     }
+    bool read_next = true;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      Record(index, s, resp);
+      if (s.ok()) {
+        if (filling_.empty()) filling_since_ = Clock::now();
+        filling_.push_back({index, std::move(view)});
+      } else {
+        RecordFailure(index, s);
+      }
+      if (committing_ && filling_.size() >= kMaxBatch) {
+        read_parked_ = true;  // the running commit starts the next read
+        read_next = false;
+      }
     }
-    StartRead(&buffer_);  // outside the lock: a reaction may run inline
+    Drive();
+    if (read_next) StartRead(&buffer_);
+  }
+
+  // Runs on the pool (or inline when the pool is full). Commits `batch`,
+  // then any batch that became due meanwhile, in order.
+  void Commit(std::vector<Prepared> batch) {
+    while (!batch.empty()) {
+      std::vector<db::StoredView> views;
+      views.reserve(batch.size());
+      for (Prepared& p : batch) views.push_back(std::move(p.view));
+      StatusOr<std::vector<StatusOr<db::AddResult>>> results =
+          InternalError("not committed");
+      try {
+        results = service_->CommitViews(views);
+      } catch (const std::exception& e) {
+        results =
+            InternalError(std::string("unexpected exception: ") + e.what());
+      }
+      bool read_next = false;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        for (std::size_t i = 0; i < batch.size(); ++i) {
+          if (!results.ok()) {
+            RecordFailure(batch[i].index, results.status());
+          } else if (!(*results)[i].ok()) {
+            RecordFailure(batch[i].index, (*results)[i].status());
+          } else {
+            RecordStored(batch[i].index, *(*results)[i]);
+          }
+        }
+        read_next = std::exchange(read_parked_, false);
+        batch = TakeDueBatch();
+        committing_ = !batch.empty();
+      }
+      if (read_next) StartRead(&buffer_);
+    }
+    Drive();
+  }
+
+  // Moves the stream on after any event: starts a due commit, arms the
+  // alarm for a batch that is not due yet, or finishes the call. Call
+  // without mu_, holding a reference.
+  void Drive() {
+    std::vector<Prepared> batch;
+    AlarmSlot* arm = nullptr;
+    Clock::time_point deadline;
+    std::optional<grpc::Status> finish;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (finished_) return;
+      if (!committing_) {
+        batch = TakeDueBatch();
+        committing_ = !batch.empty();
+        if (!committing_ && !filling_.empty() && !alarm_pending_) {
+          // Slots whose Set() returned and whose callback ran are done with.
+          alarms_.erase(
+              std::remove_if(alarms_.begin(), alarms_.end(),
+                             [](const auto& a) { return a->set && a->fired; }),
+              alarms_.end());
+          alarms_.push_back(std::make_unique<AlarmSlot>());
+          arm = alarms_.back().get();
+          alarm_pending_ = true;
+          ++holds_;  // the alarm callback's
+          deadline = filling_since_ + kMaxBatchDelay;
+        }
+      }
+      if (ended_ && !committing_ && filling_.empty()) {
+        finished_ = true;
+        finish = FinalStatus();
+      }
+    }
+    if (arm != nullptr) {
+      const auto when = std::chrono::system_clock::now() +
+                        std::chrono::duration_cast<std::chrono::microseconds>(
+                            deadline - Clock::now());
+      arm->alarm.Set(when, [this, arm](bool /*expired*/) {
+        {
+          std::lock_guard<std::mutex> lock(mu_);
+          arm->fired = true;
+          alarm_pending_ = false;
+        }
+        Drive();
+        Release();
+      });
+      std::lock_guard<std::mutex> lock(mu_);
+      arm->set = true;
+    }
+    if (!batch.empty()) StartCommit(std::move(batch));
+    if (finish) Complete(*finish);
+  }
+
+  void StartCommit(std::vector<Prepared> batch) {
+    Hold();  // the Commit job's
+    // std::function needs a copyable job.
+    auto shared = std::make_shared<std::vector<Prepared>>(std::move(batch));
+    if (service_->pool().TrySubmit([this, shared] {
+          Commit(std::move(*shared));
+          Release();
+        })) {
+      return;
+    }
+    // The pool is full: commit on this thread rather than drop views that
+    // were already prepared.
+    Commit(std::move(*shared));
+    Release();
+  }
+
+  // Requires mu_. The buffered views if they are due for a commit (an
+  // aborted stream drops them instead).
+  std::vector<Prepared> TakeDueBatch() {
+    std::vector<Prepared> out;
+    if (abort_) filling_.clear();
+    const bool due =
+        !filling_.empty() && (ended_ || filling_.size() >= kMaxBatch ||
+                              Clock::now() - filling_since_ >= kMaxBatchDelay);
+    if (due) out.swap(filling_);
+    return out;
   }
 
   // Requires mu_.
-  void Record(uint32_t index, const Status& s,
-              const v1::AddViewResponse& resp) {
-    if (s.ok()) {
-      summary_.add_view_ids(resp.view_id());
-      if (resp.created()) {
-        summary_.set_created(summary_.created() + 1);
-      } else {
-        summary_.set_duplicates(summary_.duplicates() + 1);
-      }
+  void RecordFailure(uint32_t index, const Status& s) {
+    summary_.set_failed(summary_.failed() + 1);
+    errors_.emplace_back(index,
+                         "view " + std::to_string(index) + ": " + s.ToString());
+  }
+  // Requires mu_.
+  void RecordStored(uint32_t index, const db::AddResult& added) {
+    summary_.set_view_ids(static_cast<int>(index), added.view_id);
+    if (added.created) {
+      summary_.set_created(summary_.created() + 1);
     } else {
-      summary_.add_view_ids(0);
-      summary_.set_failed(summary_.failed() + 1);
-      summary_.add_errors("view " + std::to_string(index) + ": " +
-                          s.ToString());
+      summary_.set_duplicates(summary_.duplicates() + 1);
     }
+  }
+
+  // Requires mu_. The call's outcome; the summary goes into response_.
+  grpc::Status FinalStatus() {
+    if (abort_) return *abort_;
+    // Failures found while preparing are recorded before those of commits
+    // that were still running; report them in stream order.
+    std::stable_sort(
+        errors_.begin(), errors_.end(),
+        [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (auto& [index, message] : errors_) summary_.add_errors(message);
+    return ToGrpcStatus(SerializeRaw(summary_, response_));
   }
 
   void Complete(const grpc::Status& status) {
@@ -235,8 +450,21 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   const std::string peer_;
   const Clock::time_point t0_;
   std::mutex mu_;
-  grpc::ByteBuffer buffer_;       // guarded by mu_ outside gRPC's read
-  v1::AddViewsResponse summary_;  // guarded by mu_
+  // All below guarded by mu_ (buffer_ outside gRPC's read).
+  grpc::ByteBuffer buffer_;
+  v1::AddViewsResponse summary_;  // view_ids: 0 until the view is stored
+  std::vector<std::pair<uint32_t, std::string>> errors_;  // index, message
+  std::vector<Prepared> filling_;  // prepared, waiting for a commit
+  Clock::time_point filling_since_;
+  bool committing_ = false;   // a Commit job owns a batch
+  bool read_parked_ = false;  // the next read waits for that commit
+  bool ended_ = false;        // no more reads: end of stream, or abort_
+  std::optional<grpc::Status> abort_;  // finish with this, not the summary
+  bool alarm_pending_ = false;
+  std::vector<std::unique_ptr<AlarmSlot>> alarms_;
+  bool finished_ = false;  // Finish() called (or about to be)
+  int holds_ = 0;
+  bool done_ = false;  // OnDone has run
 };
 
 v1::Geometry* SetGeometry(const Geometry& g, v1::Geometry* out) {
@@ -259,8 +487,12 @@ grpc::ServerUnaryReactor* MugshotService::Classify(
                                 "Classify")) {
     return denied;
   }
-  return Dispatch(*pool_, ctx, "Classify", [this, request, response] {
-    return DoClassify(*request, response);
+  return Dispatch(*pool_, ctx, "Classify", [this, ctx, request, response] {
+    const auto deadline = ctx->deadline();
+    return DoClassify(*request, response, [ctx, deadline] {
+      return std::chrono::system_clock::now() >= deadline ||
+             ctx->IsCancelled();
+    });
   });
 }
 
@@ -342,7 +574,8 @@ grpc::ServerUnaryReactor* MugshotService::GetInfo(
 // ------------------------------------------------------------------ work
 
 Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
-                                  v1::ClassifyResponse* out) {
+                                  v1::ClassifyResponse* out,
+                                  std::function<bool()> cancelled) {
   const auto t0 = Clock::now();
   if (!req.has_cloud()) return InvalidArgumentError("request.cloud is missing");
   MUGSHOT_ASSIGN_OR_RETURN(
@@ -356,6 +589,7 @@ Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
         "no objects in the database: add views first");
   }
 
+  options.cancelled = std::move(cancelled);
   SceneResult result;
   if (in.kind == InputKind::kScene) {
     auto r = RecognizeScene(*in.cloud, *models_, options);
@@ -380,8 +614,8 @@ Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
   return OkStatus();
 }
 
-Status MugshotService::DoAddView(const v1::AddViewRequest& req,
-                                 v1::AddViewResponse* out) {
+Status MugshotService::PrepareView(const v1::AddViewRequest& req,
+                                   db::StoredView* out_view) {
   MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
   MUGSHOT_RETURN_IF_ERROR(ValidateObjectName(req.object()));
   MUGSHOT_RETURN_IF_ERROR(ValidateMetadata(req.metadata()));
@@ -429,7 +663,8 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
                            ComputeDescriptors(*CloudFromPoints(stored), plane,
                                               config_.defaults.descriptors));
 
-  db::StoredView view;
+  db::StoredView& view = *out_view;
+  view = db::StoredView();
   view.object = req.object();
   view.descriptor = descriptor;
   view.cluster_points = count;
@@ -442,14 +677,20 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
   view.content_hash = wire::ContentHash(keyed);
   view.cluster_blob = std::move(blob);
   for (const auto& [k, v] : req.metadata()) view.metadata[k] = v;
+  return OkStatus();
+}
 
+Status MugshotService::DoAddView(const v1::AddViewRequest& req,
+                                 v1::AddViewResponse* out) {
+  db::StoredView view;
+  MUGSHOT_RETURN_IF_ERROR(PrepareView(req, &view));
   db::AddResult added;
   {
     std::lock_guard<std::mutex> lock(write_mu_);
     MUGSHOT_ASSIGN_OR_RETURN(added, db_->AddView(view));
     if (added.created) NotifyReplicas();
     if (added.created) {
-      Status s = models_->Add({added.view_id, req.object(), descriptor});
+      Status s = models_->Add({added.view_id, view.object, view.descriptor});
       if (!s.ok()) {
         return InternalError(
             "view " + std::to_string(added.view_id) +
@@ -459,8 +700,32 @@ Status MugshotService::DoAddView(const v1::AddViewRequest& req,
   }
   out->set_view_id(added.view_id);
   out->set_created(added.created);
-  SetGeometry(descriptor.geometry, out->mutable_geometry());
+  SetGeometry(view.descriptor.geometry, out->mutable_geometry());
   return OkStatus();
+}
+
+StatusOr<std::vector<StatusOr<db::AddResult>>> MugshotService::CommitViews(
+    const std::vector<db::StoredView>& views) {
+  MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
+  // As in DoAddView: the database first (durable), then the ModelSet, under
+  // one lock so concurrent writers reach both in the same order.
+  std::lock_guard<std::mutex> lock(write_mu_);
+  MUGSHOT_ASSIGN_OR_RETURN(std::vector<StatusOr<db::AddResult>> results,
+                           db_->AddViews(views));
+  bool any_created = false;
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    if (!results[i].ok() || !results[i]->created) continue;
+    any_created = true;
+    const int64_t id = results[i]->view_id;
+    Status s = models_->Add({id, views[i].object, views[i].descriptor});
+    if (!s.ok()) {
+      results[i] =
+          InternalError("view " + std::to_string(id) +
+                        " is stored but could not be indexed: " + s.ToString());
+    }
+  }
+  if (any_created) NotifyReplicas();
+  return results;
 }
 
 Status MugshotService::DoListObjects(v1::ListObjectsResponse* out) {

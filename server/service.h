@@ -22,6 +22,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include <grpcpp/grpcpp.h>
 
@@ -98,8 +99,21 @@ class MugshotService final : public ServiceBase {
 
   // The work behind each RPC, on a pool thread. Public for the AddViews
   // reactor.
-  Status DoClassify(const v1::ClassifyRequest& req, v1::ClassifyResponse* out);
+  // cancelled (optional) is polled between pipeline stages; when it turns
+  // true the call stops with kDeadlineExceeded instead of finishing work
+  // nobody waits for.
+  Status DoClassify(const v1::ClassifyRequest& req, v1::ClassifyResponse* out,
+                    std::function<bool()> cancelled = nullptr);
   Status DoAddView(const v1::AddViewRequest& req, v1::AddViewResponse* out);
+  // DoAddView in its two halves, for the AddViews reactor's group commit.
+  // PrepareView validates the request and computes the view to store (no
+  // database access, no lock). CommitViews stores prepared views in one
+  // database transaction (db::Database::AddViews) and then indexes the
+  // created ones, under the write mutex; one entry per view, in order
+  // (a view stored but not indexed is kInternal, as in DoAddView).
+  Status PrepareView(const v1::AddViewRequest& req, db::StoredView* view);
+  StatusOr<std::vector<StatusOr<db::AddResult>>> CommitViews(
+      const std::vector<db::StoredView>& views);
   Status DoListObjects(v1::ListObjectsResponse* out);
   Status DoDeleteObject(const v1::DeleteObjectRequest& req,
                         v1::DeleteObjectResponse* out);

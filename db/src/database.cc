@@ -646,6 +646,46 @@ StatusOr<AddResult> Database::AddView(const StoredView& view) {
   return result;
 }
 
+// Validate-first rather than a SAVEPOINT per view: everything AddView can
+// refuse for a view's own sake (ValidateView, metadata that is not UTF-8) is
+// decided without SQL, so no statement of the transaction can fail because
+// of one view's content. What can still fail inside (busy, disk full, I/O)
+// is the connection's problem, and SQLite may already have rolled the whole
+// transaction back for it, so the batch fails as a whole.
+StatusOr<std::vector<StatusOr<AddResult>>> Database::AddViews(
+    const std::vector<StoredView>& views) {
+  std::vector<StatusOr<AddResult>> results;
+  results.reserve(views.size());
+  bool any_valid = false;
+  for (const StoredView& view : views) {
+    Status s = ValidateView(view);
+    if (s.ok()) s = MetadataToJson(view.metadata).status();
+    if (s.ok()) {
+      results.emplace_back(AddResult{});
+      any_valid = true;
+    } else {
+      results.emplace_back(std::move(s));
+    }
+  }
+  if (!any_valid) return results;
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  Impl::Txn txn(impl_.get());
+  MUGSHOT_RETURN_IF_ERROR(txn.Begin());
+  for (size_t i = 0; i < views.size(); ++i) {
+    if (!results[i].ok()) continue;
+    // A repeat inside the batch sees the earlier insert (same transaction),
+    // so it is a duplicate exactly as with one AddView after the other.
+    MUGSHOT_ASSIGN_OR_RETURN(AddResult result, impl_->InsertView(views[i], 0));
+    if (result.created) {
+      MUGSHOT_RETURN_IF_ERROR(
+          impl_->LogChange(0, "add_view", result.view_id, views[i].object));
+    }
+    results[i] = result;
+  }
+  MUGSHOT_RETURN_IF_ERROR(txn.Commit());
+  return results;
+}
+
 Status Database::Impl::LogChange(int64_t seq, const char* kind, int64_t view_id,
                                  const std::string& object) {
   MUGSHOT_ASSIGN_OR_RETURN(

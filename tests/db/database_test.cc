@@ -938,5 +938,189 @@ PRAGMA user_version=1; PRAGMA application_id=1297434451;
   EXPECT_EQ((*changes)[1].view->object, "mug");
 }
 
+// ------------------------------------------------------- AddViews (batch)
+
+TEST_F(DatabaseTest, BatchEqualsTheSameSingleAddsInOrder) {
+  auto batch_db = OpenOrDie();
+  auto single_db = Database::Open((dir_ / "single.db").string());
+  ASSERT_NE(batch_db, nullptr);
+  ASSERT_TRUE(single_db.ok()) << single_db.status();
+  // Both start with one stored view, which the batch repeats.
+  ASSERT_TRUE(batch_db->AddView(MakeView("mug", 1)).ok());
+  ASSERT_TRUE((*single_db)->AddView(MakeView("mug", 1)).ok());
+  StoredView cup = MakeView("mug", 2);
+  cup.object = "cup";  // same content hash, other object: a new view
+  const std::vector<StoredView> views = {MakeView("mug", 2),
+                                         MakeView("bowl", 3),
+                                         MakeView("mug", 2),
+                                         MakeView("mug", 1),
+                                         cup,
+                                         MakeView("mug", 4)};
+
+  auto batch = batch_db->AddViews(views);
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  ASSERT_EQ(batch->size(), views.size());
+  // The repeat inside the batch and the repeat of the stored view 1 are
+  // duplicates carrying the first id; new ids grow in input order. (Exact
+  // values are not asserted: an INSERT that hits ON CONFLICT DO NOTHING
+  // still consumes an AUTOINCREMENT value, in both paths alike.)
+  const std::vector<bool> want_created = {true, true, false, false, true, true};
+  for (size_t i = 0; i < views.size(); ++i) {
+    ASSERT_TRUE((*batch)[i].ok()) << i << ": " << (*batch)[i].status();
+    EXPECT_EQ((*batch)[i]->created, want_created[i]) << i;
+    auto single = (*single_db)->AddView(views[i]);
+    ASSERT_TRUE(single.ok()) << single.status();
+    EXPECT_EQ(single->view_id, (*batch)[i]->view_id) << i;
+    EXPECT_EQ(single->created, (*batch)[i]->created) << i;
+  }
+  auto id = [&](size_t i) { return (*batch)[i]->view_id; };
+  EXPECT_EQ(id(2), id(0));
+  EXPECT_EQ(id(3), 1);
+  EXPECT_GT(id(0), 1);
+  EXPECT_GT(id(1), id(0));
+  EXPECT_GT(id(4), id(1));
+  EXPECT_GT(id(5), id(4));
+  EXPECT_EQ(*batch_db->ViewCount(), 5);
+  EXPECT_EQ(*batch_db->ObjectCount(), 3);
+
+  // The change feed is the same: one add per created view, same seqs.
+  auto batch_changes = batch_db->ChangesSince(0, 100);
+  auto single_changes = (*single_db)->ChangesSince(0, 100);
+  ASSERT_TRUE(batch_changes.ok()) << batch_changes.status();
+  ASSERT_TRUE(single_changes.ok()) << single_changes.status();
+  const std::vector<std::pair<int64_t, std::string>> want_log = {
+      {1, "mug"},
+      {id(0), "mug"},
+      {id(1), "bowl"},
+      {id(4), "cup"},
+      {id(5), "mug"}};
+  ASSERT_EQ(batch_changes->size(), want_log.size());
+  ASSERT_EQ(single_changes->size(), want_log.size());
+  for (size_t i = 0; i < want_log.size(); ++i) {
+    const Change& b = (*batch_changes)[i];
+    const Change& s = (*single_changes)[i];
+    EXPECT_EQ(b.seq, static_cast<int64_t>(i + 1));
+    EXPECT_EQ(b.seq, s.seq);
+    EXPECT_EQ(b.kind, Change::Kind::kAddView);
+    EXPECT_EQ(b.view_id, want_log[i].first) << i;
+    EXPECT_EQ(b.view_id, s.view_id) << i;
+    EXPECT_EQ(b.object, want_log[i].second) << i;
+    ASSERT_TRUE(b.view.has_value()) << i;
+    ASSERT_TRUE(s.view.has_value()) << i;
+    ExpectSameView(*s.view, *b.view, true);
+  }
+  // And every stored view is the one that was sent.
+  ExpectSameView(views[0], **batch_db->GetView(id(0), true), true);
+  ExpectSameView(views[1], **batch_db->GetView(id(1), true), true);
+  ExpectSameView(cup, **batch_db->GetView(id(4), true), true);
+  ExpectSameView(views[5], **batch_db->GetView(id(5), true), true);
+  EXPECT_TRUE(batch_db->IntegrityCheck().ok());
+}
+
+TEST_F(DatabaseTest, InvalidViewsInABatchFailAloneAndTheOthersAreStored) {
+  {
+    auto db = OpenOrDie();
+    ASSERT_NE(db, nullptr);
+    StoredView nan_vfh = MakeView("mug", 2);
+    nan_vfh.descriptor.vfh[3] = std::numeric_limits<float>::quiet_NaN();
+    StoredView bad_metadata = MakeView("mug", 4);
+    bad_metadata.metadata["k"] = std::string("\xFF", 1);
+    StoredView no_name = MakeView("", 5);
+    auto batch = db->AddViews({MakeView("mug", 1), nan_vfh, MakeView("bowl", 3),
+                               bad_metadata, no_name, MakeView("mug", 6)});
+    ASSERT_TRUE(batch.ok()) << batch.status();
+    ASSERT_EQ(batch->size(), 6u);
+    for (size_t i : {1u, 3u, 4u}) {
+      EXPECT_EQ((*batch)[i].status().code(), StatusCode::kInvalidArgument)
+          << i << ": " << (*batch)[i].status();
+    }
+    const std::vector<std::pair<size_t, int64_t>> stored = {
+        {0, 1}, {2, 2}, {5, 3}};
+    for (const auto& [i, id] : stored) {
+      ASSERT_TRUE((*batch)[i].ok()) << i << ": " << (*batch)[i].status();
+      EXPECT_TRUE((*batch)[i]->created) << i;
+      EXPECT_EQ((*batch)[i]->view_id, id) << i;
+    }
+    EXPECT_EQ(*db->LatestSeq(), 3);
+  }
+  // Committed: a fresh connection and the raw file see the three views.
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(*db->ViewCount(), 3);
+  EXPECT_EQ(*db->ObjectCount(), 2);
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM views"), 3);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM changes"), 3);
+}
+
+TEST_F(DatabaseTest, EmptyOrAllInvalidBatchDoesNotTouchTheFile) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  // Another connection holds the write lock: a batch with nothing to store
+  // must not wait for it (it never begins a transaction).
+  RawDb raw(path_);
+  ASSERT_EQ(raw.Exec("BEGIN IMMEDIATE"), SQLITE_OK);
+  auto empty = db->AddViews({});
+  ASSERT_TRUE(empty.ok()) << empty.status();
+  EXPECT_TRUE(empty->empty());
+  StoredView bad = MakeView("mug", 1);
+  bad.plane.pop_back();
+  auto invalid = db->AddViews({bad, bad});
+  ASSERT_TRUE(invalid.ok()) << invalid.status();
+  ASSERT_EQ(invalid->size(), 2u);
+  EXPECT_EQ((*invalid)[0].status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ((*invalid)[1].status().code(), StatusCode::kInvalidArgument);
+  ASSERT_EQ(raw.Exec("ROLLBACK"), SQLITE_OK);
+  EXPECT_EQ(*db->ViewCount(), 0);
+  EXPECT_EQ(*db->LatestSeq(), 0);
+}
+
+TEST_F(DatabaseTest, BatchThatCannotCommitStoresNothing) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  const std::vector<StoredView> views = {
+      MakeView("mug", 1), MakeView("bowl", 2), MakeView("mug", 3)};
+  RawDb raw(path_);
+  ASSERT_EQ(raw.Exec("BEGIN IMMEDIATE"), SQLITE_OK);
+  // Waits out the busy timeout (5 s): the whole batch is one transaction.
+  auto busy = db->AddViews(views);
+  EXPECT_EQ(busy.status().code(), StatusCode::kUnavailable) << busy.status();
+  ASSERT_EQ(raw.Exec("ROLLBACK"), SQLITE_OK);
+  EXPECT_EQ(*db->ViewCount(), 0);
+  EXPECT_EQ(*db->LatestSeq(), 0);
+  auto retry = db->AddViews(views);
+  ASSERT_TRUE(retry.ok()) << retry.status();
+  ASSERT_EQ(retry->size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    ASSERT_TRUE((*retry)[i].ok()) << (*retry)[i].status();
+    EXPECT_EQ((*retry)[i]->view_id, static_cast<int64_t>(i + 1));
+  }
+}
+
+TEST_F(DatabaseTest, AcknowledgedBatchSurvivesProcessCrash) {
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    auto db = Database::Open(path_);
+    if (!db.ok()) _exit(2);
+    auto r = (*db)->AddViews(
+        {MakeView("survivor", 1), MakeView("survivor", 2), MakeView("pal", 3)});
+    if (!r.ok() || r->size() != 3) _exit(3);
+    for (const auto& one : *r) {
+      if (!one.ok() || !one->created) _exit(4);
+    }
+    _exit(0);  // no destructor, no checkpoint
+  }
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  ASSERT_TRUE(WIFEXITED(wstatus));
+  ASSERT_EQ(WEXITSTATUS(wstatus), 0);
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  EXPECT_EQ(*db->ViewCount(), 3);
+  EXPECT_EQ(*db->LatestSeq(), 3);
+  EXPECT_TRUE(db->IntegrityCheck().ok());
+}
+
 }  // namespace
 }  // namespace mugshot::db

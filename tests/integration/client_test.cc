@@ -5,12 +5,14 @@
 #include <pcl/io/pcd_io.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdlib>
 #include <iostream>
 #include <filesystem>
 #include <map>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "health_codec.h"
@@ -252,6 +254,116 @@ TEST_F(ClientTest, BulkUploadReportsABadViewAndKeepsGoing) {
   ASSERT_EQ(bulk->errors.size(), 1u);
   EXPECT_EQ(bulk->errors[0].rfind("view 1:", 0), 0u) << bulk->errors[0];
   EXPECT_EQ(ViewCounts(), (std::map<std::string, uint32_t>{{"box", 1}, {"can", 1}}));
+}
+
+// One stream of 100 views, more than one group-commit batch (64), with 10
+// views sent a second time: in the same batch as their first copy, in a
+// later one, and right after themselves.
+TEST_F(ClientTest, BulkUploadOfAHundredViewsInOneStream) {
+  std::vector<ViewUpload> unique;
+  for (uint32_t seed = 100; seed < 130; ++seed) {
+    for (Shape s : {Shape::kCylinder, Shape::kBox, Shape::kSphere}) {
+      unique.push_back(
+          {::mugshot::testing::ShapeName(s), Cluster(s, seed), {}});
+    }
+  }
+  ASSERT_EQ(unique.size(), 90u);
+  // (after unique view a, send unique view b again)
+  const std::vector<std::pair<size_t, size_t>> repeats = {
+      {5, 0},   {10, 3},  {40, 1},  {64, 64}, {70, 2},
+      {75, 30}, {85, 80}, {86, 86}, {88, 10}, {89, 89}};
+  std::vector<ViewUpload> stream;
+  std::vector<size_t> which;  // stream position -> unique view
+  std::vector<bool> first;    // first time this unique view is sent
+  for (size_t u = 0; u < unique.size(); ++u) {
+    stream.push_back(unique[u]);
+    which.push_back(u);
+    first.push_back(true);
+    for (const auto& [after, again] : repeats) {
+      if (after != u) continue;
+      stream.push_back(unique[again]);
+      which.push_back(again);
+      first.push_back(false);
+    }
+  }
+  ASSERT_EQ(stream.size(), 100u);
+
+  StatusOr<BulkResult> bulk = client_->AddViews(stream);
+  ASSERT_TRUE(bulk.ok()) << bulk.status() << server_.log();
+  EXPECT_EQ(bulk->received, 100u);
+  EXPECT_EQ(bulk->created, 90u);
+  EXPECT_EQ(bulk->duplicates, 10u);
+  EXPECT_EQ(bulk->failed, 0u);
+  EXPECT_TRUE(bulk->errors.empty()) << bulk->errors.front();
+  ASSERT_EQ(bulk->view_ids.size(), 100u);
+  std::vector<int64_t> id_of(unique.size(), 0);
+  int64_t last_new = 0;
+  for (size_t i = 0; i < stream.size(); ++i) {
+    const int64_t id = bulk->view_ids[i];
+    ASSERT_NE(id, 0) << "position " << i;
+    if (first[i]) {
+      // New views get ascending ids in stream order.
+      EXPECT_GT(id, last_new) << "position " << i;
+      last_new = id;
+      id_of[which[i]] = id;
+    } else {
+      EXPECT_EQ(id, id_of[which[i]]) << "repeat at position " << i;
+    }
+  }
+  EXPECT_EQ(
+      std::set<int64_t>(bulk->view_ids.begin(), bulk->view_ids.end()).size(),
+      90u);
+
+  const std::map<std::string, uint32_t> expected = {
+      {"ball", 30}, {"box", 30}, {"can", 30}};
+  EXPECT_EQ(ViewCounts(), expected);
+  StatusOr<Info> info = client_->GetInfo();
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->view_count, 90u);
+  EXPECT_EQ(info->object_count, 3u);
+  // The store agrees view by view: a unary repeat finds the stream's id.
+  for (size_t u : {0u, 45u, 89u}) {
+    StatusOr<AddViewResult> r =
+        client_->AddView(unique[u].object, unique[u].cloud);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_FALSE(r->created) << u;
+    EXPECT_EQ(r->view_id, id_of[u]) << u;
+  }
+  // And the index learnt them: a stored view classifies as its object.
+  StatusOr<ClassifyResult> c = client_->Classify(unique[46].cloud);
+  ASSERT_TRUE(c.ok()) << c.status();
+  ASSERT_EQ(c->objects.size(), 1u);
+  EXPECT_EQ(c->objects[0].best_label, unique[46].object);
+}
+
+// A stream that pauses does not keep its views back until it ends: the
+// batch of what was sent so far is committed (the batch age limit) and
+// another client sees it while the stream is still open.
+TEST_F(ClientTest, BulkUploadCommitsWhatWasSentWhileTheStreamPauses) {
+  std::unique_ptr<Client> watcher = Client::Create(server_.address());
+  uint32_t sent = 0;
+  bool seen = false;
+  auto next = [&](ViewUpload* out) {
+    if (sent == 3) {
+      // Generous bound, only so that a regression fails instead of hanging.
+      for (int i = 0; i < 400 && !seen; ++i) {
+        StatusOr<Info> info = watcher->GetInfo();
+        seen = info.ok() && info->view_count == 3;
+        if (!seen) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+    }
+    if (sent == 5) return false;
+    const Shape s = sent % 2 == 0 ? Shape::kBox : Shape::kSphere;
+    *out = {::mugshot::testing::ShapeName(s), Cluster(s, 200 + sent), {}};
+    ++sent;
+    return true;
+  };
+  StatusOr<BulkResult> bulk = client_->AddViews(next);
+  ASSERT_TRUE(bulk.ok()) << bulk.status();
+  EXPECT_TRUE(seen) << "the first 3 views were not committed during the pause";
+  EXPECT_EQ(bulk->created, 5u);
+  EXPECT_EQ(ViewCounts(),
+            (std::map<std::string, uint32_t>{{"ball", 2}, {"box", 3}}));
 }
 
 TEST_F(ClientTest, ClassifiesAHeldOutSyntheticView) {

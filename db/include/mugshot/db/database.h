@@ -77,7 +77,8 @@ struct Change {
 // processes may open the same file; SQLite's locks plus a 5 s busy timeout
 // arbitrate, then kUnavailable.
 // Durability: each write is its own transaction and is durable
-// (synchronous=FULL in WAL mode) when the method returns OK.
+// (synchronous=FULL in WAL mode) when the method returns OK; AddViews makes
+// a whole batch one transaction (one fsync).
 // Errors: kInvalidArgument for bad arguments (empty name, wrong descriptor
 // length, NaN), kNotFound for missing objects/views, kUnavailable when SQLite
 // is busy, kDataLoss when the file or a stored row is corrupt (a row whose
@@ -100,6 +101,19 @@ class Database {
   // Creates the object on first use. The view is stored once per
   // (object, content_hash); a repeat returns the existing id, created=false.
   StatusOr<AddResult> AddView(const StoredView& view);
+  // Group commit: stores the views in ONE transaction (one WAL fsync), with
+  // exactly the semantics of calling AddView on each in order - the same
+  // ids, created flags and change-log entries, a repeat of an earlier view
+  // of the same batch (or of a stored one) is created=false with that id.
+  // Every view is validated before the transaction starts: an invalid view
+  // (what AddView would refuse with kInvalidArgument) gets its own error in
+  // the result and is skipped, and the others are still stored. A storage
+  // error (busy, disk full, I/O) rolls the whole batch back and is the
+  // outer Status: then nothing of the batch is stored. The result has one
+  // entry per input view, in input order. An empty batch (or one where
+  // every view is invalid) does not touch the file.
+  StatusOr<std::vector<StatusOr<AddResult>>> AddViews(
+      const std::vector<StoredView>& views);
   // Replaces the descriptors of an existing view (used by reindexing).
   Status UpdateDescriptor(int64_t view_id, const ViewDescriptor& descriptor);
 
