@@ -195,6 +195,11 @@ int Run(int argc, char** argv) {
     return 1;
   }
   spdlog::info("database {}: {} views loaded", db->path(), loaded);
+  s = mugshot::server::PrepareModels(models, config.defaults.classify);
+  if (!s.ok()) {
+    spdlog::error("refusing to start: {}", s.ToString());
+    return 1;
+  }
 
   mugshot::server::ThreadPool pool(workers, queue_limit);
   mugshot::server::MugshotService service(db.get(), &models, &pool, config);

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <Eigen/Core>
+#include <chrono>
 #include <optional>
 #include <string>
 #include <utility>
@@ -92,6 +93,12 @@ Status CheckDescriptorSettings(db::Database& db,
 
 Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
   *loaded = 0;
+  // One allocation for the index's matrices instead of doubling (and
+  // re-copying ~250 MB at 100k views) while they fill.
+  auto count = db.ViewCount();
+  if (count.ok() && *count > 0) {
+    models.Reserve(static_cast<std::size_t>(*count));
+  }
   Status add_error;
   MUGSHOT_RETURN_IF_ERROR(db.ForEachView(false, [&](db::StoredView&& v) {
     if (!add_error.ok()) return;
@@ -105,6 +112,17 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
     ++*loaded;
   }));
   return add_error;
+}
+
+Status PrepareModels(const ModelSet& models, const ClassifyOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  MUGSHOT_RETURN_IF_ERROR(models.Prepare(options));
+  const double ms = std::chrono::duration<double, std::milli>(
+                        std::chrono::steady_clock::now() - t0)
+                        .count();
+  spdlog::info("models prepared for classification in {:.0f} ms ({} views)",
+               ms, models.size());
+  return OkStatus();
 }
 
 }  // namespace mugshot::server

@@ -30,4 +30,9 @@ Status CheckDescriptorSettings(db::Database& db,
 // database or from ModelSet::Add (a corrupt row) are returned as they are.
 Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded);
 
+// Runs the lazy per-options calibration (and the index's list build) now,
+// before the server reports SERVING, so the first Classify is not the one
+// that pays for it (4+ s at 100k views). Logs the time taken.
+Status PrepareModels(const ModelSet& models, const ClassifyOptions& options);
+
 }  // namespace mugshot::server

@@ -26,6 +26,7 @@
 #include <cstdio>
 #include <limits>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <numeric>
 #include <optional>
@@ -197,12 +198,102 @@ bool ParseStages(const std::string& name, Stages* out) {
 // each: 100k views of 12 objects made that ~10^9 bin operations).
 struct ColorTable {
   std::size_t bins = 0;  // per block; rows hold 3 * bins values
+  // Members are grouped (nearest of evenly spaced seeds in sqrt space, then
+  // the group mean as centre): rows of a group are contiguous, and per group
+  // and block the radius max |sqrt(x_b) - c_b| bounds every member's
+  // coefficient, BC_b(q, x) <= sqrt(q_b).c_b + |sqrt(q_b)| r_b (Cauchy-
+  // Schwarz), hence its colour distance from below. ObjectColor visits the
+  // groups by that bound and stops when no remaining member can be closer
+  // than the best found (up to kColorBoundSlack), so its cost follows how
+  // spread an object's colours are rather than how many views it has.
   struct Object {
     std::vector<int64_t> ids;
     std::vector<float> sqrt_rows;
+    std::vector<float> centres;     // groups x (3 * bins)
+    std::vector<float> radii;       // groups x 3
+    std::vector<uint32_t> begin;    // groups + 1 offsets into ids
   };
   std::unordered_map<std::string, Object> objects;
 };
+
+// Distances within this of the best found are not searched further (so a
+// near tie may resolve to the other view: a difference below 1e-5 nats).
+constexpr double kColorBoundSlack = 1e-5;
+
+// Groups o's rows (see ColorTable::Object); row = 3 * bins floats.
+void GroupColorRows(std::size_t bins, ColorTable::Object* o) {
+  using RowMatrixXf =
+      Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const std::size_t row = 3 * bins, n = o->ids.size();
+  if (n == 0) return;
+  const std::size_t m = std::clamp<std::size_t>(
+      static_cast<std::size_t>(std::lround(std::sqrt(double(n) / 2.0))), 1,
+      128);
+  Eigen::Map<const RowMatrixXf> x(o->sqrt_rows.data(), n, row);
+  RowMatrixXf seeds(m, row);
+  for (std::size_t g = 0; g < m; ++g) seeds.row(g) = x.row(g * n / m);
+  const Eigen::VectorXf half = 0.5f * seeds.rowwise().squaredNorm();
+  std::vector<uint32_t> assign(n);
+  constexpr std::size_t kBlock = 2048;
+  for (std::size_t b = 0; b < n; b += kBlock) {
+    const std::size_t len = std::min(kBlock, n - b);
+    const Eigen::MatrixXf dots = x.middleRows(b, len) * seeds.transpose();
+    for (std::size_t i = 0; i < len; ++i) {
+      Eigen::Index best = 0;
+      (half.transpose() - dots.row(i)).minCoeff(&best);
+      assign[b + i] = static_cast<uint32_t>(best);
+    }
+  }
+  // Counting sort by group (stable: ascending ids stay ascending).
+  std::vector<uint32_t> count(m + 1, 0);
+  for (uint32_t a : assign) ++count[a + 1];
+  for (std::size_t g = 0; g < m; ++g) count[g + 1] += count[g];
+  std::vector<uint32_t> pos(count.begin(), count.end() - 1);
+  std::vector<int64_t> ids(n);
+  std::vector<float> rows(n * row);
+  for (std::size_t i = 0; i < n; ++i) {
+    const uint32_t to = pos[assign[i]]++;
+    ids[to] = o->ids[i];
+    std::copy(&o->sqrt_rows[i * row], &o->sqrt_rows[(i + 1) * row],
+              &rows[std::size_t(to) * row]);
+  }
+  o->ids = std::move(ids);
+  o->sqrt_rows = std::move(rows);
+  o->centres.clear();
+  o->radii.clear();
+  o->begin.clear();
+  std::vector<double> c(row);
+  for (std::size_t g = 0; g < m; ++g) {
+    const uint32_t lo = count[g], hi = count[g + 1];
+    if (lo == hi) continue;  // empty group: dropped
+    std::fill(c.begin(), c.end(), 0.0);
+    for (uint32_t i = lo; i < hi; ++i) {
+      const float* r = &o->sqrt_rows[std::size_t(i) * row];
+      for (std::size_t j = 0; j < row; ++j) c[j] += r[j];
+    }
+    o->begin.push_back(lo);
+    for (std::size_t j = 0; j < row; ++j) {
+      o->centres.push_back(static_cast<float>(c[j] / double(hi - lo)));
+    }
+    const float* cf = &o->centres[o->centres.size() - row];
+    for (std::size_t b = 0; b < 3; ++b) {
+      double r2 = 0.0;
+      for (uint32_t i = lo; i < hi; ++i) {
+        const float* r = &o->sqrt_rows[std::size_t(i) * row + b * bins];
+        double d2 = 0.0;
+        for (std::size_t j = 0; j < bins; ++j) {
+          const double d = double(r[j]) - cf[b * bins + j];
+          d2 += d * d;
+        }
+        r2 = std::max(r2, d2);
+      }
+      // Rounded up: the bound must hold for the stored float radius.
+      o->radii.push_back(std::nextafter(static_cast<float>(std::sqrt(r2)),
+                                        std::numeric_limits<float>::max()));
+    }
+  }
+  o->begin.push_back(static_cast<uint32_t>(n));
+}
 
 struct ModelSet::Impl {
   // Writer preference over glibc's reader-preferring rwlock: writers hold
@@ -221,6 +312,25 @@ struct ModelSet::Impl {
   // lock order is always mu -> cache_mu.
   mutable std::mutex cache_mu;
   mutable std::map<std::tuple<int, int, int>, Calibration> cache;
+  // The colour table of `color_generation` (guarded by cache_mu), shared by
+  // calibration and every Classify until the next change: without it each
+  // Classify's ObjectColor scanned every view of each candidate object.
+  mutable std::shared_ptr<const ColorTable> color_table;
+  mutable uint64_t color_generation = 0;
+
+  // Call with cache_mu held.
+  std::shared_ptr<const ColorTable> ColorTableLocked() const {
+    if (!color_table || color_generation != generation) {
+      color_table = std::make_shared<const ColorTable>(BuildColorTable());
+      color_generation = generation;
+    }
+    return color_table;
+  }
+
+  std::shared_ptr<const ColorTable> GetColorTable() const {
+    std::lock_guard lock(cache_mu);
+    return ColorTableLocked();
+  }
 
   // Running per-object sums of height/major/minor (mm) and their squares,
   // so that Add and RemoveView update the spread in O(1): re-summing every
@@ -313,6 +423,7 @@ struct ModelSet::Impl {
         o.ids.push_back(id);
         for (float x : c) o.sqrt_rows.push_back(std::sqrt(std::max(0.0f, x)));
       }
+      GroupColorRows(t.bins, &o);
     }
     return t;
   }
@@ -322,9 +433,11 @@ struct ModelSet::Impl {
   // block coefficients BC_b are all inside (2e-3, 0.9999), ColorDistance is
   // -ln(BC_0 BC_1 BC_2) / 3 (no cap, no clamp), so among them the minimum is
   // at the largest product; views near a cap or the clamp get the capped
-  // formula from the same float coefficients. Only the winner goes through
-  // ColorDistance, so the result equals the plain loop's up to float
-  // rounding in near ties.
+  // formula from the same float coefficients. Groups whose lower bound is
+  // not below the best distance found (minus kColorBoundSlack) are skipped
+  // (see ColorTable::Object). Only the winner goes through ColorDistance, so
+  // the result equals the plain loop's up to float rounding and the slack
+  // in near ties.
   std::optional<float> ObjectColor(const ViewDescriptor& q,
                                    const std::string& object,
                                    const int64_t* exclude,
@@ -355,38 +468,72 @@ struct ModelSet::Impl {
     int64_t best_prod_id = 0;
     double best_capped = std::numeric_limits<double>::infinity();
     int64_t best_capped_id = 0;
-    for (std::size_t r = 0; r < o->ids.size(); ++r) {
-      if (exclude && o->ids[r] == *exclude) continue;
-      const float* x = o->sqrt_rows.data() + r * row;
-      double bc[3];
-      double prod = 1.0;
-      bool plain = true;
+    // Per-block -ln term of ColorDistance, capped and clamped.
+    auto term = [](double bc) {
+      const double d = bc > 0.0 ? -std::log(bc) : kMaxColorDistance;
+      return std::clamp(d, 0.0, double(kMaxColorDistance));
+    };
+    // Groups by their lower bound (see ColorTable::Object).
+    const std::size_t groups = o->begin.size() - 1;
+    double qn[3];
+    for (std::size_t b = 0; b < 3; ++b) {
+      qn[b] = Eigen::Map<const Eigen::VectorXf>(qs.data() + b * bins,
+                                                Eigen::Index(bins))
+                  .norm();
+    }
+    std::vector<std::pair<double, uint32_t>> order(groups);
+    for (std::size_t g = 0; g < groups; ++g) {
+      double lb = 0.0;
       for (std::size_t b = 0; b < 3; ++b) {
-        const Eigen::Index nb = static_cast<Eigen::Index>(bins);
-        const float s =
-            Eigen::Map<const Eigen::VectorXf>(x + b * bins, nb)
-                .dot(Eigen::Map<const Eigen::VectorXf>(qs.data() + b * bins,
-                                                       nb));
-        bc[b] = s;
-        if (!(s > 2e-3f && s < 0.9999f)) plain = false;
-        prod *= s;
+        const double ub =
+            double(Eigen::Map<const Eigen::VectorXf>(
+                       o->centres.data() + g * row + b * bins,
+                       Eigen::Index(bins))
+                       .dot(Eigen::Map<const Eigen::VectorXf>(
+                           qs.data() + b * bins, Eigen::Index(bins)))) +
+            qn[b] * o->radii[g * 3 + b];
+        lb += term(std::min(1.0, ub));
       }
-      if (plain) {
-        if (prod > best_prod) {
-          best_prod = prod;
-          best_prod_id = o->ids[r];
+      order[g] = {lb / 3.0, static_cast<uint32_t>(g)};
+    }
+    std::sort(order.begin(), order.end());
+    // Best distance so far (float coefficients, as compared below).
+    double best_d = std::numeric_limits<double>::infinity();
+    for (const auto& [lb, g] : order) {
+      if (lb >= best_d - kColorBoundSlack) break;
+      for (std::size_t r = o->begin[g]; r < o->begin[g + 1]; ++r) {
+        if (lb >= best_d - kColorBoundSlack) break;
+        if (exclude && o->ids[r] == *exclude) continue;
+        const float* x = o->sqrt_rows.data() + r * row;
+        double bc[3];
+        double prod = 1.0;
+        bool plain = true;
+        for (std::size_t b = 0; b < 3; ++b) {
+          const Eigen::Index nb = static_cast<Eigen::Index>(bins);
+          const float s =
+              Eigen::Map<const Eigen::VectorXf>(x + b * bins, nb)
+                  .dot(Eigen::Map<const Eigen::VectorXf>(qs.data() + b * bins,
+                                                         nb));
+          bc[b] = s;
+          if (!(s > 2e-3f && s < 0.9999f)) plain = false;
+          prod *= s;
         }
-        continue;
-      }
-      double d = 0.0;
-      for (double c : bc) {
-        double db = c > 0.0 ? -std::log(c) : kMaxColorDistance;
-        d += std::clamp(db, 0.0, double(kMaxColorDistance));
-      }
-      d /= 3.0;
-      if (d < best_capped) {
-        best_capped = d;
-        best_capped_id = o->ids[r];
+        if (plain) {
+          if (prod > best_prod) {
+            best_prod = prod;
+            best_prod_id = o->ids[r];
+            best_d = std::min(best_d, -std::log(prod) / 3.0);
+          }
+          continue;
+        }
+        double d = 0.0;
+        for (double c : bc) d += term(c);
+        d /= 3.0;
+        if (d < best_capped) {
+          best_capped = d;
+          best_capped_id = o->ids[r];
+          best_d = std::min(best_d, d);
+        }
       }
     }
     const bool have_plain = best_prod >= 0.0;
@@ -490,7 +637,9 @@ struct ModelSet::Impl {
       std::sort(ids.begin(), ids.end());
     }
 
-    const ColorTable colors = BuildColorTable();
+    // Called with cache_mu held (GetCalibration).
+    const std::shared_ptr<const ColorTable> color_ptr = ColorTableLocked();
+    const ColorTable& colors = *color_ptr;
 
     // Scales: for every view, its VFH-nearest same-object view.
     std::vector<double> dv, dg, dc, d_any, geo_votes, col_votes;
@@ -506,8 +655,19 @@ struct ModelSet::Impl {
           std::accumulate(votes.begin(), votes.end(), 0.0) / votes.size();
       return std::clamp(2.0 * auc - 1.0, 0.0, 1.0);
     };
+    // The stored views keep no VFH copy (the index holds it, see Add):
+    // the sampled ones get theirs back once, for both passes below.
+    std::unordered_map<int64_t, ViewDescriptor> sampled;
+    sampled.reserve(ids.size());
+    for (int64_t id : ids) {
+      ViewDescriptor d = views.at(id).descriptor;
+      auto vfh = index.Descriptor(id);
+      if (vfh.ok()) d.vfh = std::move(vfh).value();
+      sampled.emplace(id, std::move(d));
+    }
     for (int64_t id : ids) {
       const View& v = views.at(id);
+      const ViewDescriptor& vd = sampled.at(id);
       const auto& same = by_object.at(v.object);
       const View* best = nullptr;
       float best_d = std::numeric_limits<float>::infinity();
@@ -521,9 +681,12 @@ struct ModelSet::Impl {
       // scans below pick (by_object lists are ascending).
       const bool want_same = same.size() >= 2;
       const bool want_rival = by_object.size() >= 2;
-      for (std::size_t k = 32; want_same || want_rival; k *= 4) {
+      // One kNN of 32; what it misses comes from the filtered searches
+      // below (growing k instead re-ranked up to 4 x 2048 rows exactly per
+      // sampled view, ~40 s at 100k views under load).
+      for (std::size_t k = 32; (want_same || want_rival) && k <= 32; k *= 4) {
         const std::size_t kk = std::min(k, views.size());
-        auto nn = index.Search(v.descriptor.vfh, kk, opt.metric);
+        auto nn = index.Search(vd.vfh, kk, opt.metric);
         if (!nn.ok()) break;
         for (const Neighbor& n : *nn) {
           if (n.id == id) continue;
@@ -541,51 +704,51 @@ struct ModelSet::Impl {
         }
         if ((best || !want_same) && (rival || !want_rival)) break;
         // The approximate path returns at most its re-ranked candidates:
-        // growing k further would not help, the scans below finish the job.
+        // growing k further would not help, the filtered searches below
+        // finish the job.
         if (kk >= views.size() || nn->size() < kk) break;
       }
-      // Fallback scans (the original definition), only when the kNN missed.
+      // Only when the kNN missed: a search restricted to the wanted views
+      // (exact below exact_search_max, i.e. the original scans' definition
+      // with ties by ascending id; the clustered path probes further until
+      // it holds such views instead of scanning all N: with many views per
+      // object the rival lay beyond the 64 re-ranked candidates for most
+      // sampled views, and the O(N) scan made the first Classify 70 s).
+      auto nearest_where = [&](const VfhIndex::Filter& accept, float* dist)
+          -> const View* {
+        auto nn = index.Search(vd.vfh, 1, opt.metric, accept);
+        if (!nn.ok() || nn->empty()) return nullptr;
+        *dist = nn->front().distance;
+        return &views.at(nn->front().id);
+      };
       if (!best && want_same) {
-        for (int64_t other : same) {
-          if (other == id) continue;
-          const View& o = views.at(other);
-          const float d = HistogramDistance(
-              opt.metric, v.descriptor.vfh.data(), o.descriptor.vfh.data(),
-              kVfhBins);
-          if (!best || d < best_d) {
-            best = &o;
-            best_d = d;
-          }
-        }
+        best = nearest_where(
+            [&](int64_t other) {
+              return other != id && views.at(other).object == v.object;
+            },
+            &best_d);
       }
       if (!best) continue;
       if (std::isfinite(best_d)) dv.push_back(best_d);
       Candidate c;
-      FillGeometry(v.descriptor, *best, &c);
+      FillGeometry(vd, *best, &c);
       dg.push_back(c.geometry_distance);
       // Object-level colour distance, as Score uses it.
       auto object_color = [&](const std::string& object) {
-        return ObjectColor(v.descriptor, object, &id, &colors);
+        return ObjectColor(vd, object, &id, &colors);
       };
       const auto cd = object_color(v.object);
       if (cd) dc.push_back(*cd);
       // The VFH-nearest view of another object: the confuser the later
       // stages must beat.
       if (!rival && want_rival) {
-        for (const auto& [other_id, o] : views) {
-          if (o.object == v.object) continue;
-          const float d = HistogramDistance(
-              opt.metric, v.descriptor.vfh.data(), o.descriptor.vfh.data(),
-              kVfhBins);
-          if (!rival || d < rival_d || (d == rival_d && other_id < rival->id)) {
-            rival = &o;
-            rival_d = d;
-          }
-        }
+        rival = nearest_where(
+            [&](int64_t other) { return views.at(other).object != v.object; },
+            &rival_d);
       }
       if (!rival) continue;
       Candidate cr;
-      FillGeometry(v.descriptor, *rival, &cr);
+      FillGeometry(vd, *rival, &cr);
       geo_votes.push_back(Vote(c.geometry_distance, cr.geometry_distance));
       if (cd) {
         if (auto cdr = object_color(rival->object)) {
@@ -598,7 +761,7 @@ struct ModelSet::Impl {
     if (dv.empty()) {
       // No object has two views: fall back to the nearest view of any object.
       for (int64_t id : ids) {
-        auto nn = index.Search(views.at(id).descriptor.vfh, 2, opt.metric);
+        auto nn = index.Search(sampled.at(id).vfh, 2, opt.metric);
         if (!nn.ok()) continue;
         for (const Neighbor& n : *nn) {
           if (n.id != id && std::isfinite(n.distance)) {
@@ -618,8 +781,8 @@ struct ModelSet::Impl {
     if (views.size() < 2) return cal;  // nothing to compare with: no rejection
     std::vector<double> lv, lg, lc, ls;
     for (int64_t id : ids) {
-      const View& v = views.at(id);
-      auto cands = Score(v.descriptor, opt, cal, &id, &colors);
+      const ViewDescriptor& vd = sampled.at(id);
+      auto cands = Score(vd, opt, cal, &id, &colors);
       if (!cands.ok() || cands->empty()) continue;
       float min_vfh = std::numeric_limits<float>::infinity();
       for (const Candidate& c : *cands) min_vfh = std::min(min_vfh, c.vfh_distance);
@@ -627,7 +790,7 @@ struct ModelSet::Impl {
       if (std::isfinite(min_vfh)) lv.push_back(min_vfh);
       if (UsesGeometry(opt.stages)) lg.push_back(best.geometry_distance);
       if (UsesColor(opt.stages) &&
-          ColorDistance(v.descriptor, views.at(best.view_id).descriptor)) {
+          ColorDistance(vd, views.at(best.view_id).descriptor)) {
         lc.push_back(best.color_distance);
       }
       if (std::isfinite(best.score)) ls.push_back(best.score);
@@ -662,6 +825,7 @@ struct ModelSet::Impl {
     ++generation;
     std::lock_guard lock(cache_mu);
     cache.clear();
+    color_table.reset();
   }
 };
 
@@ -686,6 +850,9 @@ Status ModelSet::Add(View view) {
   const std::string object = view.object;
   const int64_t id = view.id;
   const Geometry geometry = view.descriptor.geometry;
+  // The index keeps the VFH (1.2 KB per view); a second copy here was a
+  // quarter of the server's memory per view.
+  std::vector<float>().swap(view.descriptor.vfh);
   im.views.emplace(id, std::move(view));
   auto& ids = im.by_object[object];
   // Ids usually arrive ascending (the database loads them in id order):
@@ -741,6 +908,23 @@ std::size_t ModelSet::RemoveObject(const std::string& object) {
   return ids.size();
 }
 
+Status ModelSet::Prepare(const ClassifyOptions& options) const {
+  if (options.k < 1) return InvalidArgumentError("k must be at least 1");
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  if (impl_->views.empty()) return OkStatus();
+  (void)impl_->GetCalibration(options);
+  return OkStatus();
+}
+
+void ModelSet::Reserve(std::size_t views) {
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  impl_->index.Reserve(views);
+  impl_->views.reserve(views);
+}
+
 std::size_t ModelSet::size() const {
   std::shared_lock lock(impl_->mu);
   return impl_->views.size();
@@ -774,7 +958,9 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
     return FailedPreconditionError("the model set is empty");
   }
   const Calibration cal = im.GetCalibration(options);
-  auto scored = im.Score(query, options, cal, nullptr);
+  const std::shared_ptr<const ColorTable> colors =
+      UsesColor(options.stages) ? im.GetColorTable() : nullptr;
+  auto scored = im.Score(query, options, cal, nullptr, colors.get());
   if (!scored.ok()) return scored.status();
   Recognition r;
   r.candidates = std::move(scored).value();

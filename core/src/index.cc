@@ -160,17 +160,36 @@ using RowMatrixXf =
     Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Inverted file over one space (the sqrt vectors, or the raw ones for L2):
-// k-means centroids, and per list the member rows with a contiguous copy of
-// their vectors (so a probe reads memory sequentially) and their squared
-// norms. Row numbers are those of the index's matrices; dead rows stay
-// listed and are skipped.
+// k-means centroids, and per list the member row numbers and their squared
+// norms. A probe gathers the rows from the index's own matrix: per-list
+// copies of the vectors made the scan sequential but cost +1.2 KB per view
+// and space (the memory target is 4 KB per view in all). Row numbers are
+// those of the index's matrices; dead rows stay listed and are skipped.
 struct Clusters {
   int dim = 0;
   RowMatrixXf centroids;      // nlist x dim
   Eigen::VectorXf half_norm2;  // 0.5 |c|^2
   std::vector<std::vector<uint32_t>> rows;
-  std::vector<std::vector<float>> data;
-  std::vector<std::vector<float>> norm2;
+  // Mean raw vector of each list's members when built (empty lists: 0):
+  // L2 picks the same lists by these (see SearchClusters).
+  RowMatrixXf raw_centroids;
+  Eigen::VectorXf raw_half_norm2;
+
+  void ComputeRawCentroids(const float* raw_rows) {
+    raw_centroids = RowMatrixXf::Zero(nlist(), dim);
+    for (int j = 0; j < nlist(); ++j) {
+      Eigen::RowVectorXd sum = Eigen::RowVectorXd::Zero(dim);
+      for (uint32_t r : rows[j]) {
+        sum += Eigen::Map<const Eigen::RowVectorXf>(
+                   raw_rows + std::size_t(r) * dim, dim)
+                   .cast<double>();
+      }
+      if (!rows[j].empty()) {
+        raw_centroids.row(j) = (sum / double(rows[j].size())).cast<float>();
+      }
+    }
+    raw_half_norm2 = 0.5f * raw_centroids.rowwise().squaredNorm();
+  }
 
   int nlist() const { return static_cast<int>(centroids.rows()); }
 
@@ -187,12 +206,8 @@ struct Clusters {
     }
   }
 
-  void Insert(int list, uint32_t row, const float* s) {
+  void Insert(int list, uint32_t row, const float* /*s*/) {
     rows[list].push_back(row);
-    data[list].insert(data[list].end(), s, s + dim);
-    double n2 = 0.0;
-    for (int i = 0; i < dim; ++i) n2 += double(s[i]) * s[i];
-    norm2[list].push_back(static_cast<float>(n2));
   }
 
   void AddRow(uint32_t row, const float* s) {
@@ -242,8 +257,6 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
   }
   c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
   c->rows.assign(nlist, {});
-  c->data.assign(nlist, {});
-  c->norm2.assign(nlist, {});
   // Blocks of contiguous rows (dead ones included and skipped) through one
   // matrix product each.
   constexpr std::size_t kBlock = 4096;
@@ -256,6 +269,10 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
       c->Insert(assign[i], static_cast<uint32_t>(b + i),
                 space_rows + (b + i) * dim);
     }
+  }
+  // Doubling left up to half of each list unused.
+  for (int j = 0; j < nlist; ++j) {
+    c->rows[j].shrink_to_fit();
   }
   return c;
 }
@@ -276,17 +293,19 @@ class Matrix {
   bool Append(const float* v) {
     bool moved = false;
     if (rows_ == capacity_) {
-      const std::size_t cap = std::max<std::size_t>(64, capacity_ * 2);
-      std::unique_ptr<float[]> next(new float[cap * dim_]);
-      if (rows_ > 0) std::copy(data_.get(), data_.get() + rows_ * dim_,
-                               next.get());
-      data_ = std::move(next);
-      capacity_ = cap;
+      Reallocate(std::max<std::size_t>(64, capacity_ * 2));
       moved = true;
     }
     std::copy(v, v + dim_, row(rows_));
     ++rows_;
     return moved;
+  }
+
+  // Returns true if the storage moved.
+  bool Reserve(std::size_t rows) {
+    if (rows <= capacity_) return false;
+    Reallocate(rows);
+    return true;
   }
 
   void Clear() {
@@ -296,6 +315,14 @@ class Matrix {
   }
 
  private:
+  void Reallocate(std::size_t cap) {
+    std::unique_ptr<float[]> next(new float[cap * dim_]);
+    if (rows_ > 0) std::copy(data_.get(), data_.get() + rows_ * dim_,
+                             next.get());
+    data_ = std::move(next);
+    capacity_ = cap;
+  }
+
   int dim_;
   std::size_t rows_ = 0;
   std::size_t capacity_ = 0;
@@ -305,8 +332,7 @@ class Matrix {
 }  // namespace
 
 struct VfhIndex::Impl {
-  Impl(int d, Options o)
-      : dim(d), options(o), values(d), sqrt_values(d), log_values(d) {}
+  Impl(int d, Options o) : dim(d), options(o), values(d), sqrt_values(d) {}
 
   const int dim;
   const Options options;
@@ -319,11 +345,16 @@ struct VfhIndex::Impl {
   // Row r holds the descriptor of ids[r]; dead rows (removed) stay in place
   // until compaction so that FLANN's row numbers remain valid.
   Matrix values;
-  // Per-row sqrt and ln of the values: they turn Bhattacharyya into a dot
-  // product and KL into sum p (ln p - ln q), avoiding a transcendental per
-  // bin and stored row in the exact scan.
+  // Per-row sqrt of the values: it turns Bhattacharyya into a dot product
+  // and is the space of the clustered search.
   Matrix sqrt_values;
-  Matrix log_values;
+  // Per-row ln of the values, turning KL into sum p (ln p - ln q) without a
+  // transcendental per bin and row in the exact scan. Only kept while the
+  // index is small enough for exact scans (built on the first exact KL
+  // search, extended by Add, dropped above exact_search_max): above it only
+  // the <= max(rerank, 4k) re-ranked rows need it, computed on the fly,
+  // which saves 1.2 KB per view. Same locking as the clusters.
+  mutable std::unique_ptr<Matrix> log_values;
   std::vector<int64_t> ids;
   std::vector<char> dead;
   std::unordered_map<int64_t, std::size_t> row_of;
@@ -337,11 +368,33 @@ struct VfhIndex::Impl {
   // Lazily built inverted file (Options::Approximate::kClusters), same
   // locking as the trees. It holds row numbers, not pointers, so it survives
   // the matrices moving; compaction renumbers rows and drops it.
-  // [0]: sqrt space (every metric but L2), [1]: raw space (L2).
+  // [0]: sqrt space, probed for every metric (rows stored in its list
+  // order, see Reorder); [1] is no longer built (it was the raw space for
+  // L2) and stays empty.
   mutable std::array<std::unique_ptr<Clusters>, 2> clusters;
 
   void DropClusters() {
     for (auto& c : clusters) c.reset();
+    log_values.reset();
+  }
+
+  static void LogRow(const float* v, int dim, float* out) {
+    for (int i = 0; i < dim; ++i) {
+      out[i] = v[i] > 0.0f ? static_cast<float>(std::log(double(v[i])))
+                           : -std::numeric_limits<float>::infinity();
+    }
+  }
+
+  // Builds log_values for every row; call with tree_mu held.
+  void BuildLogs() const {
+    auto m = std::make_unique<Matrix>(dim);
+    m->Reserve(values.rows());
+    std::vector<float> l(dim);
+    for (std::size_t r = 0; r < values.rows(); ++r) {
+      LogRow(values.row(r), dim, l.data());
+      m->Append(l.data());
+    }
+    log_values = std::move(m);
   }
 
   std::size_t live() const { return ids.size() - dead_count; }
@@ -351,20 +404,20 @@ struct VfhIndex::Impl {
   }
 
   void Compact() {
-    Matrix v(dim), s(dim), l(dim);
+    Matrix v(dim), s(dim);
+    v.Reserve(live());
+    s.Reserve(live());
     std::vector<int64_t> new_ids;
     row_of.clear();
     for (std::size_t r = 0; r < ids.size(); ++r) {
       if (dead[r]) continue;
       v.Append(values.row(r));
       s.Append(sqrt_values.row(r));
-      l.Append(log_values.row(r));
       row_of[ids[r]] = new_ids.size();
       new_ids.push_back(ids[r]);
     }
     values = std::move(v);
     sqrt_values = std::move(s);
-    log_values = std::move(l);
     ids = std::move(new_ids);
     dead.assign(ids.size(), 0);
     dead_count = 0;
@@ -372,18 +425,55 @@ struct VfhIndex::Impl {
     DropClusters();
   }
 
+  // Renumbers the rows in the order of c's lists (dead rows dropped, as in
+  // Compact), so a probe of the sqrt space reads each list's rows
+  // contiguously from the shared matrices instead of gathering them from
+  // all over ~250 MB (3.5x slower at 100k views). Call with mu held
+  // exclusively; other structures keyed by row are dropped.
+  void Reorder(Clusters* c) {
+    const std::size_t n = live();
+    Matrix v(dim), s(dim);
+    v.Reserve(n);
+    s.Reserve(n);
+    std::vector<int64_t> new_ids;
+    new_ids.reserve(n);
+    row_of.clear();
+    row_of.reserve(n);
+    for (auto& list : c->rows) {
+      for (uint32_t& r : list) {
+        const uint32_t to = static_cast<uint32_t>(new_ids.size());
+        v.Append(values.row(r));
+        s.Append(sqrt_values.row(r));
+        row_of[ids[r]] = to;
+        new_ids.push_back(ids[r]);
+        r = to;
+      }
+    }
+    values = std::move(v);
+    sqrt_values = std::move(s);
+    ids = std::move(new_ids);
+    dead.assign(ids.size(), 0);
+    dead_count = 0;
+    DropTrees();
+    clusters[1].reset();
+    log_values.reset();
+  }
+
   std::vector<Neighbor> SearchClusters(const Clusters& cl,
                                        const std::vector<float>& query,
                                        const std::vector<int>& q_nonzero,
                                        const std::vector<double>& q_sqrt,
                                        const std::vector<double>& q_log,
-                                       std::size_t want, Metric metric) const;
+                                       std::size_t want, Metric metric,
+                                       const VfhIndex::Filter* accept) const;
 
   // Exact distance of the query to row r, equal to HistogramDistance up to
-  // float rounding (double accumulators throughout).
+  // float rounding (double accumulators throughout). KL reads log_row, or
+  // log_values when null (which must then exist).
   float Exact(Metric m, const float* q, const std::vector<int>& q_nonzero,
               const std::vector<double>& q_sqrt,
-              const std::vector<double>& q_log, std::size_t r) const {
+              const std::vector<double>& q_log, std::size_t r,
+              const float* log_row = nullptr) const {
     const float* p = values.row(r);
     const std::size_t n = static_cast<std::size_t>(dim);
     switch (m) {
@@ -422,7 +512,7 @@ struct VfhIndex::Impl {
         return static_cast<float>(-std::log(bc));
       }
       case Metric::kKL: {
-        const float* lp = log_values.row(r);
+        const float* lp = log_row ? log_row : log_values->row(r);
         double s = 0.0;
         for (int i : q_nonzero) {
           if (p[i] <= 0.0f) return std::numeric_limits<float>::infinity();
@@ -462,12 +552,9 @@ Status CheckVector(const std::vector<float>& v, int dim, const char* what) {
 
 Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
   MUGSHOT_RETURN_IF_ERROR(CheckVector(descriptor, impl_->dim, "descriptor"));
-  std::vector<float> s(descriptor.size()), l(descriptor.size());
+  std::vector<float> s(descriptor.size());
   for (std::size_t i = 0; i < descriptor.size(); ++i) {
     s[i] = std::sqrt(descriptor[i]);
-    l[i] = descriptor[i] > 0.0f
-               ? static_cast<float>(std::log(double(descriptor[i])))
-               : -std::numeric_limits<float>::infinity();
   }
   std::unique_lock gate(impl_->turnstile);
   std::unique_lock lock(impl_->mu);
@@ -481,7 +568,6 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
   try {
     bool moved = im.values.Append(descriptor.data());
     im.sqrt_values.Append(s.data());
-    im.log_values.Append(l.data());
     im.ids.push_back(id);
     im.dead.push_back(0);
     im.row_of[id] = row;
@@ -499,6 +585,15 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
     }
     if (im.clusters[1]) {
       im.clusters[1]->AddRow(static_cast<uint32_t>(row), im.values.row(row));
+    }
+    if (im.log_values) {
+      if (im.live() > im.options.exact_search_max) {
+        im.log_values.reset();
+      } else {
+        std::vector<float> l(descriptor.size());
+        Impl::LogRow(descriptor.data(), im.dim, l.data());
+        im.log_values->Append(l.data());
+      }
     }
   } catch (const std::exception& e) {
     // Leave a consistent state: the trees are rebuilt on demand.
@@ -533,7 +628,6 @@ Status VfhIndex::Remove(int64_t id) {
     } else if (im.live() == 0) {
       im.values.Clear();
       im.sqrt_values.Clear();
-      im.log_values.Clear();
       im.ids.clear();
       im.dead.clear();
       im.dead_count = 0;
@@ -561,44 +655,98 @@ Status VfhIndex::Remove(int64_t id) {
 std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
     const Clusters& cl, const std::vector<float>& query,
     const std::vector<int>& q_nonzero, const std::vector<double>& q_sqrt,
-    const std::vector<double>& q_log, std::size_t want, Metric metric) const {
+    const std::vector<double>& q_log, std::size_t want, Metric metric,
+    const VfhIndex::Filter* accept) const {
   const Impl& im = *this;
   const int dim = im.dim;
   const bool l2 = metric == Metric::kL2;
+  const Matrix& space = l2 ? im.values : im.sqrt_values;
   // The query in the clusters' space.
-  Eigen::RowVectorXf qv(dim);
+  // The lists are chosen in sqrt space for every metric: the rows are
+  // stored in that list order (Reorder), so a probe reads them
+  // contiguously, and near-duplicate histograms are near in both spaces.
+  // L2 then scores the raw rows of those lists by |x - q|^2 directly.
+  Eigen::RowVectorXf qv(dim), qraw(dim);
   for (int i = 0; i < dim; ++i) {
-    qv[i] = l2 ? query[i] : static_cast<float>(q_sqrt[i]);
+    qv[i] = static_cast<float>(q_sqrt[i]);
+    qraw[i] = query[i];
   }
   const int nlist = cl.nlist();
-  const int probes = std::clamp(im.options.cluster_probes, 1, nlist);
-  Eigen::VectorXf key = cl.half_norm2 - cl.centroids * qv.transpose();
+  // L2 picks the lists by their raw-space mean (the lists are a sqrt-space
+  // partition, so this is a proxy: 12 probes by the sqrt centroids gave
+  // recall@10 0.96 at 100k, 24 of them 0.9925 at 0.65 ms; see
+  // docs/PERFORMANCE.md). Without raw means (never here) twice the probes.
+  const bool raw_keys = l2 && cl.raw_centroids.rows() == nlist;
+  // ... and a third more of them (12: recall 0.985 at 100k).
+  const int base = std::min(im.options.cluster_probes, 1 << 20);
+  const int probes =
+      std::clamp(l2 ? (raw_keys ? base + base / 3 : 2 * base) : base, 1, nlist);
+  Eigen::VectorXf key =
+      raw_keys ? Eigen::VectorXf(cl.raw_half_norm2 -
+                                 cl.raw_centroids * qraw.transpose())
+               : Eigen::VectorXf(cl.half_norm2 - cl.centroids * qv.transpose());
   std::vector<int> order(nlist);
   std::iota(order.begin(), order.end(), 0);
-  std::partial_sort(order.begin(), order.begin() + probes, order.end(),
-                    [&](int a, int b) { return key[a] < key[b]; });
+  const std::size_t rerank = std::max(im.options.rerank, 4 * want);
+  // With a filter the lists are visited in full order until enough accepted
+  // candidates are held (see the header).
+  if (accept) {
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b) { return key[a] < key[b]; });
+  } else {
+    std::partial_sort(order.begin(), order.begin() + probes, order.end(),
+                      [&](int a, int b) { return key[a] < key[b]; });
+  }
   std::vector<std::pair<float, uint32_t>> cand;
-  for (int p = 0; p < probes; ++p) {
+  // With a filter: lists that held accepted rows count as probes.
+  int useful = 0;
+  for (int p = 0; p < nlist; ++p) {
+    if (p >= probes &&
+        (!accept || (useful >= probes && cand.size() >= rerank))) {
+      break;
+    }
+    const std::size_t before = cand.size();
     const int j = order[p];
     const std::vector<uint32_t>& rows = cl.rows[j];
-    const float* data = cl.data[j].data();
-    const float* norm2 = cl.norm2[j].data();
     for (std::size_t i = 0; i < rows.size(); ++i) {
-      if (im.dead[rows[i]]) continue;
-      const float dot =
-          Eigen::Map<const Eigen::RowVectorXf>(data + i * dim, dim).dot(qv);
-      cand.emplace_back(l2 ? norm2[i] - 2.0f * dot : -dot, rows[i]);
+      const uint32_t r = rows[i];
+      if (im.dead[r]) continue;
+      if (accept && !(*accept)(im.ids[r])) continue;
+      // Rows are gathered from the shared matrix (see Clusters).
+      if (i + 1 < rows.size()) {
+        const char* next =
+            reinterpret_cast<const char*>(space.row(rows[i + 1]));
+        for (int b = 0; b < dim * 4; b += 256) __builtin_prefetch(next + b);
+      }
+      if (l2) {
+        cand.emplace_back(
+            (Eigen::Map<const Eigen::RowVectorXf>(space.row(r), dim) - qraw)
+                .squaredNorm(),
+            r);
+      } else {
+        cand.emplace_back(
+            -Eigen::Map<const Eigen::RowVectorXf>(space.row(r), dim).dot(qv),
+            r);
+      }
     }
+    if (cand.size() > before) ++useful;
   }
-  const std::size_t keep =
-      std::min(cand.size(), std::max(im.options.rerank, 4 * want));
+  const std::size_t keep = std::min(cand.size(), rerank);
   std::nth_element(cand.begin(), cand.begin() + keep, cand.end());
   std::vector<Neighbor> out;
   out.reserve(keep);
+  // KL needs ln x of the re-ranked rows only: computed here (vectorised)
+  // unless the small-index cache exists.
+  Eigen::ArrayXf log_row(metric == Metric::kKL ? dim : 0);
   for (std::size_t i = 0; i < keep; ++i) {
     const uint32_t r = cand[i].second;
+    const float* lr = nullptr;
+    if (metric == Metric::kKL && !im.log_values) {
+      log_row = Eigen::Map<const Eigen::ArrayXf>(im.values.row(r), dim).log();
+      lr = log_row.data();
+    }
     out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
-                                       q_sqrt, q_log, r)});
+                                       q_sqrt, q_log, r, lr)});
   }
   std::sort(out.begin(), out.end(), [](const Neighbor& a, const Neighbor& b) {
     if (a.distance != b.distance) return a.distance < b.distance;
@@ -610,8 +758,86 @@ std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
 
 StatusOr<std::vector<Neighbor>> VfhIndex::Search(
     const std::vector<float>& query, std::size_t k, Metric metric) const {
+  return SearchImpl(query, k, metric, nullptr);
+}
+
+StatusOr<std::vector<Neighbor>> VfhIndex::Search(
+    const std::vector<float>& query, std::size_t k, Metric metric,
+    const Filter& accept) const {
+  if (!accept) return SearchImpl(query, k, metric, nullptr);
+  return SearchImpl(query, k, metric, &accept);
+}
+
+void VfhIndex::Reserve(std::size_t views) {
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  try {
+    const bool moved = im.values.Reserve(views);
+    im.sqrt_values.Reserve(views);
+    im.ids.reserve(views);
+    im.dead.reserve(views);
+    im.row_of.reserve(views);
+    if (moved) {
+      std::lock_guard tl(im.tree_mu);
+      im.DropTrees();
+    }
+  } catch (const std::exception&) {
+    // Only a hint: Add grows the storage itself.
+  }
+}
+
+StatusOr<std::vector<float>> VfhIndex::Descriptor(int64_t id) const {
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  const Impl& im = *impl_;
+  auto it = im.row_of.find(id);
+  if (it == im.row_of.end()) {
+    return NotFoundError("descriptor id " + std::to_string(id) +
+                         " not in the index");
+  }
+  const float* v = im.values.row(it->second);
+  return std::vector<float>(v, v + im.dim);
+}
+
+StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
+    const std::vector<float>& query, std::size_t k, Metric metric,
+    const Filter* accept) const {
   if (k == 0) return InvalidArgumentError("k must be at least 1");
   MUGSHOT_RETURN_IF_ERROR(CheckVector(query, impl_->dim, "query"));
+  // The first clustered search of the sqrt space builds its lists under the
+  // exclusive lock, because it also reorders the rows (Impl::Reorder);
+  // concurrent searches wait for it instead of each building.
+  if (impl_->options.approximate == Options::Approximate::kClusters) {
+    bool build = false;
+    {
+      { std::lock_guard gate(impl_->turnstile); }
+      std::shared_lock lock(impl_->mu);
+      build = impl_->live() > impl_->options.exact_search_max &&
+              !impl_->clusters[0];
+    }
+    if (build) {
+      std::unique_lock gate(impl_->turnstile);
+      std::unique_lock lock(impl_->mu);
+      gate.unlock();
+      Impl& im = *impl_;
+      std::lock_guard tl(im.tree_mu);
+      if (im.live() > im.options.exact_search_max && !im.clusters[0]) {
+        try {
+          auto c = BuildClusters(im.sqrt_values.data(), im.dim, im.dead);
+          im.Reorder(c.get());
+          c->ComputeRawCentroids(im.values.data());
+          im.clusters[0] = std::move(c);
+        } catch (const std::exception& e) {
+          im.DropTrees();
+          im.DropClusters();
+          return InternalError(std::string("building the clusters failed: ") +
+                               e.what());
+        }
+      }
+    }
+  }
   const Impl& im = *impl_;
   const std::size_t n = static_cast<std::size_t>(im.dim);
 
@@ -638,16 +864,27 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
   };
 
   if (live <= im.options.exact_search_max) {
+    if (metric == Metric::kKL) {
+      try {
+        std::lock_guard tl(im.tree_mu);
+        if (!im.log_values) im.BuildLogs();
+      } catch (const std::exception& e) {
+        return InternalError(std::string("building the ln table failed: ") +
+                             e.what());
+      }
+    }
     out.reserve(live);
     for (std::size_t r = 0; r < im.ids.size(); ++r) {
       if (im.dead[r]) continue;
+      if (accept && !(*accept)(im.ids[r])) continue;
       out.push_back(
           {im.ids[r], im.Exact(metric, query.data(), q_nonzero, q_sqrt, q_log,
                                r)});
     }
-    std::partial_sort(out.begin(), out.begin() + want, out.end(),
+    const std::size_t n_out = std::min(want, out.size());
+    std::partial_sort(out.begin(), out.begin() + n_out, out.end(),
                       by_distance_then_id);
-    out.resize(want);
+    out.resize(n_out);
     return out;
   }
 
@@ -655,12 +892,14 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
     const Clusters* cl = nullptr;
     try {
       std::lock_guard tl(im.tree_mu);
-      const bool raw = metric == Metric::kL2;
-      auto& slot = im.clusters[raw ? 1 : 0];
+      // Every metric probes the sqrt-space lists (see SearchClusters);
+      // normally built (and the rows reordered) at the top of SearchImpl,
+      // here only after a failure there.
+      auto& slot = im.clusters[0];
       if (!slot) {
-        const Matrix& space = raw ? im.values : im.sqrt_values;
-        slot = BuildClusters(const_cast<Matrix&>(space).data(), im.dim,
-                             im.dead);
+        slot = BuildClusters(const_cast<Matrix&>(im.sqrt_values).data(),
+                             im.dim, im.dead);
+        slot->ComputeRawCentroids(const_cast<Matrix&>(im.values).data());
       }
       cl = slot.get();
     } catch (const std::exception& e) {
@@ -668,7 +907,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
                            e.what());
     }
     return im.SearchClusters(*cl, query, q_nonzero, q_sqrt, q_log, want,
-                          metric);
+                             metric, accept);
   }
 
   const Family fam = FamilyOf(metric);
@@ -697,6 +936,14 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
   out.reserve(rows.size());
   for (std::size_t r : rows) {
     if (r >= im.ids.size() || im.dead[r]) continue;
+    if (accept && !(*accept)(im.ids[r])) continue;
+    if (metric == Metric::kKL && !im.log_values) {
+      Eigen::ArrayXf lr =
+          Eigen::Map<const Eigen::ArrayXf>(im.values.row(r), im.dim).log();
+      out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
+                                         q_sqrt, q_log, r, lr.data())});
+      continue;
+    }
     out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
                                        q_sqrt, q_log, r)});
   }

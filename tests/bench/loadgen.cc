@@ -73,7 +73,8 @@ long RssKb(pid_t pid, const char* key = "VmRSS:") {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
   std::string line;
   while (std::getline(in, line)) {
-    if (line.rfind(key, 0) == 0) return std::atol(line.c_str() + std::strlen(key));
+    if (line.rfind(key, 0) == 0)
+      return std::atol(line.c_str() + std::strlen(key));
   }
   return -1;
 }
@@ -93,8 +94,8 @@ bool Spawn(const std::string& path, const std::string& db,
     if (err >= 0) dup2(err, STDERR_FILENO);
     close(fds[0]);
     close(fds[1]);
-    std::vector<std::string> args = {path, "--db", db, "--listen",
-                                     "127.0.0.1:0", "--log-level", "warn"};
+    std::vector<std::string> args = {
+        path, "--db", db, "--listen", "127.0.0.1:0", "--log-level", "warn"};
     if (workers > 0) {
       args.push_back("--workers");
       args.push_back(std::to_string(workers));
@@ -239,7 +240,8 @@ bool Ingest(const mc::Client& client, const Inputs& in, std::size_t count,
   auto next = [&](mc::ViewUpload* out) {
     if (next_index >= count) return false;
     const std::size_t b = next_index % in.base_views.size();
-    const int copy = first_copy + static_cast<int>(next_index / in.base_views.size());
+    const int copy =
+        first_copy + static_cast<int>(next_index / in.base_views.size());
     *out = copy == 0 ? in.base_views[b] : Jittered(in.base_views[b], copy);
     ++next_index;
     return true;
@@ -250,7 +252,8 @@ bool Ingest(const mc::Client& client, const Inputs& in, std::size_t count,
   auto r = client.AddViews(next, {}, call);
   const double ms = MsSince(t0);
   if (!r.ok()) {
-    std::fprintf(stderr, "loadgen: AddViews: %s\n", r.status().ToString().c_str());
+    std::fprintf(stderr, "loadgen: AddViews: %s\n",
+                 r.status().ToString().c_str());
     return false;
   }
   report->Add(key + ".received", r->received);
@@ -270,7 +273,8 @@ void Latency(const mc::Client& client, const Inputs& in, std::size_t requests,
       decode_ms;
   std::size_t errors = 0, objects = 0;
   const auto t0 = Clock::now();
-  while (client_ms.size() + errors < requests && MsSince(t0) < duration_s * 1000) {
+  while (client_ms.size() + errors < requests &&
+         MsSince(t0) < duration_s * 1000) {
     const auto t = Clock::now();
     auto r = client.Classify(in.frame);
     const double ms = MsSince(t);
@@ -344,7 +348,8 @@ std::string FloatsBlob(const std::vector<float>& v) {
   for (std::size_t i = 0; i < v.size(); ++i) {
     uint32_t bits;
     std::memcpy(&bits, &v[i], 4);
-    for (int b = 0; b < 4; ++b) out[4 * i + b] = static_cast<char>(bits >> (8 * b));
+    for (int b = 0; b < 4; ++b)
+      out[4 * i + b] = static_cast<char>(bits >> (8 * b));
   }
   return out;
 }
@@ -380,7 +385,8 @@ bool PrepareColdDb(const std::string& path, const Inputs& in, std::size_t n) {
   labels.erase(std::unique(labels.begin(), labels.end()), labels.end());
   for (const std::string& l : labels) {
     sqlite3_stmt* st;
-    sqlite3_prepare_v2(db, "INSERT INTO objects(name, created_ms) VALUES(?1, 1)",
+    sqlite3_prepare_v2(db,
+                       "INSERT INTO objects(name, created_ms) VALUES(?1, 1)",
                        -1, &st, nullptr);
     sqlite3_bind_text(st, 1, l.c_str(), -1, SQLITE_TRANSIENT);
     sqlite3_step(st);
@@ -471,7 +477,7 @@ bool ColdStart(const std::string& mugshotd, const std::string& db,
 int main(int argc, char** argv) {
   CLI::App app{"loadgen - mugshotd load generator (see docs/PERFORMANCE.md)"};
   std::string server_target, spawn_path, workdir, out_path;
-  bool tiny = false;
+  bool tiny = false, cold_only = false;
   std::size_t ingest_extra = 500, requests = 300, cold_views = 100000;
   double duration_s = 20;
   std::vector<int> concurrency = {1, 4, 8};
@@ -480,7 +486,8 @@ int main(int argc, char** argv) {
   g->add_option("--server", server_target, "HOST:PORT of a running mugshotd");
   g->add_option("--spawn", spawn_path, "path of mugshotd to start (own db)");
   g->require_option(1);
-  app.add_option("--workdir", workdir, "folder for spawned databases and logs "
+  app.add_option("--workdir", workdir,
+                 "folder for spawned databases and logs "
                  "(default: a new folder under /tmp)");
   app.add_option("--workers", workers, "--workers of the spawned mugshotd");
   app.add_flag("--tiny", tiny, "smoke run: a few requests, 1 s phases");
@@ -496,6 +503,8 @@ int main(int argc, char** argv) {
                  "views in the cold-start database (0 = skip; --spawn only)")
       ->capture_default_str();
   app.add_option("--out", out_path, "JSON summary file");
+  app.add_flag("--cold-only", cold_only,
+               "run only the cold-start phase (needs --spawn)");
   CLI11_PARSE(app, argc, argv);
   if (tiny) {
     ingest_extra = std::min<std::size_t>(ingest_extra, 6);
@@ -515,52 +524,60 @@ int main(int argc, char** argv) {
   Report report;
   Server server;
   std::string target = server_target;
-  if (!spawn_path.empty()) {
-    const std::string db = workdir + "/serve.db";
-    fs::remove(db);
-    fs::remove(db + "-wal");
-    fs::remove(db + "-shm");
-    if (!Spawn(spawn_path, db, workdir + "/mugshotd.log", workers, &server)) {
-      std::fprintf(stderr, "loadgen: mugshotd did not start (see %s)\n",
-                   (workdir + "/mugshotd.log").c_str());
-      Stop(&server);
-      return 1;
-    }
-    target = server.target;
-  }
   int rc = 0;
-  auto client = mc::Client::Create(target);
-  if (!WaitServing(*client, 60)) {
-    std::fprintf(stderr, "loadgen: %s is not serving\n", target.c_str());
-    rc = 1;
+  if (cold_only && spawn_path.empty()) {
+    std::fprintf(stderr, "loadgen: --cold-only needs --spawn\n");
+    return 1;
   }
-  // Models first: the base views, once.
-  if (rc == 0 && !Ingest(*client, in, in.base_views.size(), 0, "ingest_models",
-                         &report)) {
-    rc = 1;
-  }
-  if (rc == 0) {
-    // Warm-up: connection, lazy thresholds.
-    for (int i = 0; i < 2; ++i) (void)client->Classify(in.frame);
-    Latency(*client, in, requests, duration_s, &report);
-    for (int c : concurrency) {
-      Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
-                 &report);
+  if (!cold_only) {
+    if (!spawn_path.empty()) {
+      const std::string db = workdir + "/serve.db";
+      fs::remove(db);
+      fs::remove(db + "-wal");
+      fs::remove(db + "-shm");
+      if (!Spawn(spawn_path, db, workdir + "/mugshotd.log", workers, &server)) {
+        std::fprintf(stderr, "loadgen: mugshotd did not start (see %s)\n",
+                     (workdir + "/mugshotd.log").c_str());
+        Stop(&server);
+        return 1;
+      }
+      target = server.target;
     }
-    // Bulk ingest last, so that Classify above ran against the base models.
-    if (ingest_extra > 0 &&
-        !Ingest(*client, in, ingest_extra, 1, "ingest_bulk", &report)) {
+    auto client = mc::Client::Create(target);
+    if (!WaitServing(*client, 60)) {
+      std::fprintf(stderr, "loadgen: %s is not serving\n", target.c_str());
       rc = 1;
     }
-  }
-  Stop(&server);
+    // Models first: the base views, once.
+    if (rc == 0 && !Ingest(*client, in, in.base_views.size(), 0,
+                           "ingest_models", &report)) {
+      rc = 1;
+    }
+    if (rc == 0) {
+      // Warm-up: connection, lazy thresholds.
+      for (int i = 0; i < 2; ++i) (void)client->Classify(in.frame);
+      Latency(*client, in, requests, duration_s, &report);
+      for (int c : concurrency) {
+        Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
+                   &report);
+      }
+      // Bulk ingest last, so that Classify above ran against the base models.
+      if (ingest_extra > 0 &&
+          !Ingest(*client, in, ingest_extra, 1, "ingest_bulk", &report)) {
+        rc = 1;
+      }
+    }
+    Stop(&server);
+  }  // !cold_only
 
-  if (rc == 0 && !spawn_path.empty() && cold_views > 0 && !in.descriptors.empty()) {
+  if (rc == 0 && !spawn_path.empty() && cold_views > 0 &&
+      !in.descriptors.empty()) {
     const std::string empty_db = workdir + "/empty.db";
     const std::string cold_db = workdir + "/cold.db";
     long rss_empty = 0, rss_cold = 0;
     const auto t0 = Clock::now();
-    if (PrepareColdDb(empty_db, in, 0) && PrepareColdDb(cold_db, in, cold_views)) {
+    if (PrepareColdDb(empty_db, in, 0) &&
+        PrepareColdDb(cold_db, in, cold_views)) {
       report.Add("cold.prepare_s", MsSince(t0) / 1000);
       report.Add("cold.views", cold_views);
       report.Add("cold.db_bytes", fs::file_size(cold_db));

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -13,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "mugshot/core/metrics.h"
 #include "random_histograms.h"
 
 namespace mugshot {
@@ -336,6 +338,73 @@ TEST(ClassifierTest, ErrorsAndBookkeeping) {
   EXPECT_EQ(set.size(), 0u);
   EXPECT_EQ(set.Classify(q, opt).status().code(),
             StatusCode::kFailedPrecondition);
+}
+
+// The object-level colour distance each candidate reports must be the
+// minimum over *every* view of its object (the grouped colour table with
+// bounds must not miss the closest-coloured view), here with 300 views per
+// object whose colours vary per view, and again after a change.
+float RefColorDistance(const Hist& q, const Hist& m) {
+  const std::size_t bins = q.size() / 3;
+  double sum = 0.0;
+  for (int b = 0; b < 3; ++b) {
+    float d = HistogramDistance(Metric::kBhattacharyya, q.data() + b * bins,
+                                m.data() + b * bins, bins);
+    if (!std::isfinite(d) || d > 6.9f) d = 6.9f;  // kMaxColorDistance
+    sum += std::max(0.0f, d);
+  }
+  return static_cast<float>(sum / 3.0);
+}
+
+TEST(ClassifierTest, ObjectColorIsTheMinimumOverEveryViewOfTheObject) {
+  Generator gen(4242);
+  ModelSet set;
+  std::map<std::string, std::vector<Hist>> colors;
+  std::uniform_real_distribution<float> shift(-3.0f, 3.0f);
+  int64_t id = 1;
+  auto add = [&](int per_object) {
+    for (const auto& s : Specs()) {
+      for (int v = 0; v < per_object; ++v) {
+        ViewDescriptor d = gen.View(s);
+        // Colours spread well beyond the jitter, so that the groups differ.
+        d.color = ColorHist(gen.rng(), s.r + shift(gen.rng()),
+                            s.g + shift(gen.rng()), s.b + shift(gen.rng()));
+        colors[s.name].push_back(d.color);
+        ASSERT_TRUE(set.Add({id++, s.name, d}).ok());
+      }
+    }
+  };
+  ClassifyOptions opt;
+  opt.allow_unknown = false;
+  int checked = 0, mismatches = 0;
+  auto check = [&]() {
+    for (const auto& s : Specs()) {
+      for (int q = 0; q < 4; ++q) {
+        ViewDescriptor query = gen.View(s);
+        query.color = ColorHist(gen.rng(), s.r + shift(gen.rng()),
+                                s.g + shift(gen.rng()), s.b + shift(gen.rng()));
+        auto r = set.Classify(query, opt);
+        ASSERT_TRUE(r.ok()) << r.status();
+        ASSERT_FALSE(r->candidates.empty());
+        for (const Candidate& c : r->candidates) {
+          float want = std::numeric_limits<float>::infinity();
+          for (const Hist& h : colors.at(c.label)) {
+            want = std::min(want, RefColorDistance(query.color, h));
+          }
+          ++checked;
+          if (std::fabs(c.color_distance - want) > 2e-5f) ++mismatches;
+          EXPECT_NEAR(c.color_distance, want, 2e-5f) << c.label;
+        }
+      }
+    }
+  };
+  add(300);
+  check();
+  add(40);  // a change: the table is rebuilt
+  check();
+  std::printf("[figure] object colour distance vs brute force: %d/%d "
+              "candidates equal within 2e-5\n",
+              checked - mismatches, checked);
 }
 
 TEST(ClassifierTest, ConcurrentClassifyWhileAddingAndRemoving) {

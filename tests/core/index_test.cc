@@ -217,6 +217,99 @@ TEST(VfhIndexTest, ClusteredPathProbingEverythingIsExact) {
   check("removed");
 }
 
+// Search with a filter: only accepted ids, exactly the filtered brute force
+// on the exact path and on the clustered path probing everything; on the
+// default clustered path the accepted rows lie far from the query (other
+// "objects"), so it must probe beyond cluster_probes to find them.
+TEST(VfhIndexTest, FilteredSearchReturnsOnlyAcceptedIds) {
+  std::mt19937 rng(77);
+  std::vector<Hist> centers;
+  for (int c = 0; c < 20; ++c) centers.push_back(RandomHistogram(rng));
+  std::vector<Hist> data;
+  std::vector<int64_t> ids;
+  for (int i = 0; i < 3000; ++i) {
+    data.push_back(Perturb(centers[i % 20], rng, 0.25f));
+    ids.push_back(i);
+  }
+  auto object_of = [](int64_t id) { return id % 20; };
+  VfhIndex::Options exact_opt;  // 3000 <= exact_search_max: exact
+  VfhIndex::Options all_opt;
+  all_opt.exact_search_max = 50;
+  all_opt.cluster_probes = 1 << 20;
+  all_opt.rerank = 1 << 20;
+  VfhIndex::Options default_opt;
+  default_opt.exact_search_max = 50;
+  VfhIndex exact(kVfhBins, exact_opt), all(kVfhBins, all_opt),
+      approx(kVfhBins, default_opt);
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    ASSERT_TRUE(exact.Add(ids[i], data[i]).ok());
+    ASSERT_TRUE(all.Add(ids[i], data[i]).ok());
+    ASSERT_TRUE(approx.Add(ids[i], data[i]).ok());
+  }
+  std::size_t found = 0, total = 0;
+  for (int qi = 0; qi < 8; ++qi) {
+    const int64_t own = qi % 20;
+    Hist q = Perturb(centers[own], rng, 0.25f);
+    // Every id but the query's own object, whose rows are all nearest.
+    std::vector<bool> alive(data.size());
+    for (std::size_t i = 0; i < data.size(); ++i) {
+      alive[i] = object_of(ids[i]) != own;
+    }
+    const VfhIndex::Filter accept = [&](int64_t id) {
+      return object_of(id) != own;
+    };
+    for (Metric m : {Metric::kChi2, Metric::kKL, Metric::kL2}) {
+      SCOPED_TRACE(::testing::Message() << "metric=" << MetricName(m)
+                                        << " q=" << qi);
+      const auto want = BruteForce(data, ids, alive, q, 5, m);
+      auto e = exact.Search(q, 5, m, accept);
+      ASSERT_TRUE(e.ok()) << e.status();
+      ExpectSameNeighbors(*e, want);
+      auto a = all.Search(q, 5, m, accept);
+      ASSERT_TRUE(a.ok()) << a.status();
+      ExpectSameNeighbors(*a, want);
+      auto p = approx.Search(q, 5, m, accept);
+      ASSERT_TRUE(p.ok()) << p.status();
+      ASSERT_EQ(p->size(), 5u);
+      for (const Neighbor& n : *p) EXPECT_NE(object_of(n.id), own);
+      std::set<int64_t> want_ids;
+      for (const Neighbor& n : want) want_ids.insert(n.id);
+      for (const Neighbor& n : *p) found += want_ids.count(n.id);
+      total += want.size();
+    }
+  }
+  // Nothing accepted: an empty result, not an error.
+  auto none = approx.Search(data[0], 5, Metric::kChi2,
+                            [](int64_t) { return false; });
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+  const double recall = double(found) / double(total);
+  std::printf("[figure] VfhIndex filtered clustered search recall@5: %.3f\n",
+              recall);
+  // Approximate by design (calibration's fallback for the nearest view of
+  // another object); measured 0.85 on this data.
+  EXPECT_GE(recall, 0.8);
+}
+
+TEST(VfhIndexTest, ReserveAndDescriptorRoundTrip) {
+  std::mt19937 rng(5);
+  VfhIndex index(kVfhBins);
+  index.Reserve(100);
+  std::vector<Hist> data;
+  for (int i = 0; i < 150; ++i) {  // past the reservation: grows as usual
+    data.push_back(RandomHistogram(rng));
+    ASSERT_TRUE(index.Add(10 + i, data.back()).ok());
+  }
+  for (int i = 0; i < 150; i += 7) {
+    auto d = index.Descriptor(10 + i);
+    ASSERT_TRUE(d.ok()) << d.status();
+    EXPECT_EQ(*d, data[i]);
+  }
+  EXPECT_EQ(index.Descriptor(9).status().code(), StatusCode::kNotFound);
+  ASSERT_TRUE(index.Remove(10).ok());
+  EXPECT_EQ(index.Descriptor(10).status().code(), StatusCode::kNotFound);
+}
+
 TEST(VfhIndexTest, RejectsBadInput) {
   VfhIndex index(kVfhBins);
   std::mt19937 rng(1);

@@ -53,7 +53,8 @@ struct Recognition {
 // The in-memory model database: every training view with its descriptors,
 // plus the VFH index over them.
 //
-// Ownership: stores copies of everything added.
+// Ownership: stores copies of everything added (the VFH only once, inside
+// the index).
 // Thread-safety: all methods may be called concurrently. Classify holds a
 // shared lock for its whole run, Add/Remove an exclusive one: a Classify sees
 // the model set wholly before or wholly after a change, never torn.
@@ -100,6 +101,17 @@ class ModelSet {
   // query descriptor or options (k < 1).
   StatusOr<Recognition> Classify(const ViewDescriptor& query,
                                  const ClassifyOptions& options) const;
+
+  // Computes (and caches) the calibration Classify would compute lazily for
+  // these options, building the index's search structures on the way, so
+  // that the first Classify after a load answers at full speed. Same
+  // locking as Classify. kInvalidArgument when options.k < 1; OK on an
+  // empty set (nothing to do).
+  Status Prepare(const ClassifyOptions& options) const;
+
+  // A hint before a bulk load of about `views` views: storage is sized once
+  // instead of doubling while it fills.
+  void Reserve(std::size_t views);
 
   std::size_t size() const;
   std::vector<std::string> Objects() const;

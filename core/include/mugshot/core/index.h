@@ -4,6 +4,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -17,7 +18,10 @@ struct Neighbor {
   float distance = 0.0f;  // HistogramDistance(metric, query, stored)
 };
 
-// Holds copies of the added descriptors (the index owns its memory).
+// Holds copies of the added descriptors (the index owns its memory): each
+// as float values and their square roots (2 x 4 B per bin, ~2.5 KB per VFH
+// view), plus ~8 B per view of list membership once the clustered path is
+// built; ln values only while the index is at most exact_search_max.
 //
 // Search is exact (a linear scan with the requested metric) while the index
 // holds at most Options::exact_search_max descriptors, because at a few
@@ -36,11 +40,12 @@ class VfhIndex {
     // clustered path ~0.1 ms at 10k and ~0.3 ms at 100k, recall@10 >= 0.99.
     std::size_t exact_search_max = 4096;
     // How searches above exact_search_max run. kClusters: an inverted file
-    // over the sqrt (Hellinger) vectors, over the raw ones for L2: k-means
-    // lists (about sqrt(N), built on first use with a fixed seed; rows added
-    // later join their nearest list), the cluster_probes nearest lists
-    // scanned with a dot-product proxy (-sqrt(q).sqrt(x), or |x|^2 - 2 q.x
-    // for L2), the best max(rerank, 4k) re-ranked with the exact metric.
+    // over the sqrt (Hellinger) vectors: k-means lists (about sqrt(N), built
+    // on first use with a fixed seed, the stored rows then renumbered in
+    // list order so a list is contiguous; rows added later join their
+    // nearest list), the cluster_probes nearest lists (to sqrt(q)) scanned
+    // with a proxy (-sqrt(q).sqrt(x); |x - q|^2 for L2), the best
+    // max(rerank, 4k) re-ranked with the exact metric.
     // kKdTree: FLANN randomized kd-trees (the old path; recall@10 ~0.5 at
     // 100k VFH views).
     enum class Approximate { kClusters, kKdTree };
@@ -68,10 +73,33 @@ class VfhIndex {
   StatusOr<std::vector<Neighbor>> Search(const std::vector<float>& query,
                                          std::size_t k, Metric metric) const;
 
+  // Search among the ids for which accept(id) is true only (e.g. the
+  // nearest view of another object). Exact below exact_search_max; above it
+  // the clustered path keeps probing lists (nearest first, beyond
+  // cluster_probes) until cluster_probes lists held accepted rows and it
+  // holds max(rerank, 4k) accepted candidates, so
+  // the cost grows with how far the accepted rows lie (at worst a full
+  // scan of dot products). accept is called under the index's shared lock,
+  // from the calling thread only; it must not call back into the index.
+  using Filter = std::function<bool(int64_t)>;
+  StatusOr<std::vector<Neighbor>> Search(const std::vector<float>& query,
+                                         std::size_t k, Metric metric,
+                                         const Filter& accept) const;
+
+  // Sizes the storage for `views` descriptors at once (a bulk load): no
+  // doubling and re-copying of the matrices while they fill.
+  void Reserve(std::size_t views);
+
+  // The stored descriptor of id (a copy); kNotFound when absent.
+  StatusOr<std::vector<float>> Descriptor(int64_t id) const;
+
   std::size_t size() const;
   int dim() const;
 
  private:
+  StatusOr<std::vector<Neighbor>> SearchImpl(const std::vector<float>& query,
+                                             std::size_t k, Metric metric,
+                                             const Filter* accept) const;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
