@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 #include <pcl/features/normal_3d.h>
 #include <pcl/features/vfh.h>
+#include <pcl/filters/voxel_grid.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/search/kdtree.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -676,6 +678,179 @@ TEST(VfhTest, IndependentOfRangeAlongTheViewRay) {
   for (int i = 0; i < kVfhBins; ++i) l1 += std::abs((*a)[i] - (*b)[i]);
   // Float rounding of the shifted coordinates may move a few points.
   EXPECT_LT(l1 / 500.0, 2e-3);
+}
+
+// ------------------------------------------------------------------ normals
+
+// pcl::NormalEstimation + KdTree, as ComputeDescriptors did before its
+// kd-tree-free normals: the reference for ComputeNormals.
+pcl::PointCloud<pcl::Normal> PclNormals(const Cloud& queries,
+                                        const Cloud& surface, float radius) {
+  pcl::NormalEstimation<Point, pcl::Normal> ne;
+  ne.setInputCloud(std::make_shared<Cloud>(queries));
+  ne.setSearchSurface(std::make_shared<Cloud>(surface));
+  ne.setSearchMethod(std::make_shared<pcl::search::KdTree<Point>>());
+  ne.setRadiusSearch(radius);
+  ne.setViewPoint(0.0f, 0.0f, 0.0f);
+  pcl::PointCloud<pcl::Normal> out;
+  ne.compute(out);
+  return out;
+}
+
+struct NormalAgreement {
+  int both_nan = 0, nan_mismatch = 0, compared = 0;
+  double max_angle = 0.0, max_curvature = 0.0;
+  int over_1e3 = 0;  // normals more than 1e-3 rad apart
+};
+
+bool NormalIsFinite(const pcl::Normal& n) {
+  return std::isfinite(n.normal_x) && std::isfinite(n.normal_y) &&
+         std::isfinite(n.normal_z);
+}
+
+NormalAgreement CompareNormals(const pcl::PointCloud<pcl::Normal>& a,
+                               const pcl::PointCloud<pcl::Normal>& b) {
+  NormalAgreement r;
+  for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    const bool fa = NormalIsFinite(a[i]), fb = NormalIsFinite(b[i]);
+    if (!fa || !fb) {
+      (fa == fb ? r.both_nan : r.nan_mismatch) += 1;
+      continue;
+    }
+    ++r.compared;
+    // Signed: the orientation towards the sensor must agree too.
+    const double dot = a[i].getNormalVector3fMap().cast<double>().dot(
+        b[i].getNormalVector3fMap().cast<double>());
+    const double angle = std::acos(std::clamp(dot, -1.0, 1.0));
+    r.max_angle = std::max(r.max_angle, angle);
+    if (angle > 1e-3) ++r.over_1e3;
+    r.max_curvature = std::max(
+        r.max_curvature, std::abs(double{a[i].curvature} - b[i].curvature));
+  }
+  return r;
+}
+
+// On the real kitchen clusters, at the radius and sampling ComputeDescriptors
+// uses (5 mm voxel centroids as queries, full resolution as the surface).
+// Tolerance: the neighbour sets are identical and only the covariance's
+// summation differs, so the normals agree to float rounding except where the
+// two smallest eigenvalues nearly tie (then any rounding turns the normal):
+// <= 0.2 % of the normals may differ by more than 1e-3 rad.
+TEST(NormalsTest, MatchPclNormalEstimationOnKitchenClusters) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  const auto paths = RefClusterPaths();
+  ASSERT_EQ(paths.size(), 70u);
+  NormalAgreement total;
+  for (std::size_t i = 0; i < paths.size(); i += 7) {
+    RefCluster c;
+    ASSERT_TRUE(LoadRefCluster(paths[i], &c)) << paths[i];
+    Cloud queries;
+    pcl::VoxelGrid<Point> grid;
+    grid.setInputCloud(std::make_shared<Cloud>(c.cloud));
+    grid.setLeafSize(0.005f, 0.005f, 0.005f);
+    grid.filter(queries);
+    ASSERT_GT(queries.size(), 50u);
+    auto ours = ComputeNormals(queries, c.cloud, 0.015f);
+    ASSERT_TRUE(ours.ok()) << ours.status();
+    ASSERT_EQ(ours->size(), queries.size());
+    const NormalAgreement r =
+        CompareNormals(*ours, PclNormals(queries, c.cloud, 0.015f));
+    EXPECT_EQ(r.nan_mismatch, 0) << paths[i];
+    EXPECT_LE(r.over_1e3, std::max(1, r.compared / 500)) << paths[i];
+    total.compared += r.compared;
+    total.both_nan += r.both_nan;
+    total.nan_mismatch += r.nan_mismatch;
+    total.over_1e3 += r.over_1e3;
+    total.max_angle = std::max(total.max_angle, r.max_angle);
+    total.max_curvature = std::max(total.max_curvature, r.max_curvature);
+  }
+  EXPECT_GT(total.compared, 1000);
+  EXPECT_LT(total.max_curvature, 1e-3);
+  std::printf(
+      "[figure] normals vs pcl::NormalEstimation (10 kitchen clusters, r 1.5 "
+      "cm): %d compared, %d > 1e-3 rad, max angle %.2e rad, max |dcurv| "
+      "%.1e, NaN mismatches %d\n",
+      total.compared, total.over_1e3, total.max_angle, total.max_curvature,
+      total.nan_mismatch);
+}
+
+// A tilted, noisy plane with a hole, NaN points (in the surface and among
+// the queries) and isolated points with no neighbour within the radius.
+TEST(NormalsTest, MatchPclWithHoleNaNsAndIsolatedPoints) {
+  std::mt19937 rng(77);
+  std::normal_distribution<double> noise(0.0, 0.0005);
+  const Eigen::Vector3d normal =
+      Eigen::Vector3d(0.2, -0.6, -1.0).normalized();  // towards the sensor
+  const Eigen::Vector3d e1 = normal.unitOrthogonal(), e2 = normal.cross(e1);
+  const Eigen::Vector3d origin(0.05, 0.1, 0.9);
+  Cloud surface;
+  for (double u = -0.05; u <= 0.05; u += 0.002) {
+    for (double v = -0.05; v <= 0.05; v += 0.002) {
+      if (u * u + v * v < 0.015 * 0.015) continue;  // the hole
+      surface.push_back(
+          MakePoint(origin + u * e1 + v * e2 + noise(rng) * normal));
+    }
+  }
+  Point nan_point;
+  nan_point.x = nan_point.y = nan_point.z = kNaN;
+  for (std::size_t i = 0; i < surface.size(); i += 50) {
+    surface.insert(surface.begin() + i, nan_point);
+  }
+  surface.push_back(MakePoint(origin + Eigen::Vector3d(0.3, 0.0, 0.0)));
+  surface.push_back(MakePoint(origin + Eigen::Vector3d(0.0, 0.3, 0.0)));
+  surface.is_dense = false;
+  const Cloud& queries = surface;  // every point, NaNs included
+
+  auto ours = ComputeNormals(queries, surface, 0.01f);
+  ASSERT_TRUE(ours.ok()) << ours.status();
+  ASSERT_EQ(ours->size(), queries.size());
+  const NormalAgreement r =
+      CompareNormals(*ours, PclNormals(queries, surface, 0.01f));
+  EXPECT_EQ(r.nan_mismatch, 0);
+  // The NaN queries and the two isolated points.
+  const int nan_queries = static_cast<int>((surface.size() - 2 + 49) / 51);
+  EXPECT_GE(r.both_nan, nan_queries + 2);
+  EXPECT_LE(r.both_nan, nan_queries + 3);
+  EXPECT_GT(r.compared, 2000);
+  EXPECT_LE(r.over_1e3, r.compared / 500);
+  EXPECT_LT(r.max_curvature, 1e-3);
+  // And both are right: the normals face the sensor, along the plane's.
+  int off = 0;
+  for (const auto& n : *ours) {
+    if (!NormalIsFinite(n)) continue;
+    if (n.getNormalVector3fMap().cast<double>().dot(normal) < 0.98) ++off;
+  }
+  EXPECT_LE(off, r.compared / 100);
+  std::printf(
+      "[figure] normals vs pcl::NormalEstimation (plane with hole and NaNs): "
+      "%d compared, %d both NaN, max angle %.2e rad\n",
+      r.compared, r.both_nan, r.max_angle);
+}
+
+TEST(NormalsTest, RejectsBadRadiusAndHandlesEmptySurface) {
+  const Cloud box = TestBox();
+  EXPECT_EQ(ComputeNormals(box, box, 0.0f).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(ComputeNormals(box, box, kNaN).status().code(),
+            StatusCode::kInvalidArgument);
+  auto none = ComputeNormals(box, Cloud(), 0.01f);
+  ASSERT_TRUE(none.ok()) << none.status();
+  ASSERT_EQ(none->size(), box.size());
+  EXPECT_FALSE(NormalIsFinite((*none)[0]));
+}
+
+// Below kMinClusterPoints the descriptor is refused before any normal is
+// computed, however dense the points are.
+TEST(ComputeDescriptorsTest, DenseClusterBelowMinimumIsRejected) {
+  Cloud tiny;
+  for (int i = 0; i < kMinClusterPoints - 1; ++i) {
+    tiny.push_back(
+        MakePoint(Eigen::Vector3d(0.001 * (i % 6), 0.001 * (i / 6), 0.8)));
+  }
+  const auto d = ComputeDescriptors(tiny, std::nullopt, DescriptorOptions());
+  EXPECT_EQ(d.status().code(), StatusCode::kInvalidArgument);
+  tiny.push_back(MakePoint(Eigen::Vector3d(0.0, 0.0051, 0.8)));
+  EXPECT_TRUE(ComputeDescriptors(tiny, std::nullopt, DescriptorOptions()).ok());
 }
 
 TEST(VfhTest, RejectsMismatchedNormals) {

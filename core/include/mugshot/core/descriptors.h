@@ -91,6 +91,19 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
     const DescriptorOptions& options);
 
+// The normals ComputeDescriptors uses: for each query point, the plane of
+// the `surface` points strictly closer than radius_m, oriented towards the
+// origin (the sensor); curvature as PCL defines it. Equal, up to float
+// rounding, to pcl::NormalEstimation with a KdTree radius search on the same
+// surface (same neighbour set; the covariance is summed in a different order
+// and precision). NaN surface points are ignored; a NaN query, or one with
+// fewer than 3 neighbours, gets a NaN normal (as PCL). Output: one normal
+// per query, same order. Errors: kInvalidArgument for a non-finite or
+// non-positive radius. Thread-safe.
+StatusOr<pcl::PointCloud<pcl::Normal>> ComputeNormals(const Cloud& queries,
+                                                      const Cloud& surface,
+                                                      float radius_m);
+
 // VFH of a cluster with the caller's normals (one per point, same order),
 // viewpoint at the origin. Points with a NaN position or normal are skipped;
 // fewer than 3 usable points -> kInvalidArgument. renormalize=false returns
