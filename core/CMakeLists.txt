@@ -6,6 +6,7 @@ add_library(mugshot_core
   src/segmentation.cc
   src/descriptors.cc
   src/planar.cc
+  src/scene_refine.cc
   src/index.cc
   src/classifier.cc
   src/pipeline.cc

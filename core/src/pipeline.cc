@@ -159,6 +159,16 @@ std::size_t Limit(std::size_t n, int max_objects) {
   return max_objects > 0 ? std::min<std::size_t>(n, max_objects) : n;
 }
 
+// kDeadlineExceeded once options.cancelled() says so.
+Status CheckCancelled(const PipelineOptions& options, std::size_t done,
+                      std::size_t total) {
+  if (!options.cancelled || !options.cancelled()) return OkStatus();
+  return Status(StatusCode::kDeadlineExceeded,
+                "recognition cancelled (deadline passed) after segmentation "
+                "and " + std::to_string(done) + " of " +
+                    std::to_string(total) + " objects");
+}
+
 }  // namespace
 
 StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
@@ -172,7 +182,9 @@ StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
   result.plane = seg->plane;
   const std::optional<Eigen::Vector4f> plane = seg->plane.coefficients;
   const std::size_t n = Limit(seg->objects.size(), options.max_objects);
+  MUGSHOT_RETURN_IF_ERROR(CheckCancelled(options, 0, n));
   for (std::size_t i = 0; i < n; ++i) {
+    if (i > 0) MUGSHOT_RETURN_IF_ERROR(CheckCancelled(options, i, n));
     ObjectCluster& cluster = seg->objects[i];
     if (!cluster.cloud) continue;
     ObjectResult obj;

@@ -22,11 +22,15 @@
 #include <memory>
 #include <unordered_map>
 
-#include "planar.h"
+#include <Eigen/Eigenvalues>
 #include <numeric>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "planar.h"
+#include "scene_refine.h"
 
 namespace mugshot {
 namespace {
@@ -55,6 +59,18 @@ constexpr size_t kRansacSampleVoxels = 4000;
 // that does not ("floating") is usually a piece of an object cut off by a
 // depth shadow (a bottle's handle, a bowl's outer wall behind its rim).
 constexpr float kContactSlackM = 0.015f;
+// Noise-adaptive object cut (organized path): residuals within kNoiseBandM
+// of the plane, every kNoiseStride-th pixel, cut at kNoiseCutSigmas sigma
+// (a Gaussian tail beyond 3.5 sigma is 2.3e-4 of the table: isolated points
+// far sparser than the clustering tolerance).
+constexpr float kNoiseBandM = 0.04f;
+constexpr int kNoiseStride = 7;
+constexpr float kNoiseCutSigmas = 3.5f;
+constexpr float kTolSigmas = 3.0f;
+constexpr float kMaxNoiseToleranceM = 0.03f;
+// Two clusters standing on the same footprint (convex hulls on the plane
+// overlapping by half the smaller one) are one object.
+constexpr float kFootprintMergeOverlap = 0.5f;
 // A floating cluster joins the nearest other cluster within this many
 // cluster tolerances: Kinect shadows around handles are ~2-2.5 cm wide, the
 // gap between a bowl's inner and outer wall at its silhouette ~3.5 cm.
@@ -340,6 +356,78 @@ class PlaneFrame {
     hull_.clear();
     if (h.size() < 3) return;  // degenerate: nothing is inside
     for (const auto& p : h) hull_.push_back(p.cast<float>());
+    lo_ = hi_ = hull_[0];
+    for (const auto& p : hull_) {
+      lo_ = lo_.cwiseMin(p);
+      hi_ = hi_.cwiseMax(p);
+    }
+  }
+
+  // Marks the cells of a `cell`-sized grid over the hull's box that lie
+  // wholly inside the hull (all four corners inside: it is convex), so that
+  // InsideRaster answers most queries with one look-up. At most max_cells.
+  void BuildRaster(float cell, int max_cells) {
+    raster_.clear();
+    if (hull_.size() < 3) return;
+    const Eigen::Vector2f size = hi_ - lo_;
+    cell = std::max(cell, std::sqrt(size.x() * size.y() /
+                                    static_cast<float>(max_cells)));
+    if (!(cell > 0.0f)) return;
+    inv_cell_ = 1.0f / cell;
+    rw_ = static_cast<int>(size.x() * inv_cell_) + 1;
+    rh_ = static_cast<int>(size.y() * inv_cell_) + 1;
+    std::vector<char> corner(static_cast<size_t>(rw_ + 1) * (rh_ + 1));
+    for (int y = 0; y <= rh_; ++y) {
+      for (int x = 0; x <= rw_; ++x) {
+        corner[static_cast<size_t>(y) * (rw_ + 1) + x] =
+            InsideFast(lo_ + Eigen::Vector2f(x, y) * cell);
+      }
+    }
+    raster_.assign(static_cast<size_t>(rw_) * rh_, 0);
+    for (int y = 0; y < rh_; ++y) {
+      for (int x = 0; x < rw_; ++x) {
+        const size_t c = static_cast<size_t>(y) * (rw_ + 1) + x;
+        raster_[static_cast<size_t>(y) * rw_ + x] =
+            corner[c] && corner[c + 1] && corner[c + rw_ + 1] &&
+            corner[c + rw_ + 2];
+      }
+    }
+  }
+  bool InsideRaster(const Eigen::Vector2f& q) const {
+    if (!raster_.empty()) {
+      const Eigen::Vector2f r = (q - lo_) * inv_cell_;
+      if (r.x() >= 0 && r.y() >= 0 && r.x() < rw_ && r.y() < rh_ &&
+          raster_[static_cast<size_t>(r.y()) * rw_ + static_cast<int>(r.x())]) {
+        return true;
+      }
+    }
+    return InsideFast(q);
+  }
+
+  // Same answer as Inside (up to float rounding on the boundary) in
+  // O(log hull size): a box test, then a binary search for the fan triangle
+  // from vertex 0 that holds q. For per-pixel tests on organized frames.
+  bool InsideFast(const Eigen::Vector2f& q) const {
+    const int n = static_cast<int>(hull_.size());
+    if (n < 3) return false;
+    if (q.x() < lo_.x() || q.y() < lo_.y() || q.x() > hi_.x() ||
+        q.y() > hi_.y()) {
+      return false;
+    }
+    if (Cross(hull_[0], hull_[1], q) < 0 ||
+        Cross(hull_[0], hull_[n - 1], q) > 0) {
+      return false;
+    }
+    int lo = 1, hi = n - 1;
+    while (hi - lo > 1) {
+      const int mid = (lo + hi) / 2;
+      if (Cross(hull_[0], hull_[mid], q) >= 0) {
+        lo = mid;
+      } else {
+        hi = mid;
+      }
+    }
+    return Cross(hull_[lo], hull_[lo + 1], q) >= 0;
   }
 
   bool Inside(const Eigen::Vector2f& q) const {
@@ -359,6 +447,10 @@ class PlaneFrame {
   Eigen::Vector4f plane_;
   Eigen::Vector3f u_, v_;
   std::vector<Eigen::Vector2f> hull_;
+  Eigen::Vector2f lo_ = Eigen::Vector2f::Zero(), hi_ = Eigen::Vector2f::Zero();
+  std::vector<char> raster_;  // BuildRaster: cell wholly inside the hull
+  float inv_cell_ = 0.0f;
+  int rw_ = 0, rh_ = 0;
 };
 
 // --- Candidates --------------------------------------------------------------
@@ -386,9 +478,10 @@ Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
 // hull reaching them would let a whole distant wall count as "on the table".
 // Connectivity is 8-neighbourhood on a kPatchCellM grid in plane coordinates.
 constexpr float kPatchCellM = 0.03f;
+// weight[i]: full-resolution points that projected[i] stands for.
 std::vector<Eigen::Vector2f> LargestPatch(
     const std::vector<Eigen::Vector2f>& projected,
-    const std::vector<int>& voxels, const Grid& grid) {
+    const std::vector<int>& weight_of) {
   if (projected.size() < 3) return projected;
   std::unordered_map<uint64_t, int> cell_id;
   std::vector<int> cell_of(projected.size());
@@ -423,7 +516,7 @@ std::vector<Eigen::Vector2f> LargestPatch(
   }
   std::vector<long> weight(cells.size(), 0);
   for (size_t i = 0; i < projected.size(); ++i) {
-    weight[find(cell_of[i])] += grid.weight[voxels[i]];
+    weight[find(cell_of[i])] += weight_of[i];
   }
   const int best = static_cast<int>(
       std::max_element(weight.begin(), weight.end()) - weight.begin());
@@ -504,13 +597,16 @@ std::vector<Candidate> FitCandidates(const Grid& grid,
 
     cand.frame = std::make_unique<PlaneFrame>(cand.plane);
     std::vector<Eigen::Vector2f> projected;
+    std::vector<int> weights;
     projected.reserve(inliers.size());
+    weights.reserve(inliers.size());
     for (int v : inliers) {
       projected.push_back(
           cand.frame->Project(grid.centroids->points[v].getVector3fMap()));
+      weights.push_back(grid.weight[v]);
       taken[v] = 1;
     }
-    cand.frame->BuildHull(LargestPatch(projected, inliers, grid));
+    cand.frame->BuildHull(LargestPatch(projected, weights));
     remaining_weight -= cand.weight;
     cand.inliers = std::move(inliers);
     out.push_back(std::move(cand));
@@ -681,15 +777,19 @@ long SupportedWeight(const Grid& grid, const std::vector<Candidate>& cands,
 // one that does not (a wall behind a table supports nothing once the table's
 // own points are excluded); among equals, more points (full resolution, so
 // nearer planes weigh more) and a plane facing the sensor win.
-size_t ChooseCandidate(const Grid& grid, std::vector<Candidate>* cands,
-                       const SegmentationOptions& options) {
+// supported_weight(i): full-res points of the clusters standing on
+// candidate i (SupportedWeight, or its organized-frame estimate).
+template <typename SupportedFn>
+size_t ChooseCandidate(std::vector<Candidate>* cands,
+                       const SegmentationOptions& options,
+                       SupportedFn&& supported_weight) {
   if (cands->size() == 1) return 0;
   size_t best = 0;
   bool best_supports = false;
   double best_score = -1;
   for (size_t i = 0; i < cands->size(); ++i) {
     Candidate& c = (*cands)[i];
-    c.supported = SupportedWeight(grid, *cands, i, options);
+    c.supported = supported_weight(i);
     const bool supports = c.supported >= options.min_cluster_points;
     const double facing = std::min(1.0f, c.facing / kFullFacingCos);
     const double score = facing * static_cast<double>(c.weight + c.supported);
@@ -794,6 +894,14 @@ std::vector<ObjectCluster> MapToFullResolution(
   return out;
 }
 
+Status TooFewPoints(long finite, const SegmentationOptions& options) {
+  return InvalidArgumentError(
+      "scene has " + std::to_string(finite) + " finite points within " +
+      std::to_string(options.max_range_m) +
+      " m of the sensor, fewer than min_cluster_points (" +
+      std::to_string(options.min_cluster_points) + ")");
+}
+
 Status ValidateOptions(const SegmentationOptions& o) {
   auto bad = [](const std::string& what) {
     return InvalidArgumentError("SegmentationOptions: " + what);
@@ -837,24 +945,804 @@ Status ValidateOptions(const SegmentationOptions& o) {
   return OkStatus();
 }
 
+// --- Organized frames --------------------------------------------------------
+//
+// A depth image back-projected through a pinhole camera keeps neighbouring
+// surface points in neighbouring pixels, so the voxel hash is not needed:
+// the candidate planes are fitted and scored on a strided pixel subsample,
+// and the objects are connected components of the pixel grid. The decisions
+// are the voxel path's (same candidates, walls, choice, floating fragments,
+// flat residue, full-resolution sizes); only where they are computed
+// changes. Per VGA frame: one pass over the pixels for the plane's inliers
+// and the object mask, union-find over the mask, everything else on the
+// ~15-19k samples.
+
+// Pixel stride of the subsample for plane fitting and candidate scoring:
+// every 4th pixel of every 4th row. It stands in for the voxel grid: at
+// 0.5-2 m a sample covers 4-15 mm, the scale of the 5 mm voxels.
+constexpr int kSampleStride = 4;
+// Pinhole check (IsPinholeImage): this share of the samples must reproject
+// within kPinholeMaxResidualPx of their own pixel.
+constexpr double kPinholeMinShare = 0.99;
+constexpr double kPinholeMaxResidualPx = 1.0;
+constexpr long kPinholeMinSamples = 32;
+// RANSAC: fixed seed (repeatable answers), PCL's stopping rule.
+constexpr uint32_t kRansacSeed = 12345;
+constexpr double kRansacConfidence = 0.99;
+// Hypotheses are scored in blocks of this many points and abandoned once the
+// rest of the points cannot lift them above the best one.
+constexpr int kRansacBlock = 128;
+// Hypotheses are scored on at most this many samples (an even subsample).
+constexpr size_t kRansacSamplePixels = 2000;
+
+// True when the cloud is organized and its pixel (u, v) is where its point
+// projects through some pinhole camera (fx, fy, cx, cy fitted by least
+// squares on the samples). Only then are pixel neighbours also neighbours
+// in space; anything else (points scattered into a grid, a cloud already
+// moved to another frame) takes the voxel path.
+bool IsPinholeImage(const Cloud& scene) {
+  const int w = static_cast<int>(scene.width);
+  const int h = static_cast<int>(scene.height);
+  if (w < 2 || h < 2 || scene.size() != static_cast<size_t>(w) * h) {
+    return false;
+  }
+  double n = 0, sx = 0, sxx = 0, sxu = 0, su = 0;
+  double sy = 0, syy = 0, syv = 0, sv = 0;
+  long finite = 0;
+  for (int v = 0; v < h; v += kSampleStride) {
+    for (int u = 0; u < w; u += kSampleStride) {
+      const Point& p = scene.points[static_cast<size_t>(v) * w + u];
+      if (!IsFinite(p)) continue;
+      ++finite;
+      if (!(p.z > 0.0f)) continue;
+      const double x = p.x / p.z, y = p.y / p.z;
+      n += 1;
+      sx += x, sxx += x * x, sxu += x * u, su += u;
+      sy += y, syy += y * y, syv += y * v, sv += v;
+    }
+  }
+  if (finite < kPinholeMinSamples || n < kPinholeMinSamples) return false;
+  const double dx = n * sxx - sx * sx, dy = n * syy - sy * sy;
+  if (!(dx > 0) || !(dy > 0)) return false;
+  const double fx = (n * sxu - sx * su) / dx;
+  const double cx = (su - fx * sx) / n;
+  const double fy = (n * syv - sy * sv) / dy;
+  const double cy = (sv - fy * sy) / n;
+  if (!(fx > 0) || !(fy > 0) || !std::isfinite(cx) || !std::isfinite(cy)) {
+    return false;
+  }
+  long good = 0;
+  for (int v = 0; v < h; v += kSampleStride) {
+    for (int u = 0; u < w; u += kSampleStride) {
+      const Point& p = scene.points[static_cast<size_t>(v) * w + u];
+      if (!IsFinite(p) || !(p.z > 0.0f)) continue;
+      const double ru = fx * p.x / p.z + cx - u;
+      const double rv = fy * p.y / p.z + cy - v;
+      if (std::abs(ru) <= kPinholeMaxResidualPx &&
+          std::abs(rv) <= kPinholeMaxResidualPx) {
+        ++good;
+      }
+    }
+  }
+  return good >= kPinholeMinShare * static_cast<double>(finite);
+}
+
+// The valid (finite, in range) pixels of every kSampleStride-th row and
+// column, as a small grid of their own.
+struct Samples {
+  int w = 0, h = 0;
+  std::vector<Eigen::Vector3f> pt;  // per cell; meaningful where ok
+  std::vector<char> ok;
+  std::vector<int> valid;  // cells with ok set, raster order
+  double scale = 1.0;      // full-res valid points per valid sample (est.)
+};
+
+// Finite and within range in one comparison: a NaN coordinate makes the sum
+// NaN and an infinite one makes it infinite, and both compare false.
+bool InRange(const Point& p, float max_range_sq) {
+  return p.x * p.x + p.y * p.y + p.z * p.z <= max_range_sq;
+}
+
+void BuildSamples(const Cloud& scene, float max_range, Samples* s) {
+  const int w = static_cast<int>(scene.width);
+  const int h = static_cast<int>(scene.height);
+  const float max_range_sq = max_range * max_range;
+  s->w = (w + kSampleStride - 1) / kSampleStride;
+  s->h = (h + kSampleStride - 1) / kSampleStride;
+  s->pt.assign(static_cast<size_t>(s->w) * s->h, Eigen::Vector3f::Zero());
+  s->ok.assign(s->pt.size(), 0);
+  for (int b = 0; b < s->h; ++b) {
+    for (int a = 0; a < s->w; ++a) {
+      const Point& p = scene.points[static_cast<size_t>(b) * kSampleStride * w +
+                                    static_cast<size_t>(a) * kSampleStride];
+      if (!InRange(p, max_range_sq)) continue;
+      const int c = b * s->w + a;
+      s->pt[c] = p.getVector3fMap();
+      s->ok[c] = 1;
+      s->valid.push_back(c);
+    }
+  }
+}
+
+// Plane through the largest weight of points within thr, hypotheses from
+// random triples. Iterations stop as PCL's RandomSampleConsensus stops
+// (enough for kRansacConfidence given the best inlier share so far), at
+// most max_iterations.
+bool Ransac(const std::vector<Eigen::Vector3f>& pts,
+            const std::vector<float>& weight, float thr, int max_iterations,
+            std::mt19937* rng, Eigen::Vector4f* out) {
+  const int n = static_cast<int>(pts.size());
+  if (n < 3) return false;
+  const int blocks = (n + kRansacBlock - 1) / kRansacBlock;
+  std::vector<double> rest(blocks + 1, 0.0);  // weight of blocks >= b
+  for (int b = blocks - 1; b >= 0; --b) {
+    double sum = 0;
+    for (int k = b * kRansacBlock; k < std::min(n, (b + 1) * kRansacBlock);
+         ++k) {
+      sum += weight[k];
+    }
+    rest[b] = rest[b + 1] + sum;
+  }
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  double best_score = -1;
+  double needed = max_iterations;
+  int iterations = 0, skipped = 0;
+  const int max_skipped = 10 * max_iterations;
+  while (iterations < max_iterations && iterations < needed &&
+         skipped < max_skipped) {
+    const int i0 = pick(*rng), i1 = pick(*rng), i2 = pick(*rng);
+    Eigen::Vector3f nrm = (pts[i1] - pts[i0]).cross(pts[i2] - pts[i0]);
+    const float len = nrm.norm();
+    if (i0 == i1 || i0 == i2 || i1 == i2 || !(len > 1e-12f)) {
+      ++skipped;
+      continue;
+    }
+    ++iterations;
+    nrm /= len;
+    const float d = -nrm.dot(pts[i0]);
+    double score = 0;
+    int count = 0;
+    bool abandoned = false;
+    for (int b = 0; b < blocks && !abandoned; ++b) {
+      const int end = std::min(n, (b + 1) * kRansacBlock);
+      for (int k = b * kRansacBlock; k < end; ++k) {
+        if (std::abs(nrm.dot(pts[k]) + d) <= thr) {
+          score += weight[k];
+          ++count;
+        }
+      }
+      abandoned = score + rest[b + 1] <= best_score;
+    }
+    if (abandoned || score <= best_score) continue;
+    best_score = score;
+    *out = Eigen::Vector4f(nrm.x(), nrm.y(), nrm.z(), d);
+    const double share = static_cast<double>(count) / n;
+    const double p_all = share * share * share;
+    if (p_all >= 1.0) {
+      needed = 0;
+    } else if (p_all > 0.0) {
+      needed = std::log(1.0 - kRansacConfidence) / std::log(1.0 - p_all);
+    }
+  }
+  return best_score > 0;
+}
+
+// Least-squares plane of the points (smallest principal axis through their
+// mean), as PCL's optimizeModelCoefficients computes it on voxels: each
+// pixel weighted by its footprint z^2, so that the fit, like the voxel
+// grid's, weighs the surface by area rather than by pixel count.
+Eigen::Vector4f RefitPlane(const std::vector<Eigen::Vector3f>& pts,
+                           const std::vector<int>& which) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double total = 0;
+  for (int i : which) {
+    const double w = static_cast<double>(pts[i].z()) * pts[i].z();
+    mean += w * pts[i].cast<double>();
+    total += w;
+  }
+  mean /= total;
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (int i : which) {
+    const double w = static_cast<double>(pts[i].z()) * pts[i].z();
+    const Eigen::Vector3d q = pts[i].cast<double>() - mean;
+    cov += w * q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(cov);
+  const Eigen::Vector3d n = eig.eigenvectors().col(0);
+  return Eigen::Vector4d(n.x(), n.y(), n.z(), -n.dot(mean)).cast<float>();
+}
+
+// LargestPatch on the samples. Connectivity is that of the pixels between
+// them: two inlier samples next to each other in the sample grid are joined
+// when every pixel on the row (column) between them is a plane inlier and
+// no step along it exceeds two patch cells, the gap the voxel path's
+// 8-neighbourhood of kPatchCellM cells bridges. (Plane-coordinate cells of
+// the samples themselves would break a plane seen at a grazing angle, whose
+// samples lie far more than a cell apart.)
+std::vector<Eigen::Vector2f> LargestPatchOrganized(
+    const Cloud& scene, const Samples& s, const std::vector<int>& inliers,
+    const std::vector<int>& cand_of, int k, const Eigen::Vector4f& plane,
+    float thr, const PlaneFrame& frame) {
+  const int w = static_cast<int>(scene.width);
+  const int h = static_cast<int>(scene.height);
+  const float step_sq = 4.0f * kPatchCellM * kPatchCellM;
+  std::vector<int> parent(s.pt.size(), -1);
+  for (int c : inliers) parent[c] = c;
+  auto root = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  // The pixel path from sample c to the next sample along (du, dv).
+  auto path_ok = [&](int c, int du, int dv) {
+    const int u0 = (c % s.w) * kSampleStride, v0 = (c / s.w) * kSampleStride;
+    Eigen::Vector3f prev = s.pt[c];
+    for (int t = 1; t <= kSampleStride; ++t) {
+      const int u = u0 + t * du, v = v0 + t * dv;
+      if (u >= w || v >= h) return false;
+      const Eigen::Vector3f p =
+          scene.points[static_cast<size_t>(v) * w + u].getVector3fMap();
+      // Negated comparisons: a NaN point fails them.
+      if (!(std::abs(plane.head<3>().dot(p) + plane[3]) <= thr)) return false;
+      if (!((p - prev).squaredNorm() <= step_sq)) return false;
+      prev = p;
+    }
+    return true;
+  };
+  for (int c : inliers) {
+    const int a = c % s.w, b = c / s.w;
+    if (a + 1 < s.w && cand_of[c + 1] == k && path_ok(c, 1, 0)) {
+      const int x = root(c), y = root(c + 1);
+      if (x != y) parent[std::max(x, y)] = std::min(x, y);
+    }
+    if (b + 1 < s.h && cand_of[c + s.w] == k && path_ok(c, 0, 1)) {
+      const int x = root(c), y = root(c + s.w);
+      if (x != y) parent[std::max(x, y)] = std::min(x, y);
+    }
+  }
+  std::vector<int> count(s.pt.size(), 0);
+  int best = -1;
+  for (int c : inliers) {
+    const int r = root(c);
+    ++count[r];
+    if (best < 0 || count[r] > count[best] ||
+        (count[r] == count[best] && r < best)) {
+      best = r;
+    }
+  }
+  std::vector<Eigen::Vector2f> out;
+  for (int c : inliers) {
+    if (root(c) == best) out.push_back(frame.Project(s.pt[c]));
+  }
+  return out;
+}
+
+// FitCandidates on the samples: inliers are sample cells, weights are
+// estimated full-res points (samples x Samples::scale). cand_of[cell] is
+// the candidate whose inliers hold the cell, -1 for none.
+std::vector<Candidate> FitCandidatesOrganized(
+    const Cloud& scene, const Samples& s, long full_valid,
+    const SegmentationOptions& options, std::vector<int>* cand_of) {
+  std::vector<Candidate> out;
+  cand_of->assign(s.pt.size(), -1);
+  std::vector<int> remaining = s.valid;
+  long remaining_weight = full_valid;
+  long first_weight = 0;
+  const float thr = options.plane_distance_threshold_m;
+  std::mt19937 rng(kRansacSeed);
+  std::vector<Eigen::Vector3f> sub;
+  std::vector<float> sub_weight;
+  for (int k = 0; k < kMaxPlaneCandidates && remaining.size() >= 3; ++k) {
+    if (k > 0 && remaining_weight < kMinCandidateShare * first_weight) break;
+    // Hypotheses scored on an even subsample, weighted by z^2 (a pixel's
+    // footprint) so that, as with voxels, a surface counts by its area and
+    // near clutter does not outweigh the support.
+    const size_t stride = remaining.size() / kRansacSamplePixels + 1;
+    sub.clear();
+    sub_weight.clear();
+    for (size_t i = 0; i < remaining.size(); i += stride) {
+      const Eigen::Vector3f& p = s.pt[remaining[i]];
+      sub.push_back(p);
+      sub_weight.push_back(p.z() * p.z());
+    }
+    Eigen::Vector4f coarse;
+    if (!Ransac(sub, sub_weight, thr, options.plane_max_iterations, &rng,
+                &coarse)) {
+      break;
+    }
+    auto select = [&](const Eigen::Vector4f& plane) {
+      std::vector<int> in;
+      for (int c : remaining) {
+        if (std::abs(plane.head<3>().dot(s.pt[c]) + plane[3]) <= thr) {
+          in.push_back(c);
+        }
+      }
+      return in;
+    };
+    std::vector<int> inliers = select(coarse);
+    if (inliers.size() < 3) break;
+    Eigen::Vector4f refined = RefitPlane(s.pt, inliers);
+    if (!refined.allFinite()) refined = coarse;
+    inliers = select(refined);
+    if (inliers.size() < 3) break;
+
+    Candidate cand;
+    cand.plane = Orient(Eigen::VectorXf(refined));
+    if (!cand.plane.allFinite() || cand.plane.head<3>().norm() < 0.5f) break;
+    cand.weight = std::lround(static_cast<double>(inliers.size()) * s.scale);
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (int c : inliers) centroid += s.pt[c].cast<double>();
+    if (k == 0) first_weight = cand.weight;
+    if (cand.weight < options.min_cluster_points ||
+        cand.weight < kMinCandidateShare * first_weight) {
+      break;
+    }
+    centroid /= static_cast<double>(inliers.size());
+    const Eigen::Vector3f ray = centroid.cast<float>().normalized();
+    cand.facing = std::abs(ray.dot(cand.plane.head<3>()));
+    if (!std::isfinite(cand.facing)) cand.facing = 0.0f;
+
+    cand.frame = std::make_unique<PlaneFrame>(cand.plane);
+    for (int c : inliers) (*cand_of)[c] = k;
+    cand.frame->BuildHull(LargestPatchOrganized(scene, s, inliers, *cand_of,
+                                                k, cand.plane, thr,
+                                                *cand.frame));
+    remaining_weight -= cand.weight;
+    cand.inliers = std::move(inliers);
+    out.push_back(std::move(cand));
+
+    std::vector<int> next;
+    next.reserve(remaining.size());
+    for (int c : remaining) {
+      if ((*cand_of)[c] < 0) next.push_back(c);
+    }
+    remaining = std::move(next);
+  }
+  return out;
+}
+
+// One connected component of the pixel (or sample) grid.
+struct PixelCluster {
+  long points = 0;  // grid cells
+  float min_height = std::numeric_limits<float>::infinity();
+  float max_height = -std::numeric_limits<float>::infinity();
+  Eigen::Vector2f lo = Eigen::Vector2f::Constant(
+      std::numeric_limits<float>::infinity());  // plane-coordinate box
+  Eigen::Vector2f hi = -lo;
+};
+
+int FindRootPtr(int* parent, int i) {
+  while (parent[i] != i) i = parent[i] = parent[parent[i]];
+  return i;
+}
+
+// ClusterVoxels on a w x h grid: `cells` are the cells above the plane and
+// inside its extent, in raster order; at(i) is cell i's point.
+//
+// Euclidean clustering on the grid: a cell joins the previous mask cell of
+// its row and of its column, however many unmasked cells (NaN, the plane,
+// a wall) lie between, and its two upper diagonal neighbours, whenever the
+// two points are within cluster_tolerance_m. So a depth shadow or a strip
+// of floor seen through a gap does not split a surface whose two sides are
+// within the tolerance in space, as 3D Euclidean clustering would not.
+// Floating fragments then join the nearest other component within
+// kAttachTolerances tolerances (searched among the components' outline
+// cells, where the nearest points of two components lie), and flat residue
+// is dropped. Returns the clusters; (*label)[i] is i's cluster or -1.
+// Every pass runs over `cells`, never over the whole grid.
+template <typename PointAt>
+std::vector<PixelCluster> ClusterGrid(int w, int h,
+                                      const std::vector<int>& cells,
+                                      PointAt at, const PlaneFrame& frame,
+                                      const SegmentationOptions& options,
+                                      std::vector<int>* label) {
+  const float tol = options.cluster_tolerance_m;
+  const float tol_sq = tol * tol;
+  const size_t n = static_cast<size_t>(w) * h;
+  label->assign(n, -1);
+  int* parent = label->data();
+  // Roots are the smallest index of their component, so every parent
+  // precedes its child in raster order. parent[j] >= 0 marks the cells
+  // already visited, i.e. the masked ones before the current cell.
+  auto join = [&](int a, int b) {
+    a = FindRootPtr(parent, a);
+    b = FindRootPtr(parent, b);
+    if (a == b) return;
+    if (a < b) {
+      parent[b] = a;
+    } else {
+      parent[a] = b;
+    }
+  };
+  std::vector<int> last_in_col(w, -1);
+  int v = 0, row_start = 0, last_in_row = -1;
+  for (const int i : cells) {
+    while (i >= row_start + w) {
+      ++v;
+      row_start += w;
+      last_in_row = -1;
+    }
+    const int u = i - row_start;
+    parent[i] = i;
+    const Eigen::Vector3f p = at(i);
+    auto link = [&](int j) {
+      if ((at(j) - p).squaredNorm() > tol_sq) return false;
+      join(i, j);
+      return true;
+    };
+    const bool left = last_in_row >= 0 && link(last_in_row) && last_in_row == i - 1;
+    const bool up =
+        last_in_col[u] >= 0 && link(last_in_col[u]) && last_in_col[u] == i - w;
+    // With both direct neighbours joined, the diagonal ones are almost
+    // always joined through them already: skip the two look-ups.
+    if (v > 0 && !(left && up)) {
+      if (u > 0 && parent[i - w - 1] >= 0) link(i - w - 1);
+      if (u + 1 < w && parent[i - w + 1] >= 0) link(i - w + 1);
+    }
+    last_in_row = i;
+    last_in_col[u] = i;
+  }
+  // Components, numbered in raster order of their roots.
+  std::vector<PixelCluster> comps;
+  std::vector<int>& comp = *label;  // reused: root index -> component id
+  for (const int i : cells) {
+    const int p = parent[i];
+    if (p == i) {
+      comp[i] = -2 - static_cast<int>(comps.size());
+      comps.emplace_back();
+    } else {
+      comp[i] = comp[p];  // p < i: already final
+    }
+  }
+  for (const int i : cells) {
+    const int c = -2 - comp[i];
+    comp[i] = c;
+    PixelCluster& pc = comps[c];
+    ++pc.points;
+    const Eigen::Vector3f p = at(i);
+    const float hh = frame.Height(p);
+    pc.min_height = std::min(pc.min_height, hh);
+    pc.max_height = std::max(pc.max_height, hh);
+    const Eigen::Vector2f q = frame.Project(p);
+    pc.lo = pc.lo.cwiseMin(q);
+    pc.hi = pc.hi.cwiseMax(q);
+  }
+
+  // Attach each floating component to the nearest other one in reach.
+  const int nc = static_cast<int>(comps.size());
+  std::vector<int> merged(nc);
+  std::iota(merged.begin(), merged.end(), 0);
+  const float contact = options.min_object_height_m + kContactSlackM;
+  bool any_floating = false;
+  for (const PixelCluster& pc : comps) {
+    any_floating = any_floating || pc.min_height > contact;
+  }
+  // Outline points of different components within the tolerance join them
+  // too (a mug's handle and body, whose nearest points are not row or
+  // column neighbours), as Euclidean clustering would.
+  (void)any_floating;
+  if (nc > 1) {
+    std::vector<Eigen::Vector3f> outline;
+    std::vector<int> outline_comp;
+    for (const int i : cells) {
+      const int c = comp[i];
+      const int u = i % w, v = i / w;
+      const bool inner = u > 0 && u + 1 < w && v > 0 && v + 1 < h &&
+                         comp[i - 1] == c && comp[i + 1] == c &&
+                         comp[i - w] == c && comp[i + w] == c;
+      if (inner) continue;
+      outline.push_back(at(i));
+      outline_comp.push_back(c);
+    }
+    const float reach = kAttachTolerances * tol;
+    const CellIndex index(outline, reach);
+    std::vector<float> best(nc, std::numeric_limits<float>::infinity());
+    std::vector<int> target(nc, -1);
+    for (size_t k = 0; k < outline.size(); ++k) {
+      const int c = outline_comp[k];
+      const bool floating = comps[c].min_height > contact;
+      index.ForEachWithin(outline[k], floating ? reach : tol,
+                          [&](int j, float d) {
+                            const int o = outline_comp[j];
+                            if (o == c) return;
+                            if (d <= tol_sq) {
+                              merged[FindRoot(merged, c)] = FindRoot(merged, o);
+                            }
+                            if (floating && d < best[c]) {
+                              best[c] = d;
+                              target[c] = o;
+                            }
+                          });
+    }
+    for (int c = 0; c < nc; ++c) {
+      if (target[c] >= 0) {
+        merged[FindRoot(merged, c)] = FindRoot(merged, target[c]);
+      }
+    }
+  }
+  std::vector<int> slot(nc, -1);
+  std::vector<PixelCluster> out;
+  for (int c = 0; c < nc; ++c) {
+    const int root = FindRoot(merged, c);
+    if (slot[root] < 0) {
+      slot[root] = static_cast<int>(out.size());
+      out.emplace_back();
+    }
+    PixelCluster& o = out[slot[root]];
+    const PixelCluster& pc = comps[c];
+    o.points += pc.points;
+    o.min_height = std::min(o.min_height, pc.min_height);
+    o.max_height = std::max(o.max_height, pc.max_height);
+    o.lo = o.lo.cwiseMin(pc.lo);
+    o.hi = o.hi.cwiseMax(pc.hi);
+  }
+  // Flat residue: its cells get -1, the others their cluster's new number.
+  std::vector<int> renumber(out.size(), -1);
+  std::vector<PixelCluster> kept;
+  for (size_t k = 0; k < out.size(); ++k) {
+    const PixelCluster& c = out[k];
+    const float width = (c.hi - c.lo).maxCoeff();
+    if (c.max_height < kFlatMaxHeightM &&
+        c.max_height - c.min_height < kFlatRatio * width) {
+      continue;
+    }
+    renumber[k] = static_cast<int>(kept.size());
+    kept.push_back(c);
+  }
+  std::vector<int> final_of(nc);
+  for (int c = 0; c < nc; ++c) final_of[c] = renumber[slot[FindRoot(merged, c)]];
+  for (const int i : cells) comp[i] = final_of[comp[i]];
+  return kept;
+}
+
+// SupportedWeight on the samples.
+long SupportedWeightOrganized(const Samples& s,
+                              const std::vector<int>& cand_of,
+                              const std::vector<Candidate>& cands,
+                              size_t which,
+                              const SegmentationOptions& options) {
+  const PlaneFrame& frame = *cands[which].frame;
+  std::vector<int> cells;
+  for (int c : s.valid) {
+    if (cand_of[c] >= 0 && cand_of[c] != static_cast<int>(which)) continue;
+    const float h = frame.Height(s.pt[c]);
+    if (h < options.min_object_height_m || h > options.max_object_height_m) {
+      continue;
+    }
+    if (!frame.InsideFast(frame.Project(s.pt[c]))) continue;
+    cells.push_back(c);
+  }
+  std::vector<int> label;
+  const auto clusters = ClusterGrid(
+      s.w, s.h, cells, [&](int i) { return s.pt[i]; }, frame, options,
+      &label);
+  const float contact = options.min_object_height_m + kContactSlackM;
+  long supported = 0;
+  for (const PixelCluster& c : clusters) {
+    const long weight = std::lround(static_cast<double>(c.points) * s.scale);
+    if (weight < options.min_cluster_points ||
+        weight > options.max_cluster_points || c.min_height > contact) {
+      continue;
+    }
+    supported += weight;
+  }
+  return supported;
+}
+
+StatusOr<SceneSegmentation> SegmentOrganized(
+    const Cloud& scene, const SegmentationOptions& options) {
+  const int w = static_cast<int>(scene.width);
+  const int h = static_cast<int>(scene.height);
+  const size_t n = scene.size();
+  const float max_range_sq = options.max_range_m * options.max_range_m;
+  auto count_valid = [&] {
+    long valid = 0;
+    for (size_t i = 0; i < n; ++i) {
+      valid += InRange(scene.points[i], max_range_sq) ? 1 : 0;
+    }
+    return valid;
+  };
+  // The exact count of valid points is a by-product of the mask pass below;
+  // until then the samples estimate it (it only scales candidate weights).
+  // A separate counting pass is made only where the answer may be an error.
+  Samples s;
+  BuildSamples(scene, options.max_range_m, &s);
+  long estimate = static_cast<long>(s.valid.size()) * kSampleStride *
+                  kSampleStride;
+  bool counted = false;
+  if (estimate < 4L * options.min_cluster_points) {
+    estimate = count_valid();
+    counted = true;
+    if (estimate < options.min_cluster_points) {
+      return TooFewPoints(estimate, options);
+    }
+  }
+  s.scale = s.valid.empty() ? 1.0
+                            : static_cast<double>(estimate) /
+                                  static_cast<double>(s.valid.size());
+  std::vector<int> cand_of;
+  std::vector<Candidate> cands =
+      FitCandidatesOrganized(scene, s, estimate, options, &cand_of);
+  if (cands.empty()) {
+    if (!counted) {
+      const long valid = count_valid();
+      if (valid < options.min_cluster_points) {
+        return TooFewPoints(valid, options);
+      }
+    }
+    return NotFoundError("no supporting plane found");
+  }
+  const size_t best = ChooseCandidate(&cands, options, [&](size_t i) {
+    return SupportedWeightOrganized(s, cand_of, cands, i, options);
+  });
+  const Candidate& chosen = cands[best];
+  PlaneFrame& frame = *cands[best].frame;
+  // 2 cm cells (at most 64k): the per-pixel hull test below is mostly one
+  // look-up.
+  frame.BuildRaster(0.02f, 1 << 16);
+
+  // Walls, as in SegmentSceneImpl. A pixel belongs to a wall when it would
+  // be among the wall candidate's inliers: within the threshold of its
+  // plane and of no plane fitted before it.
+  const float thr = options.plane_distance_threshold_m;
+  std::vector<size_t> walls;
+  for (size_t j = 0; j < cands.size(); ++j) {
+    if (j == best) continue;
+    const float cos_normals =
+        std::abs(cands[j].plane.head<3>().dot(chosen.plane.head<3>()));
+    if (cos_normals > kWallMaxCos) continue;
+    float lo = std::numeric_limits<float>::max();
+    float hi = std::numeric_limits<float>::lowest();
+    for (int c : cands[j].inliers) {
+      const float hh = frame.Height(s.pt[c]);
+      lo = std::min(lo, hh);
+      hi = std::max(hi, hh);
+    }
+    if (hi - lo < kWallMinSpanM && lo > -kWallBelowTopM) continue;
+    walls.push_back(j);
+  }
+  auto on_wall = [&](const Eigen::Vector3f& p) {
+    for (size_t j : walls) {
+      auto near = [&](size_t k) {
+        return std::abs(cands[k].plane.head<3>().dot(p) + cands[k].plane[3]) <=
+               thr;
+      };
+      if (!near(j)) continue;
+      bool earlier = false;
+      for (size_t k = 0; k < j && !earlier; ++k) earlier = near(k);
+      if (!earlier) return true;
+    }
+    return false;
+  };
+
+  SceneSegmentation result;
+  result.plane.coefficients = chosen.plane;
+  const Eigen::Vector3f normal = chosen.plane.head<3>();
+  const float offset = chosen.plane[3];
+  // The "above the table" cut follows the sensor's own noise, measured on
+  // this frame's table: max(min_object_height_m, kNoiseCutSigmas * sigma(r)
+  // * |cos(ray, normal)|) at range r. On a Kinect v1 at <= 1.2 m that is the fixed 8 mm; on a
+  // noisier camera it keeps the table's noise tail from forming a
+  // table-sized "object" (internal::FitPlaneNoise, scene_refine.h).
+  const internal::DepthNoise noise = internal::FitPlaneNoise(
+      scene, chosen.plane, kNoiseBandM, options.max_range_m, kNoiseStride);
+  float max_cut = options.min_object_height_m;
+  std::vector<int> cells;
+  cells.reserve(n / 4);
+  int inliers = 0;
+  long valid = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Point& pt = scene.points[i];
+    if (!InRange(pt, max_range_sq)) continue;
+    ++valid;
+    const Eigen::Vector3f p = pt.getVector3fMap();
+    const float hh = normal.dot(p) + offset;
+    if (std::abs(hh) <= thr) ++inliers;
+    if (hh > options.max_object_height_m) continue;
+    float cut = options.min_object_height_m;
+    if (noise.samples > 0) {
+      const float r = p.norm();
+      cut = std::max(cut, kNoiseCutSigmas * noise.Sigma(r) *
+                              std::abs(normal.dot(p)) / r);
+    }
+    if (hh < cut) continue;
+    max_cut = std::max(max_cut, cut);
+    if (!frame.InsideRaster(frame.Project(p))) continue;
+    if (!walls.empty() && on_wall(p)) continue;
+    cells.push_back(static_cast<int>(i));
+  }
+  if (valid < options.min_cluster_points) return TooFewPoints(valid, options);
+  result.plane.inlier_count = inliers;
+
+  std::vector<int> label;
+  // A component "touches" the table when it reaches down to the cut in use.
+  SegmentationOptions cluster_options = options;
+  cluster_options.min_object_height_m = max_cut;
+  // Neighbouring pixels of one surface differ by about sqrt(2) sigma in
+  // depth; where kTolSigmas sigma at the objects' median range exceeds the
+  // tolerance, the noise alone would split thin parts (a mug's rim and
+  // silhouette), so the tolerance grows with it.
+  if (noise.samples > 0 && !cells.empty()) {
+    std::vector<float> ranges;
+    for (size_t k = 0; k < cells.size(); k += 16) {
+      ranges.push_back(scene.points[cells[k]].getVector3fMap().norm());
+    }
+    auto mid = ranges.begin() + static_cast<std::ptrdiff_t>(ranges.size() / 2);
+    std::nth_element(ranges.begin(), mid, ranges.end());
+    cluster_options.cluster_tolerance_m =
+        std::max(options.cluster_tolerance_m,
+                 std::min(kMaxNoiseToleranceM, kTolSigmas * noise.Sigma(*mid)));
+  }
+  const std::vector<PixelCluster> clusters = ClusterGrid(
+      w, h, cells,
+      [&](int i) -> Eigen::Vector3f { return scene.points[i].getVector3fMap(); },
+      frame, cluster_options, &label);
+  std::vector<int> slot(clusters.size(), -1);
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    const long size = clusters[c].points;
+    if (size < options.min_cluster_points ||
+        size > options.max_cluster_points) {
+      continue;
+    }
+    slot[c] = static_cast<int>(result.objects.size());
+    ObjectCluster obj;
+    obj.indices.reserve(size);
+    obj.cloud.reset(new Cloud);
+    obj.cloud->header = scene.header;
+    obj.cloud->sensor_origin_ = scene.sensor_origin_;
+    obj.cloud->sensor_orientation_ = scene.sensor_orientation_;
+    obj.cloud->points.reserve(size);
+    obj.cloud->width = static_cast<uint32_t>(size);
+    obj.cloud->height = 1;
+    obj.cloud->is_dense = true;
+    result.objects.push_back(std::move(obj));
+  }
+  for (const int i : cells) {
+    if (label[i] < 0 || slot[label[i]] < 0) continue;
+    ObjectCluster& obj = result.objects[slot[label[i]]];
+    obj.indices.push_back(i);
+    obj.cloud->points.push_back(scene.points[i]);
+  }
+  std::sort(result.objects.begin(), result.objects.end(),
+            [](const ObjectCluster& a, const ObjectCluster& b) {
+              if (a.indices.size() != b.indices.size()) {
+                return a.indices.size() > b.indices.size();
+              }
+              return a.indices.front() < b.indices.front();
+            });
+  return result;
+}
+
 StatusOr<SceneSegmentation> SegmentSceneImpl(
     const Cloud& scene, const SegmentationOptions& options) {
   MUGSHOT_RETURN_IF_ERROR(ValidateOptions(options));
   if (scene.empty()) return InvalidArgumentError("scene cloud is empty");
 
+  if (IsPinholeImage(scene)) {
+    StatusOr<SceneSegmentation> r = SegmentOrganized(scene, options);
+    if (r.ok() && !r->objects.empty()) {
+      r->objects = internal::MergeFootprintOverlaps(
+          std::move(r->objects), r->plane.coefficients,
+          kFootprintMergeOverlap);
+      return r;
+    }
+    // The image path's table extent comes from a strided sample; on a far
+    // table seen at a low angle (patchy returns) it can miss the objects'
+    // part of the table. The voxel path below is slower but sees every
+    // point: it decides whenever the fast path found nothing.
+  }
+
   Grid grid;
   BuildGrid(scene, options.max_range_m, options.voxel_leaf_m, &grid);
   if (static_cast<long>(grid.point_index.size()) < options.min_cluster_points) {
-    return InvalidArgumentError(
-        "scene has " + std::to_string(grid.point_index.size()) +
-        " finite points within " + std::to_string(options.max_range_m) +
-        " m of the sensor, fewer than min_cluster_points (" +
-        std::to_string(options.min_cluster_points) + ")");
+    return TooFewPoints(static_cast<long>(grid.point_index.size()), options);
   }
 
   std::vector<Candidate> cands = FitCandidates(grid, options);
   if (cands.empty()) return NotFoundError("no supporting plane found");
-  const size_t best = ChooseCandidate(grid, &cands, options);
+  const size_t best = ChooseCandidate(&cands, options, [&](size_t i) {
+    return SupportedWeight(grid, cands, i, options);
+  });
   const Candidate& chosen = cands[best];
 
   SceneSegmentation result;
@@ -894,8 +1782,9 @@ StatusOr<SceneSegmentation> SegmentSceneImpl(
   }
   const std::vector<VoxelCluster> clusters = ClusterVoxels(
       grid, *chosen.frame, options, any_wall ? &walls : nullptr);
-  result.objects =
-      MapToFullResolution(scene, grid, *chosen.frame, clusters, options);
+  result.objects = internal::MergeFootprintOverlaps(
+      MapToFullResolution(scene, grid, *chosen.frame, clusters, options),
+      chosen.plane, kFootprintMergeOverlap);
   return result;
 }
 

@@ -5,3 +5,9 @@ mugshot_add_test(segmentation_test SOURCES segmentation_test.cc LIBS mugshot::co
 mugshot_add_test(index_test SOURCES index_test.cc LIBS mugshot::core)
 mugshot_add_test(classifier_test SOURCES classifier_test.cc LIBS mugshot::core)
 mugshot_add_test(recognition_test SOURCES recognition_test.cc LIBS mugshot::core)
+# Internal refinements of SegmentScene: core/src/scene_refine.h is private
+# to mugshot_core (not installed), so only this test sees core/src.
+mugshot_add_test(scene_refine_test SOURCES scene_refine_test.cc
+  LIBS mugshot::core)
+target_include_directories(scene_refine_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)

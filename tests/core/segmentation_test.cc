@@ -19,6 +19,8 @@
 #include <thread>
 #include <vector>
 
+#include "mugshot/core/classifier.h"
+#include "mugshot/core/pipeline.h"
 #include "test_data.h"
 
 namespace mugshot {
@@ -357,6 +359,220 @@ TEST(SegmentSceneTest, ConcurrentCallsAgreeWithASerialCall) {
       EXPECT_EQ(per_thread[k], serial->objects[k % 2].indices);
     }
   }
+}
+
+// --- Organized (pinhole) frames ---------------------------------------------
+
+// A width x height depth image of a horizontal table (y = table_y, normal
+// -y towards the sensor) with axis-aligned boxes standing on it, rendered
+// by ray casting through a pinhole camera: the kind of organized frame
+// mugshotd decodes, so SegmentScene takes its pixel-grid path. Misses
+// (beyond 3 m) are NaN. box_of[i] is the box pixel i shows (-1: none) and
+// box_height[i] the height of that point above the table.
+struct PinholeFrame {
+  struct Box {
+    float x0, x1, z0, z1, height;
+  };
+  Cloud cloud;
+  std::vector<int> box_of;
+  std::vector<float> box_height;
+
+  PinholeFrame(int width, int height, float table_y,
+               const std::vector<Box>& boxes)
+      : cloud(width, height) {
+    const float f = 0.82f * width, cx = (width - 1) / 2.0f,
+                cy = (height - 1) / 2.0f;
+    box_of.assign(cloud.size(), -1);
+    box_height.assign(cloud.size(), 0.0f);
+    cloud.is_dense = false;
+    for (int v = 0; v < height; ++v) {
+      for (int u = 0; u < width; ++u) {
+        const Eigen::Vector3f ray((u - cx) / f, (v - cy) / f, 1.0f);
+        float best = std::numeric_limits<float>::infinity();
+        int hit_box = -1;
+        if (ray.y() > 0) best = table_y / ray.y();  // the table plane
+        for (size_t b = 0; b < boxes.size(); ++b) {
+          const Box& bx = boxes[b];
+          const Eigen::Vector3f lo(bx.x0, table_y - bx.height, bx.z0);
+          const Eigen::Vector3f hi(bx.x1, table_y, bx.z1);
+          float t0 = 0, t1 = std::numeric_limits<float>::infinity();
+          bool hit = true;
+          for (int a = 0; a < 3 && hit; ++a) {
+            float ta = lo[a] / ray[a], tb = hi[a] / ray[a];
+            if (ta > tb) std::swap(ta, tb);
+            t0 = std::max(t0, ta);
+            t1 = std::min(t1, tb);
+            hit = t0 <= t1;
+          }
+          if (hit && t0 < best) {
+            best = t0;
+            hit_box = static_cast<int>(b);
+          }
+        }
+        Point& p = cloud.at(u, v);
+        p.r = p.g = p.b = 128;
+        if (!(best < 3.0f)) {
+          p.x = p.y = p.z = kNaN;
+          continue;
+        }
+        const Eigen::Vector3f q = ray * best;
+        p.x = q.x();
+        p.y = q.y();
+        p.z = q.z();
+        const size_t i = static_cast<size_t>(v) * width + u;
+        box_of[i] = hit_box;
+        box_height[i] = table_y - q.y();
+      }
+    }
+  }
+};
+
+const std::vector<PinholeFrame::Box> kTwoBoxes = {
+    {-0.25f, -0.13f, 1.10f, 1.20f, 0.15f},  // tall box, left
+    {0.05f, 0.13f, 1.00f, 1.08f, 0.07f},    // short box, right
+};
+
+// Checks that cluster `c` is box `b`: every index shows the box, and at
+// least 90 % of the box pixels 1 cm or more above the table (clear of the
+// 8 mm minimum height) are in it; the rest are side faces seen so obliquely
+// that their pixels lie more than the tolerance apart (Euclidean
+// clustering drops them too, see AgreesWithTheVoxelPathOnTheSamePoints).
+void ExpectClusterIsBox(const PinholeFrame& frame, const ObjectCluster& c,
+                        int b) {
+  std::set<int> in(c.indices.begin(), c.indices.end());
+  for (int i : c.indices) ASSERT_EQ(frame.box_of[i], b) << i;
+  int missing = 0, box_pixels = 0;
+  for (size_t i = 0; i < frame.box_of.size(); ++i) {
+    if (frame.box_of[i] != b || frame.box_height[i] < 0.01f) continue;
+    // The top faces are seen at ~8 degrees: their pixel rows lie ~3 cm
+    // apart, beyond the tolerance, and Euclidean clustering keeps only the
+    // rows within kAttachTolerances of the front face. Count side faces.
+    if (frame.box_height[i] > kTwoBoxes[b].height - 0.001f) continue;
+    ++box_pixels;
+    missing += in.count(static_cast<int>(i)) ? 0 : 1;
+  }
+  EXPECT_LE(missing, 0.1 * box_pixels) << "box " << b;
+  std::printf("[figure] organized frame: box %d cluster %zu points, %d of %d "
+              "box pixels >= 1 cm missing\n",
+              b, c.indices.size(), missing, box_pixels);
+  ASSERT_EQ(c.cloud->size(), c.indices.size());
+  for (size_t k = 0; k < c.indices.size(); ++k) {
+    EXPECT_EQ(c.cloud->points[k].getVector3fMap(),
+              frame.cloud[c.indices[k]].getVector3fMap());
+  }
+}
+
+TEST(SegmentSceneOrganizedTest, PinholeFrameGivesExactBoxes) {
+  const PinholeFrame frame(320, 240, 0.30f, kTwoBoxes);
+  auto result = SegmentScene(frame.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  const Eigen::Vector3f n = result->plane.coefficients.head<3>();
+  EXPECT_GT(n.dot(Eigen::Vector3f(0, -1, 0)), 0.9999f) << n.transpose();
+  EXPECT_NEAR(result->plane.coefficients[3], 0.30f, 0.001f);
+  ASSERT_EQ(result->objects.size(), 2u);
+  // The tall box is nearer the camera's centre of view and larger.
+  ExpectClusterIsBox(frame, result->objects[0], 0);
+  ExpectClusterIsBox(frame, result->objects[1], 1);
+  std::printf("[figure] organized frame 320x240: clusters %zu, %zu points\n",
+              result->objects[0].indices.size(),
+              result->objects[1].indices.size());
+}
+
+TEST(SegmentSceneOrganizedTest, AgreesWithTheVoxelPathOnTheSamePoints) {
+  const PinholeFrame frame(320, 240, 0.30f, kTwoBoxes);
+  Cloud flat;  // the same points, unorganized: the voxel path
+  for (const auto& p : frame.cloud) {
+    if (std::isfinite(p.z)) flat.push_back(p);
+  }
+  auto organized = SegmentScene(frame.cloud, SegmentationOptions{});
+  auto voxel = SegmentScene(flat, SegmentationOptions{});
+  ASSERT_TRUE(organized.ok()) << organized.status();
+  ASSERT_TRUE(voxel.ok()) << voxel.status();
+  ASSERT_EQ(organized->objects.size(), voxel->objects.size());
+  for (size_t c = 0; c < voxel->objects.size(); ++c) {
+    const double a = organized->objects[c].indices.size();
+    const double b = voxel->objects[c].indices.size();
+    EXPECT_NEAR(a / b, 1.0, 0.01) << "cluster " << c;
+  }
+  EXPECT_GT(organized->plane.coefficients.head<3>().dot(
+                voxel->plane.coefficients.head<3>()),
+            0.9999f);
+  EXPECT_NEAR(organized->plane.inlier_count, voxel->plane.inlier_count,
+              0.01 * voxel->plane.inlier_count);
+}
+
+// A depth shadow: a 2-pixel NaN stripe (~9 mm at 1.1 m, under the 15 mm
+// tolerance) down the middle of the tall box. Euclidean clustering joins
+// the two halves across it, so the pixel-grid clustering must too.
+TEST(SegmentSceneOrganizedTest, NarrowShadowDoesNotSplitAnObject) {
+  for (const int stripe : {2}) {
+    PinholeFrame frame(320, 240, 0.30f, kTwoBoxes);
+    // Columns of the tall box's front face in the image.
+    int u0 = 320, u1 = -1;
+    for (int v = 0; v < 240; ++v) {
+      for (int u = 0; u < 320; ++u) {
+        if (frame.box_of[v * 320 + u] == 0) {
+          u0 = std::min(u0, u);
+          u1 = std::max(u1, u);
+        }
+      }
+    }
+    ASSERT_GT(u1 - u0, 20);
+    const int mid = (u0 + u1) / 2;
+    for (int v = 0; v < 240; ++v) {
+      for (int u = mid; u < mid + stripe; ++u) {
+        Point& p = frame.cloud.at(u, v);
+        p.x = p.y = p.z = kNaN;
+        frame.box_of[v * 320 + u] = -1;
+      }
+    }
+    auto result = SegmentScene(frame.cloud, SegmentationOptions{});
+    ASSERT_TRUE(result.ok()) << result.status();
+    int tall_clusters = 0;
+    for (const auto& o : result->objects) {
+      tall_clusters += frame.box_of[o.indices.front()] == 0 ? 1 : 0;
+    }
+    EXPECT_EQ(tall_clusters, 1) << "stripe " << stripe;
+  }
+}
+
+TEST(SegmentSceneOrganizedTest, PlaneWithoutObjectsAndAllNaN) {
+  const PinholeFrame empty_table(320, 240, 0.30f, {});
+  auto result = SegmentScene(empty_table.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->objects.empty());
+  PinholeFrame nan_frame(320, 240, 0.30f, kTwoBoxes);
+  // Keep 100 points (< min_cluster_points) of one box.
+  int kept = 0;
+  for (size_t i = 0; i < nan_frame.cloud.size(); ++i) {
+    if (nan_frame.box_of[i] == 0 && kept < 100) {
+      ++kept;
+      continue;
+    }
+    auto& p = nan_frame.cloud.points[i];
+    p.x = p.y = p.z = kNaN;
+  }
+  result = SegmentScene(nan_frame.cloud, SegmentationOptions{});
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(result.status().message().find("100 finite points"),
+            std::string::npos)
+      << result.status();
+}
+
+TEST(RecognizeSceneTest, CancelledAfterSegmentationIsDeadlineExceeded) {
+  const PinholeFrame frame(320, 240, 0.30f, kTwoBoxes);
+  ModelSet empty;
+  PipelineOptions options;
+  int polls = 0;
+  options.cancelled = [&] {
+    ++polls;
+    return true;
+  };
+  auto r = RecognizeScene(frame.cloud, empty, options);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDeadlineExceeded) << r.status();
+  EXPECT_EQ(polls, 1);
 }
 
 // --- Real frames -------------------------------------------------------------

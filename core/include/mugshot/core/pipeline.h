@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -18,6 +19,12 @@ struct PipelineOptions {
   DescriptorOptions descriptors;
   ClassifyOptions classify;
   int max_objects = 16;  // largest clusters first; 0 = no limit
+  // Optional cancellation hook (e.g. "the request's deadline has passed"),
+  // polled by RecognizeScene after segmentation and before each cluster's
+  // descriptors; once it returns true the call stops with
+  // kDeadlineExceeded and no partial result. Empty = never cancelled. Must
+  // be cheap and callable from the thread running the pipeline.
+  std::function<bool()> cancelled;
 };
 
 // Axis-aligned box in the camera frame, metres.

@@ -51,6 +51,15 @@ struct SceneSegmentation {
 
 // Finds the dominant supporting plane with RANSAC and every cluster above it
 // and inside its extent.
+// Two implementations, same decisions: an organized cloud that is a pinhole
+// depth image (every point projects back to its own pixel; what mugshotd
+// decodes from a depth frame) is segmented on its pixel grid: planes fitted
+// on every 4th pixel of every 4th row, objects as connected components of
+// the pixel grid (neighbours joined when within cluster_tolerance_m, across
+// NaN / background gaps along rows and columns); voxel_leaf_m is not used.
+// Any other cloud (unorganized, or organized but not a pinhole image) takes
+// the voxel path: RANSAC and Euclidean clustering on a voxel_leaf_m grid.
+// Both count and return clusters at full resolution.
 // Errors: kInvalidArgument if the cloud is empty or has fewer than
 // min_cluster_points finite points; kNotFound if no plane is found. A plane
 // with no objects on it is not an error: objects is then empty.

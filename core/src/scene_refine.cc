@@ -1,0 +1,278 @@
+#include "scene_refine.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <utility>
+
+#include "planar.h"
+
+namespace mugshot {
+namespace internal {
+namespace {
+
+constexpr int kNoiseBins = 8;
+constexpr int kMinNoiseSamples = 400;
+constexpr float kMadToSigma = 1.4826f;
+// Grazing table points (ray within ~17 deg of the surface) would turn a
+// small normal residual into a huge axial one; they are left out.
+constexpr float kMinRayNormalCos = 0.3f;
+
+float Median(std::vector<float>* v) {
+  if (v->empty()) return 0.0f;
+  auto mid = v->begin() + static_cast<std::ptrdiff_t>(v->size() / 2);
+  std::nth_element(v->begin(), mid, v->end());
+  return *mid;
+}
+
+// 1.4826 * MAD, re-estimated twice on the residuals within 2.5 sigma of
+// the median: object bases in the band sit on one side only and would
+// otherwise inflate the spread (15 % of such points: +30 % at short range).
+float RobustSigma(std::vector<float> r) {
+  float sigma = 0.0f;
+  for (int pass = 0; pass < 3 && !r.empty(); ++pass) {
+    std::vector<float> dev = r;
+    const float med = Median(&dev);
+    for (float& e : dev) e = std::abs(e - med);
+    sigma = kMadToSigma * Median(&dev);
+    if (!(sigma > 0.0f)) break;
+    std::vector<float> kept;
+    kept.reserve(r.size());
+    for (float e : r) {
+      if (std::abs(e - med) <= 2.5f * sigma) kept.push_back(e);
+    }
+    r.swap(kept);
+  }
+  return sigma;
+}
+
+// Orthonormal in-plane axes (any rotation about the normal will do: only
+// areas are compared).
+std::pair<Eigen::Vector3f, Eigen::Vector3f> PlaneAxes(
+    const Eigen::Vector3f& n) {
+  const Eigen::Vector3f helper = std::abs(n.x()) < 0.9f
+                                     ? Eigen::Vector3f::UnitX()
+                                     : Eigen::Vector3f::UnitY();
+  Eigen::Vector3f u = n.cross(helper).normalized();
+  Eigen::Vector3f v = n.cross(u);
+  return {u, v};
+}
+
+std::vector<Eigen::Vector2d> Footprint(const Cloud& cloud,
+                                       const Eigen::Vector3f& u,
+                                       const Eigen::Vector3f& v) {
+  std::vector<Eigen::Vector2d> pts;
+  pts.reserve(cloud.size());
+  for (const Point& p : cloud.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      continue;
+    }
+    const Eigen::Vector3f q(p.x, p.y, p.z);
+    pts.emplace_back(q.dot(u), q.dot(v));
+  }
+  return ConvexHull(std::move(pts));
+}
+
+// Keeps the part of `poly` on the left of the directed edge a->b.
+std::vector<Eigen::Vector2d> ClipLeft(const std::vector<Eigen::Vector2d>& poly,
+                                      const Eigen::Vector2d& a,
+                                      const Eigen::Vector2d& b) {
+  auto side = [&](const Eigen::Vector2d& p) {
+    const Eigen::Vector2d e = b - a;
+    const Eigen::Vector2d w = p - a;
+    return e.x() * w.y() - e.y() * w.x();
+  };
+  std::vector<Eigen::Vector2d> out;
+  const size_t n = poly.size();
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& cur = poly[i];
+    const Eigen::Vector2d& next = poly[(i + 1) % n];
+    const double sc = side(cur);
+    const double sn = side(next);
+    if (sc >= 0) out.push_back(cur);
+    if ((sc >= 0) != (sn >= 0)) {
+      const double t = sc / (sc - sn);
+      out.push_back(cur + t * (next - cur));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+double PolygonArea(const std::vector<Eigen::Vector2d>& poly) {
+  if (poly.size() < 3) return 0.0;
+  double twice = 0.0;
+  for (size_t i = 0; i < poly.size(); ++i) {
+    const Eigen::Vector2d& a = poly[i];
+    const Eigen::Vector2d& b = poly[(i + 1) % poly.size()];
+    twice += a.x() * b.y() - a.y() * b.x();
+  }
+  return std::abs(twice) * 0.5;
+}
+
+double ConvexIntersectionArea(const std::vector<Eigen::Vector2d>& a,
+                              const std::vector<Eigen::Vector2d>& b) {
+  if (a.size() < 3 || b.size() < 3) return 0.0;
+  std::vector<Eigen::Vector2d> clipped = a;
+  for (size_t i = 0; i < b.size() && !clipped.empty(); ++i) {
+    clipped = ClipLeft(clipped, b[i], b[(i + 1) % b.size()]);
+  }
+  return PolygonArea(clipped);
+}
+
+DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
+                         float band_m, float max_range_m, int stride) {
+  DepthNoise model;
+  if (stride < 1) stride = 1;
+  std::vector<std::pair<float, float>> zr;  // (depth, signed distance)
+  zr.reserve(scene.size() / static_cast<size_t>(stride) + 1);
+  for (size_t i = 0; i < scene.size(); i += static_cast<size_t>(stride)) {
+    const Point& p = scene.points[i];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      continue;
+    }
+    const float range = std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
+    if (!(range <= max_range_m)) continue;
+    const float d = plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3];
+    if (std::abs(d) > band_m) continue;
+    // Noise acts along the viewing ray; the plane sees its normal share.
+    const float along =
+        std::abs(plane[0] * p.x + plane[1] * p.y + plane[2] * p.z) / range;
+    if (!(along >= kMinRayNormalCos)) continue;
+    zr.emplace_back(range, d / along);
+  }
+  if (zr.size() < static_cast<size_t>(kMinNoiseSamples)) return model;
+  std::sort(zr.begin(), zr.end(),
+            [](const auto& l, const auto& r) { return l.first < r.first; });
+  // Per bin: mean z^2 and robust sigma; then weighted least squares of
+  // sigma = a + b z^2 (equal-count bins, so equal weights).
+  std::vector<double> x2;
+  std::vector<double> sig;
+  const size_t per_bin = zr.size() / kNoiseBins;
+  for (int b = 0; b < kNoiseBins; ++b) {
+    const size_t lo = static_cast<size_t>(b) * per_bin;
+    const size_t hi = b + 1 == kNoiseBins ? zr.size() : lo + per_bin;
+    std::vector<float> r;
+    r.reserve(hi - lo);
+    double z2 = 0.0;
+    for (size_t i = lo; i < hi; ++i) {
+      r.push_back(zr[i].second);
+      z2 += static_cast<double>(zr[i].first) * zr[i].first;
+    }
+    x2.push_back(z2 / static_cast<double>(hi - lo));
+    sig.push_back(RobustSigma(std::move(r)));
+  }
+  const double n = static_cast<double>(x2.size());
+  const double mx = std::accumulate(x2.begin(), x2.end(), 0.0) / n;
+  const double my = std::accumulate(sig.begin(), sig.end(), 0.0) / n;
+  double sxx = 0.0;
+  double sxy = 0.0;
+  for (size_t i = 0; i < x2.size(); ++i) {
+    sxx += (x2[i] - mx) * (x2[i] - mx);
+    sxy += (x2[i] - mx) * (sig[i] - my);
+  }
+  double b = sxx > 1e-12 ? sxy / sxx : 0.0;
+  double a = my - b * mx;
+  if (b < 0.0) {  // noise cannot shrink with range: a constant model
+    b = 0.0;
+    a = my;
+  }
+  if (a < 0.0) {  // through the origin instead
+    double s2 = 0.0;
+    double s = 0.0;
+    for (size_t i = 0; i < x2.size(); ++i) {
+      s2 += x2[i] * x2[i];
+      s += x2[i] * sig[i];
+    }
+    a = 0.0;
+    b = s2 > 0.0 ? s / s2 : 0.0;
+  }
+  model.base_m = static_cast<float>(a);
+  model.quadratic_per_m = static_cast<float>(b);
+  model.samples = static_cast<int>(zr.size());
+  return model;
+}
+
+std::vector<ObjectCluster> MergeFootprintOverlaps(
+    std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
+    float min_overlap) {
+  Eigen::Vector3f n = plane.head<3>();
+  if (!(n.norm() > 0.0f) || objects.size() < 2) return objects;
+  n.normalize();
+  const auto [u, v] = PlaneAxes(n);
+  std::vector<std::vector<Eigen::Vector2d>> hulls;
+  std::vector<double> areas;
+  for (const ObjectCluster& o : objects) {
+    hulls.push_back(o.cloud ? Footprint(*o.cloud, u, v)
+                            : std::vector<Eigen::Vector2d>{});
+    areas.push_back(PolygonArea(hulls.back()));
+  }
+  // Union-find over overlapping pairs; O(k^2) with k <= a few dozen.
+  std::vector<int> parent(objects.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  bool merged_any = false;
+  for (size_t i = 0; i < objects.size(); ++i) {
+    for (size_t j = i + 1; j < objects.size(); ++j) {
+      const double smaller = std::min(areas[i], areas[j]);
+      if (!(smaller > 0.0)) continue;
+      const double inter = ConvexIntersectionArea(hulls[i], hulls[j]);
+      if (inter >= min_overlap * smaller) {
+        parent[find(static_cast<int>(j))] = find(static_cast<int>(i));
+        merged_any = true;
+      }
+    }
+  }
+  if (!merged_any) return objects;
+  std::vector<ObjectCluster> out;
+  std::vector<int> slot(objects.size(), -1);
+  for (size_t i = 0; i < objects.size(); ++i) {
+    const int root = find(static_cast<int>(i));
+    if (slot[root] < 0) {
+      slot[root] = static_cast<int>(out.size());
+      ObjectCluster c;
+      c.cloud.reset(new Cloud);
+      out.push_back(std::move(c));
+    }
+  }
+  // Rebuild each merged cloud in index order so that a merged cluster looks
+  // exactly as if it had been found whole (same point order).
+  std::vector<std::pair<int, const Point*>> order;
+  for (size_t k = 0; k < out.size(); ++k) {
+    order.clear();
+    for (size_t i = 0; i < objects.size(); ++i) {
+      if (slot[find(static_cast<int>(i))] != static_cast<int>(k)) continue;
+      const ObjectCluster& src = objects[i];
+      const size_t m = std::min(src.indices.size(),
+                                src.cloud ? src.cloud->size() : size_t{0});
+      for (size_t t = 0; t < m; ++t) {
+        order.emplace_back(src.indices[t], &src.cloud->points[t]);
+      }
+    }
+    std::sort(order.begin(), order.end(),
+              [](const auto& l, const auto& r) { return l.first < r.first; });
+    ObjectCluster& dst = out[k];
+    dst.indices.clear();
+    dst.cloud->points.reserve(order.size());
+    for (const auto& [index, point] : order) {
+      dst.indices.push_back(index);
+      dst.cloud->points.push_back(*point);
+    }
+    dst.cloud->width = static_cast<uint32_t>(dst.cloud->points.size());
+    dst.cloud->height = 1;
+    dst.cloud->is_dense = true;
+  }
+  std::stable_sort(out.begin(), out.end(),
+                   [](const ObjectCluster& l, const ObjectCluster& r) {
+                     return l.indices.size() > r.indices.size();
+                   });
+  return out;
+}
+
+}  // namespace internal
+}  // namespace mugshot

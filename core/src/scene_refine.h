@@ -1,0 +1,68 @@
+// Internal robustness steps of SegmentScene that do not depend on how the
+// clusters were found (voxel grid or organized image): a depth-noise model
+// of the supporting plane measured on the scene itself, and the merging of
+// clusters that stand on the same footprint. Private to mugshot_core.
+//
+// Why: on a noisy sensor (2-3x Kinect v1 axial noise at 1-1.4 m) a fixed
+// 8 mm "above the plane" cut lets several percent of the table's own points
+// through, and the 1.5 cm clustering joins them into a table-sized blob;
+// and a mug seen from above splits into its front wall and its inner far
+// wall when noise breaks the thin rim. Both thresholds here come from the
+// scene (the plane's inlier residuals) or from geometry that cannot happen
+// (two objects on one footprint), never from a test set.
+//
+// Contract: lengths in metres; pure functions, no state, safe to call
+// concurrently; non-finite points are skipped.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "mugshot/core/cloud.h"
+#include "mugshot/core/segmentation.h"
+
+namespace mugshot {
+namespace internal {
+
+// sigma(r) = base_m + quadratic_per_m * r^2: the standard deviation of a
+// point's position along its viewing ray at range r (the axial noise of a
+// structured-light or stereo sensor). A surface whose normal makes cosine c
+// with the ray sees c * sigma(r) of it across the surface.
+struct DepthNoise {
+  float base_m = 0.0f;
+  float quadratic_per_m = 0.0f;
+  int samples = 0;  // points the fit used; 0 = no model (Sigma returns 0)
+  float Sigma(float z) const { return base_m + quadratic_per_m * z * z; }
+};
+
+// Fits DepthNoise to the signed distances of the scene's points that lie
+// within band_m of the plane and within max_range_m, taking every
+// stride-th point, each divided by |cos| of its ray with the plane normal
+// (points with |cos| < 0.3 are skipped) so that the model is the axial
+// noise. The residuals are binned by range (8 bins of equal
+// count); each bin's sigma is 1.4826 * MAD (robust to the object bases that
+// fall inside the band), then sigma ~ a + b z^2 by least squares with a, b
+// >= 0. Fewer than 400 samples: samples = 0 and Sigma() == 0.
+DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
+                         float band_m, float max_range_m, int stride);
+
+// Merges clusters whose footprints on the plane overlap: the convex hulls of
+// their points projected onto the plane intersect over at least
+// min_overlap of the smaller hull's area (objects cannot interpenetrate, so
+// such clusters are parts of one object, or one object standing on
+// another). Merged clusters keep their input-cloud indices (sorted) and
+// points; the result is sorted by size, largest first. Clusters with fewer
+// than 3 distinct footprint points never merge.
+std::vector<ObjectCluster> MergeFootprintOverlaps(
+    std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
+    float min_overlap);
+
+// Area of the intersection of two convex polygons given counter-clockwise
+// (as ConvexHull returns them), by Sutherland-Hodgman clipping. 0 when
+// either has fewer than 3 vertices.
+double ConvexIntersectionArea(const std::vector<Eigen::Vector2d>& a,
+                              const std::vector<Eigen::Vector2d>& b);
+double PolygonArea(const std::vector<Eigen::Vector2d>& poly);
+
+}  // namespace internal
+}  // namespace mugshot

@@ -1,0 +1,142 @@
+// Tests of the scene-independent segmentation refinements (internal header
+// core/src/scene_refine.h): the plane's depth-noise model and the merging
+// of clusters that share a footprint.
+#include "scene_refine.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace mugshot::internal {
+namespace {
+
+using Poly = std::vector<Eigen::Vector2d>;
+
+Poly Square(double x0, double y0, double side) {
+  return {{x0, y0}, {x0 + side, y0}, {x0 + side, y0 + side}, {x0, y0 + side}};
+}
+
+TEST(ConvexIntersectionTest, OverlapDisjointAndContained) {
+  EXPECT_NEAR(ConvexIntersectionArea(Square(0, 0, 1), Square(0.5, 0, 1)), 0.5,
+              1e-12);
+  EXPECT_NEAR(ConvexIntersectionArea(Square(0, 0, 1), Square(2, 2, 1)), 0.0,
+              1e-12);
+  EXPECT_NEAR(ConvexIntersectionArea(Square(0, 0, 1), Square(0.25, 0.25, 0.5)),
+              0.25, 1e-12);
+  EXPECT_EQ(ConvexIntersectionArea(Square(0, 0, 1), {{0, 0}, {1, 1}}), 0.0);
+  EXPECT_NEAR(PolygonArea(Square(3, 4, 2)), 4.0, 1e-12);
+}
+
+// A horizontal table seen by a camera above it: plane y = 0.7 in camera
+// coordinates: points at ranges 0.6 to 1.6 m get Gaussian axial noise
+// sigma(r) = 1 mm + 3 mm * r^2, of which the plane sees the normal share.
+Cloud NoisyTable(int n, double contamination, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> range(0.6f, 1.6f);
+  std::uniform_real_distribution<float> across(-0.3f, 0.3f);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  std::normal_distribution<float> gauss(0.0f, 1.0f);
+  // Plane through (0, 0.5, 0) with normal (0, -1, 0): d = n.p + 0.5 > 0 at
+  // the origin, so "above" is towards the camera (y < 0.5).
+  Cloud c;
+  for (int i = 0; i < n; ++i) {
+    const float r = range(rng);
+    const float x = across(rng);
+    const float z = std::sqrt(std::max(0.01f, r * r - x * x - 0.25f));
+    // Axial (along-ray) noise seen along the plane normal: times the
+    // cosine between ray and normal, 0.5 / r here.
+    float offset = (0.001f + 0.003f * r * r) * (0.5f / r) * gauss(rng);
+    if (unit(rng) < contamination) offset = 0.005f + 0.03f * unit(rng);
+    Point p;
+    p.x = x;
+    p.y = 0.5f - offset;
+    p.z = z;
+    c.push_back(p);
+  }
+  Point nan;
+  nan.x = nan.y = nan.z = std::numeric_limits<float>::quiet_NaN();
+  c.push_back(nan);
+  return c;
+}
+
+const Eigen::Vector4f kPlane(0.0f, -1.0f, 0.0f, 0.5f);
+
+TEST(FitPlaneNoiseTest, RecoversRangeDependentSigma) {
+  const Cloud c = NoisyTable(60000, 0.0, 11);
+  const DepthNoise m = FitPlaneNoise(c, kPlane, 0.04f, 3.0f, 1);
+  ASSERT_GT(m.samples, 50000);
+  for (float r : {0.7f, 1.0f, 1.5f}) {
+    const float truth = 0.001f + 0.003f * r * r;
+    EXPECT_NEAR(m.Sigma(r), truth, 0.12f * truth) << "range " << r;
+  }
+}
+
+TEST(FitPlaneNoiseTest, RobustToObjectBasesInTheBand) {
+  // 15 % of the points are object surfaces 5-35 mm above the plane.
+  const Cloud c = NoisyTable(60000, 0.15, 12);
+  const DepthNoise m = FitPlaneNoise(c, kPlane, 0.04f, 3.0f, 2);
+  for (float r : {0.7f, 1.0f, 1.5f}) {
+    const float truth = 0.001f + 0.003f * r * r;
+    EXPECT_NEAR(m.Sigma(r), truth, 0.3f * truth) << "range " << r;
+  }
+}
+
+TEST(FitPlaneNoiseTest, TooFewSamplesGivesNoModel) {
+  const Cloud c = NoisyTable(300, 0.0, 13);
+  const DepthNoise m = FitPlaneNoise(c, kPlane, 0.04f, 3.0f, 1);
+  EXPECT_EQ(m.samples, 0);
+  EXPECT_EQ(m.Sigma(1.0f), 0.0f);
+  EXPECT_EQ(FitPlaneNoise(Cloud(), kPlane, 0.04f, 3.0f, 1).samples, 0);
+}
+
+// A cylinder-ish cluster of points standing on the plane y = 0.5 (camera
+// frame, as above) around (cx, cz), radius rad, heights [h0, h1].
+ObjectCluster Blob(float cx, float cz, float rad, float h0, float h1,
+                   int first_index, int n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  ObjectCluster o;
+  o.cloud.reset(new Cloud);
+  for (int i = 0; i < n; ++i) {
+    const float a = 6.2831853f * unit(rng);
+    const float rr = rad * std::sqrt(unit(rng));
+    Point p;
+    p.x = cx + rr * std::cos(a);
+    p.z = cz + rr * std::sin(a);
+    p.y = 0.5f - (h0 + (h1 - h0) * unit(rng));
+    o.cloud->push_back(p);
+    o.indices.push_back(first_index + 2 * i);  // interleaved with others
+  }
+  return o;
+}
+
+TEST(MergeFootprintOverlapsTest, MergesPartsOfOneFootprintOnly) {
+  std::vector<ObjectCluster> in;
+  in.push_back(Blob(0.0f, 1.0f, 0.04f, 0.01f, 0.10f, 0, 300, 1));      // front
+  in.push_back(Blob(0.01f, 1.01f, 0.035f, 0.06f, 0.10f, 1, 200, 2));   // rim
+  in.push_back(Blob(0.20f, 1.0f, 0.04f, 0.01f, 0.10f, 5000, 250, 3));  // apart
+  const std::vector<ObjectCluster> out =
+      MergeFootprintOverlaps(in, kPlane, 0.5f);
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_EQ(out[0].indices.size(), 500u);
+  EXPECT_EQ(out[0].cloud->size(), 500u);
+  EXPECT_TRUE(std::is_sorted(out[0].indices.begin(), out[0].indices.end()));
+  EXPECT_EQ(out[1].indices.size(), 250u);
+  EXPECT_EQ(out[1].indices.front(), 5000);
+  // Points follow their indices: index 1 is the rim's first point.
+  EXPECT_EQ(out[0].indices[1], 1);
+  EXPECT_FLOAT_EQ(out[0].cloud->points[1].x, in[1].cloud->points[0].x);
+}
+
+TEST(MergeFootprintOverlapsTest, TouchingNeighboursStaySeparate) {
+  std::vector<ObjectCluster> in;
+  in.push_back(Blob(0.0f, 1.0f, 0.04f, 0.01f, 0.10f, 0, 300, 4));
+  // Centres 7.5 cm apart, radii 4 cm: the discs overlap by a 5 mm sliver.
+  in.push_back(Blob(0.075f, 1.0f, 0.04f, 0.01f, 0.10f, 1, 300, 5));
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f).size(), 2u);
+  EXPECT_TRUE(MergeFootprintOverlaps({}, kPlane, 0.5f).empty());
+}
+
+}  // namespace
+}  // namespace mugshot::internal
