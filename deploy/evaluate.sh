@@ -5,14 +5,23 @@
 #   deploy/evaluate.sh [--views N] [SCENARIO...]
 # Scenarios: paper (train seed 7, test seed 8), kitchen (leave-one-view-out
 # on ../shared/data/vfh-kitchen), multi (3 objects per scene), unknown (two
-# objects held out). Default: all. MUGSHOT_DATA_DIR overrides the data path.
+# objects held out), and the sensor-shift scenarios shift-noisy, shift-qvga,
+# shift-d435, shift-far (trained on the Kinect-like paper set, tested on
+# another camera model or farther away; `shift` = all four).
+# Default: all. MUGSHOT_DATA_DIR overrides the data path.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="$PWD"
 views=40
 if [ "${1:-}" = "--views" ]; then views="$2"; shift 2; fi
 scenarios=("$@")
-[ ${#scenarios[@]} -gt 0 ] || scenarios=(paper kitchen multi unknown)
+[ ${#scenarios[@]} -gt 0 ] || scenarios=(paper kitchen multi unknown shift)
+shifts=(shift-noisy shift-qvga shift-d435 shift-far)
+expanded=()
+for s in "${scenarios[@]}"; do
+  if [ "$s" = shift ]; then expanded+=("${shifts[@]}"); else expanded+=("$s"); fi
+done
+scenarios=("${expanded[@]}")
 data="${MUGSHOT_DATA_DIR:-$root/../shared/data}"
 work="${MUGSHOT_EVAL_WORK:-$root/out/evaluate}"
 mkdir -p "$work" docs/evaluation
@@ -66,6 +75,19 @@ for s in "${scenarios[@]}"; do
            --stages vfh+geometry+color --holdout teddy_bear,cow_mug
            --title "Unknown objects: teddy_bear and cow_mug never uploaded")
       ;;
+    shift-far)
+      synth paper-train --objects paper --views "$views" --seed 7
+      synth shift-far-test --objects paper --views "$views" --seed 8 --camera-distance 1.4,2.0
+      cmd=(eval --train "$work/paper-train" --test "$work/shift-far-test" --metrics chi2
+           --title "Sensor shift: trained at 0.6-1.4 m, tested at 1.4-2.0 m")
+      ;;
+    shift-*)
+      sensor="${s#shift-}"
+      synth paper-train --objects paper --views "$views" --seed 7
+      synth "$s-test" --objects paper --views "$views" --seed 8 --sensor "$sensor"
+      cmd=(eval --train "$work/paper-train" --test "$work/$s-test" --metrics chi2
+           --title "Sensor shift: trained on the kinect sensor, tested on $sensor")
+      ;;
     *) echo "unknown scenario $s" >&2; exit 2 ;;
   esac
   start_server
@@ -82,7 +104,36 @@ done
   echo "exact command is in docs/evaluation/<scenario>/COMMAND. Data: synthetic"
   echo "sets from \`mugshot synth\` (the virtual Kinect-class sensor), and"
   echo "../shared/data/vfh-kitchen (real clusters from PCL's VFH tutorial)."
-  for s in paper kitchen multi unknown; do
+  if ls docs/evaluation/shift-*/report.json >/dev/null 2>&1; then
+    echo
+    echo "---"
+    echo
+    echo "## Sensor shift (summary)"
+    echo
+    echo "Trained on the paper set rendered by the default (Kinect v1-like) sensor"
+    echo "model, seed 7; tested on seed 8 rendered by another sensor model"
+    echo "(\`mugshot synth --sensor\`, core/sim/include/mugshot/sim/sensor.h) or from"
+    echo "farther away. Nothing was tuned on these sets. Full reports below."
+    echo
+    python3 - docs/evaluation/shift-*/report.json <<'PY'
+import json, sys, os
+print("| test set | vfh | vfh+geometry | vfh+geometry+color | missed objects |")
+print("|---|---|---|---|---|")
+for path in sys.argv[1:]:
+    r = json.load(open(path))
+    name = os.path.basename(os.path.dirname(path))
+    cells = []
+    for st in ("vfh", "vfh+geometry", "vfh+geometry+color"):
+        s = r["settings"].get(st + "/chi2")
+        cells.append("%.2f%%" % (100 * s["mean_recognition"]) if s else "-")
+    full = r["settings"].get("vfh+geometry+color/chi2", {})
+    conf = full.get("confusion", {})
+    missed = sum(row.get("(missed)", 0) for row in conf.values())
+    total = sum(sum(row.values()) for row in conf.values())
+    print("| %s | %s | %d / %d |" % (name, " | ".join(cells), missed, total))
+PY
+  fi
+  for s in paper kitchen multi unknown "${shifts[@]}"; do
     [ -f "docs/evaluation/$s/report.md" ] || continue
     echo
     echo "---"
