@@ -15,6 +15,7 @@ namespace {
 constexpr int kNoiseBins = 8;
 constexpr int kMinNoiseSamples = 400;
 constexpr float kMadToSigma = 1.4826f;
+constexpr size_t kFootprintPoints = 2048;
 // Grazing table points (ray within ~17 deg of the surface) would turn a
 // small normal residual into a huge axial one; they are left out.
 constexpr float kMinRayNormalCos = 0.3f;
@@ -62,9 +63,13 @@ std::pair<Eigen::Vector3f, Eigen::Vector3f> PlaneAxes(
 std::vector<Eigen::Vector2d> Footprint(const Cloud& cloud,
                                        const Eigen::Vector3f& u,
                                        const Eigen::Vector3f& v) {
+  // The hull only decides overlaps of >= half a footprint: ~2k points of
+  // a large cluster bound it as well as all of them, at a tenth of the sort.
+  const size_t step = std::max<size_t>(1, cloud.size() / kFootprintPoints);
   std::vector<Eigen::Vector2d> pts;
-  pts.reserve(cloud.size());
-  for (const Point& p : cloud.points) {
+  pts.reserve(cloud.size() / step + 1);
+  for (size_t i = 0; i < cloud.size(); i += step) {
+    const Point& p = cloud.points[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
       continue;
     }

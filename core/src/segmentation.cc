@@ -60,11 +60,11 @@ constexpr size_t kRansacSampleVoxels = 4000;
 // depth shadow (a bottle's handle, a bowl's outer wall behind its rim).
 constexpr float kContactSlackM = 0.015f;
 // Noise-adaptive object cut (organized path): residuals within kNoiseBandM
-// of the plane, every kNoiseStride-th pixel, cut at kNoiseCutSigmas sigma
+// of the plane, every kNoiseStride-th pixel (~24k of a VGA frame), cut at kNoiseCutSigmas sigma
 // (a Gaussian tail beyond 3.5 sigma is 2.3e-4 of the table: isolated points
 // far sparser than the clustering tolerance).
 constexpr float kNoiseBandM = 0.04f;
-constexpr int kNoiseStride = 7;
+constexpr int kNoiseStride = 13;
 constexpr float kNoiseCutSigmas = 3.5f;
 constexpr float kTolSigmas = 3.0f;
 constexpr float kMaxNoiseToleranceM = 0.03f;
