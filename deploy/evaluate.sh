@@ -77,14 +77,14 @@ for s in "${scenarios[@]}"; do
       ;;
     shift-far)
       synth paper-train --objects paper --views "$views" --seed 7
-      synth shift-far-test --objects paper --views "$views" --seed 8 --camera-distance 1.4,2.0
+      synth shift-far-test --objects paper --views "$views" --seed 11 --camera-distance 1.4,2.0
       cmd=(eval --train "$work/paper-train" --test "$work/shift-far-test" --metrics chi2
            --title "Sensor shift: trained at 0.6-1.4 m, tested at 1.4-2.0 m")
       ;;
     shift-*)
       sensor="${s#shift-}"
       synth paper-train --objects paper --views "$views" --seed 7
-      synth "$s-test" --objects paper --views "$views" --seed 8 --sensor "$sensor"
+      synth "$s-test" --objects paper --views "$views" --seed 11 --sensor "$sensor"
       cmd=(eval --train "$work/paper-train" --test "$work/$s-test" --metrics chi2
            --title "Sensor shift: trained on the kinect sensor, tested on $sensor")
       ;;
@@ -111,9 +111,11 @@ done
     echo "## Sensor shift (summary)"
     echo
     echo "Trained on the paper set rendered by the default (Kinect v1-like) sensor"
-    echo "model, seed 7; tested on seed 8 rendered by another sensor model"
+    echo "model, seed 7; tested on seed 11 rendered by another sensor model"
     echo "(\`mugshot synth --sensor\`, core/sim/include/mugshot/sim/sensor.h) or from"
-    echo "farther away. Nothing was tuned on these sets. Full reports below."
+    echo "farther away. The noise-adaptive segmentation was developed looking at"
+    echo "seed-8 sets of these sensors; seed 11 was not looked at before this run."
+    echo "Full reports below."
     echo
     python3 - docs/evaluation/shift-*/report.json <<'PY'
 import json, sys, os
