@@ -814,6 +814,9 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
     {
       { std::lock_guard gate(impl_->turnstile); }
       std::shared_lock lock(impl_->mu);
+      // clusters[0] may be built by another reader under tree_mu (the
+      // fallback below), so it is read under tree_mu too.
+      std::lock_guard tl(impl_->tree_mu);
       build = impl_->live() > impl_->options.exact_search_max &&
               !impl_->clusters[0];
     }
