@@ -403,14 +403,18 @@ struct VfhIndex::Impl {
     for (auto& t : trees) t.reset();
   }
 
-  void Compact() {
+  // Rebuilds the row-keyed storage with exactly the rows of `order`, row
+  // order[i] becoming row i (no dead row may be listed). Drops the trees,
+  // which are keyed by row; the caller drops or renumbers the rest.
+  void Permute(const std::vector<uint32_t>& order) {
     Matrix v(dim), s(dim);
-    v.Reserve(live());
-    s.Reserve(live());
+    v.Reserve(order.size());
+    s.Reserve(order.size());
     std::vector<int64_t> new_ids;
+    new_ids.reserve(order.size());
     row_of.clear();
-    for (std::size_t r = 0; r < ids.size(); ++r) {
-      if (dead[r]) continue;
+    row_of.reserve(order.size());
+    for (const uint32_t r : order) {
       v.Append(values.row(r));
       s.Append(sqrt_values.row(r));
       row_of[ids[r]] = new_ids.size();
@@ -422,6 +426,15 @@ struct VfhIndex::Impl {
     dead.assign(ids.size(), 0);
     dead_count = 0;
     DropTrees();
+  }
+
+  void Compact() {
+    std::vector<uint32_t> order;
+    order.reserve(live());
+    for (std::size_t r = 0; r < ids.size(); ++r) {
+      if (!dead[r]) order.push_back(static_cast<uint32_t>(r));
+    }
+    Permute(order);
     DropClusters();
   }
 
@@ -431,30 +444,15 @@ struct VfhIndex::Impl {
   // all over ~250 MB (3.5x slower at 100k views). Call with mu held
   // exclusively; other structures keyed by row are dropped.
   void Reorder(Clusters* c) {
-    const std::size_t n = live();
-    Matrix v(dim), s(dim);
-    v.Reserve(n);
-    s.Reserve(n);
-    std::vector<int64_t> new_ids;
-    new_ids.reserve(n);
-    row_of.clear();
-    row_of.reserve(n);
+    std::vector<uint32_t> order;
+    order.reserve(live());
     for (auto& list : c->rows) {
       for (uint32_t& r : list) {
-        const uint32_t to = static_cast<uint32_t>(new_ids.size());
-        v.Append(values.row(r));
-        s.Append(sqrt_values.row(r));
-        row_of[ids[r]] = to;
-        new_ids.push_back(ids[r]);
-        r = to;
+        order.push_back(r);
+        r = static_cast<uint32_t>(order.size() - 1);
       }
     }
-    values = std::move(v);
-    sqrt_values = std::move(s);
-    ids = std::move(new_ids);
-    dead.assign(ids.size(), 0);
-    dead_count = 0;
-    DropTrees();
+    Permute(order);
     clusters[1].reset();
     log_values.reset();
   }

@@ -234,24 +234,27 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     }
   }
   if (!merged_any) return objects;
-  std::vector<ObjectCluster> out;
-  std::vector<int> slot(objects.size(), -1);
+  std::vector<std::vector<size_t>> groups;
+  std::vector<int> group_of(objects.size(), -1);
   for (size_t i = 0; i < objects.size(); ++i) {
     const int root = find(static_cast<int>(i));
-    if (slot[root] < 0) {
-      slot[root] = static_cast<int>(out.size());
-      ObjectCluster c;
-      c.cloud.reset(new Cloud);
-      out.push_back(std::move(c));
+    if (group_of[root] < 0) {
+      group_of[root] = static_cast<int>(groups.size());
+      groups.emplace_back();
     }
+    groups[static_cast<size_t>(group_of[root])].push_back(i);
   }
-  // Rebuild each merged cloud in index order so that a merged cluster looks
-  // exactly as if it had been found whole (same point order).
+  std::vector<ObjectCluster> out;
   std::vector<std::pair<int, const Point*>> order;
-  for (size_t k = 0; k < out.size(); ++k) {
+  for (const std::vector<size_t>& members : groups) {
+    if (members.size() == 1) {
+      out.push_back(std::move(objects[members[0]]));
+      continue;
+    }
+    // Points in index order, so that a merged cluster looks exactly as if
+    // it had been found whole.
     order.clear();
-    for (size_t i = 0; i < objects.size(); ++i) {
-      if (slot[find(static_cast<int>(i))] != static_cast<int>(k)) continue;
+    for (const size_t i : members) {
       const ObjectCluster& src = objects[i];
       const size_t m = std::min(src.indices.size(),
                                 src.cloud ? src.cloud->size() : size_t{0});
@@ -261,8 +264,14 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     }
     std::sort(order.begin(), order.end(),
               [](const auto& l, const auto& r) { return l.first < r.first; });
-    ObjectCluster& dst = out[k];
-    dst.indices.clear();
+    ObjectCluster dst;
+    dst.cloud.reset(new Cloud);
+    if (const Cloud::Ptr& first = objects[members[0]].cloud) {
+      dst.cloud->header = first->header;
+      dst.cloud->sensor_origin_ = first->sensor_origin_;
+      dst.cloud->sensor_orientation_ = first->sensor_orientation_;
+    }
+    dst.indices.reserve(order.size());
     dst.cloud->points.reserve(order.size());
     for (const auto& [index, point] : order) {
       dst.indices.push_back(index);
@@ -271,6 +280,7 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     dst.cloud->width = static_cast<uint32_t>(dst.cloud->points.size());
     dst.cloud->height = 1;
     dst.cloud->is_dense = true;
+    out.push_back(std::move(dst));
   }
   std::stable_sort(out.begin(), out.end(),
                    [](const ObjectCluster& l, const ObjectCluster& r) {

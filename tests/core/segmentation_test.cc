@@ -21,6 +21,7 @@
 
 #include "mugshot/core/classifier.h"
 #include "mugshot/core/pipeline.h"
+#include "ray_box.h"
 #include "test_data.h"
 
 namespace mugshot {
@@ -395,17 +396,10 @@ struct PinholeFrame {
           const Box& bx = boxes[b];
           const Eigen::Vector3f lo(bx.x0, table_y - bx.height, bx.z0);
           const Eigen::Vector3f hi(bx.x1, table_y, bx.z1);
-          float t0 = 0, t1 = std::numeric_limits<float>::infinity();
-          bool hit = true;
-          for (int a = 0; a < 3 && hit; ++a) {
-            float ta = lo[a] / ray[a], tb = hi[a] / ray[a];
-            if (ta > tb) std::swap(ta, tb);
-            t0 = std::max(t0, ta);
-            t1 = std::min(t1, tb);
-            hit = t0 <= t1;
-          }
-          if (hit && t0 < best) {
-            best = t0;
+          float t = 0.0f;
+          if (testing::RayHitsBox(Eigen::Vector3f::Zero(), ray, lo, hi, &t) &&
+              t < best) {
+            best = t;
             hit_box = static_cast<int>(b);
           }
         }

@@ -1,6 +1,6 @@
 // Helpers shared by the reliability tests (crash_test, concurrency_test,
-// overload_test): synthetic cluster inputs and a read-only look at a
-// mugshotd SQLite file from outside the server.
+// overload_test): a read-only look at a mugshotd SQLite file from outside
+// the server (synthetic cluster inputs come from client_views.h).
 //
 // DbSnapshot reads the file with its own read-only SQLite connection, so it
 // sees exactly what a restarted server would load (including a WAL left
@@ -15,19 +15,10 @@
 #include <string>
 #include <vector>
 
+#include "client_views.h"  // ClusterOf
 #include "mugshot/client/client.h"
-#include "synthetic_views.h"
 
 namespace mugshot::testing {
-
-inline client::CloudInput ClusterOf(Shape shape, uint32_t seed) {
-  client::CloudInput in;
-  client::ClusterInput c;
-  c.points = SyntheticView(shape, seed);
-  in.data = std::move(c);
-  in.kind = client::CloudKind::kCluster;
-  return in;
-}
 
 // What the SQLite file holds, read from outside the server.
 struct DbSnapshot {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "mugshot/wire/codec.h"
+#include "ray_box.h"
 
 namespace mugshot::testing {
 
@@ -116,21 +117,9 @@ inline SyntheticFrame MakeSceneFrame(uint32_t width, uint32_t height,
       }
       // Slab test against the box [-sx/2, sx/2] x [0, h] x [-sz/2, sz/2].
       const Eigen::Vector3f lo(-sx / 2, 0.0f, -sz / 2), hi(sx / 2, h, sz / 2);
-      float t0 = 0.0f, t1 = inf;
-      bool hit = true;
-      for (int a = 0; a < 3 && hit; ++a) {
-        if (std::abs(d[a]) < 1e-9f) {
-          hit = o[a] >= lo[a] && o[a] <= hi[a];
-          continue;
-        }
-        float ta = (lo[a] - o[a]) / d[a], tb = (hi[a] - o[a]) / d[a];
-        if (ta > tb) std::swap(ta, tb);
-        t0 = std::max(t0, ta);
-        t1 = std::min(t1, tb);
-        hit = t0 <= t1;
-      }
-      if (hit && t0 < best) {
-        best = t0;
+      float t_box = 0.0f;
+      if (RayHitsBox(o, d, lo, hi, &t_box) && t_box < best) {
+        best = t_box;
         on_box = true;
       }
       if (!(best < 3.0f)) continue;
