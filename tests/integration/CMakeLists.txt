@@ -30,6 +30,10 @@ mugshot_add_test(bad_input_test
 add_dependencies(bad_input_test mugshotd)
 
 add_executable(mugshot_server_fixtures server_fixtures.cc)
+# Not mugshot::testing: that brings gtest_main, and the fixtures have their own
+# main. They only share the header-only helpers under support/.
+target_include_directories(mugshot_server_fixtures PRIVATE
+  ${CMAKE_CURRENT_SOURCE_DIR}/../support)
 target_link_libraries(mugshot_server_fixtures PRIVATE mugshot::wire Eigen3::Eigen)
 
 add_test(NAME python_client
