@@ -174,6 +174,7 @@ struct Tally {
   int distractor_total = 0, distractor_rejected = 0;
   std::vector<double> latency_ms;         // client wall time per request
   std::vector<double> server_latency_ms;  // server total_ms
+  std::vector<ReportError> errors;
 
   void Add(const std::string& truth, const std::string& pred, bool holdout,
            bool distractor) {
@@ -234,12 +235,18 @@ double Quantile(std::vector<double> v, double q) {
 // its pixels; a match needs >= 50% of the truth's pixels, otherwise the
 // object counts as missed. Labelled-tree samples (no pixels) take the
 // largest returned object.
-std::vector<std::string> Predictions(const Sample& s,
-                                     const mc::ClassifyResult& r) {
-  std::vector<std::string> out;
+struct Prediction {
+  std::string label;
+  double overlap = 0;  // share of the truth's pixels the match covers
+};
+
+std::vector<Prediction> Predictions(const Sample& s,
+                                    const mc::ClassifyResult& r) {
+  std::vector<Prediction> out;
   for (const GroundTruth& gt : s.objects) {
     if (gt.pixels.empty()) {
-      out.push_back(r.objects.empty() ? kMissed : r.objects.front().label);
+      out.push_back(r.objects.empty() ? Prediction{kMissed, 0}
+                                      : Prediction{r.objects.front().label, 1});
       continue;
     }
     size_t best_overlap = 0;
@@ -257,10 +264,11 @@ std::vector<std::string> Predictions(const Sample& s,
         best = &o;
       }
     }
+    const double share = double(best_overlap) / gt.pixels.size();
     if (best && 2 * best_overlap >= gt.pixels.size()) {
-      out.push_back(best->label);
+      out.push_back({best->label, share});
     } else {
-      out.push_back(kMissed);
+      out.push_back({kMissed, share});
     }
   }
   return out;
@@ -490,7 +498,7 @@ int RunEval(const EvalFlags& flags) {
                             std::chrono::steady_clock::now() - t0)
                             .count();
       Tally& t = tallies[set.key()];
-      std::vector<std::string> preds;
+      std::vector<Prediction> preds;
       if (!r.ok()) {
         // A scene the server cannot read counts every object as missed.
         std::cerr << "eval: " << s.file << " [" << set.key()
@@ -499,7 +507,7 @@ int RunEval(const EvalFlags& flags) {
             r.status().code() == StatusCode::kDeadlineExceeded) {
           return kExitServer;
         }
-        preds.assign(s.objects.size(), kMissed);
+        preds.assign(s.objects.size(), Prediction{kMissed, 0});
       } else {
         preds = Predictions(s, *r);
         t.server_latency_ms.push_back(r->timings.total_ms);
@@ -507,8 +515,13 @@ int RunEval(const EvalFlags& flags) {
       t.latency_ms.push_back(ms);
       for (size_t k = 0; k < s.objects.size(); ++k) {
         const GroundTruth& gt = s.objects[k];
-        t.Add(gt.label, preds[k], holdout.count(gt.label) > 0,
-              gt.distractor);
+        const bool held = holdout.count(gt.label) > 0;
+        t.Add(gt.label, preds[k].label, held, gt.distractor);
+        const std::string& want = held ? std::string(kUnknown) : gt.label;
+        if (!gt.distractor && preds[k].label != want) {
+          t.errors.push_back(
+              {s.file, gt.label, preds[k].label, preds[k].overlap});
+        }
       }
     }
     if (removed_id != 0) {
@@ -607,6 +620,7 @@ int RunEval(const EvalFlags& flags) {
     e.server_p50_ms = Quantile(t.server_latency_ms, 0.5);
     e.server_p95_ms = Quantile(t.server_latency_ms, 0.95);
     e.confusion = t.confusion;
+    e.errors = t.errors;
     report.entries[key] = std::move(e);
   }
 

@@ -11,6 +11,8 @@
 namespace mugshot::cli {
 namespace {
 
+namespace fs = std::filesystem;
+
 std::string Pct(double v) {
   char buf[32];
   std::snprintf(buf, sizeof(buf), "%.2f%%", 100.0 * v);
@@ -136,6 +138,28 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
          << e.distractor_rejected << "/" << e.distractor_total << "\n";
     }
   }
+  // The errors of the full meta-classifier (the last stage setting), so a
+  // reader can open the frames; every setting's list is in report.json.
+  if (!r.stages.empty()) {
+    auto it = r.entries.find(r.stages.back() + "/" + r.matrix_metric);
+    if (it != r.entries.end() && !it->second.errors.empty()) {
+      const auto& errors = it->second.errors;
+      constexpr size_t kShown = 30;
+      md << "\n## Errors: " << r.stages.back() << " (" << r.matrix_metric
+         << ")\n\n";
+      md << "| sample | truth | predicted | pixels covered |\n";
+      md << "|---|---|---|---|\n";
+      for (size_t i = 0; i < errors.size() && i < kShown; ++i) {
+        const ReportError& er = errors[i];
+        md << "| `" << fs::path(er.file).filename().string() << "` | "
+           << er.truth << " | " << er.predicted << " | "
+           << Fixed(100 * er.overlap, 0) << "% |\n";
+      }
+      if (errors.size() > kShown) {
+        md << "\n" << errors.size() - kShown << " more in report.json.\n";
+      }
+    }
+  }
   if (!r.checks.empty()) {
     md << "\n## Checks\n\n";
     for (const auto& c : r.checks) {
@@ -201,7 +225,6 @@ std::string RenderSvg(const Report& r, const std::string& key) {
 }
 
 Status WriteReport(const Report& r, const std::string& dir) {
-  namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return InvalidArgumentError("cannot create: " + ec.message());
@@ -247,6 +270,13 @@ Status WriteReport(const Report& r, const std::string& dir) {
     je["server_p50_ms"] = e.server_p50_ms;
     je["server_p95_ms"] = e.server_p95_ms;
     je["confusion"] = e.confusion;
+    je["errors"] = nlohmann::json::array();
+    for (const ReportError& er : e.errors) {
+      je["errors"].push_back({{"file", er.file},
+                              {"truth", er.truth},
+                              {"predicted", er.predicted},
+                              {"overlap", er.overlap}});
+    }
     j["settings"][key] = je;
   }
   for (const auto& c : r.checks) {

@@ -10,6 +10,15 @@
 
 namespace mugshot::cli {
 
+// One wrongly recognised (or missed) object, so a reader can open the frame.
+struct ReportError {
+  std::string file;
+  std::string truth, predicted;  // predicted may be "unknown" or "(missed)"
+  // Share of the object's ground-truth pixels covered by the best-matching
+  // returned object (1 for labelled-tree samples, which have no pixels).
+  double overlap = 0;
+};
+
 struct ReportEntry {
   double accuracy = 0;          // correct / all non-distractor objects
   double mean_recognition = 0;  // mean of per-class rates (paper's mean)
@@ -20,6 +29,7 @@ struct ReportEntry {
   double latency_p50_ms = 0, latency_p95_ms = 0;  // client wall time
   double server_p50_ms = 0, server_p95_ms = 0;    // server-side total
   std::map<std::string, std::map<std::string, int>> confusion;
+  std::vector<ReportError> errors;  // in test-sample order
 };
 
 struct ReportCheck {

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <utility>
 
@@ -125,6 +126,101 @@ double ConvexIntersectionArea(const std::vector<Eigen::Vector2d>& a,
     clipped = ClipLeft(clipped, b[i], b[(i + 1) % b.size()]);
   }
   return PolygonArea(clipped);
+}
+
+namespace {
+
+double Cross2(const Eigen::Vector2d& o, const Eigen::Vector2d& a,
+              const Eigen::Vector2d& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+double PointSegmentDistance(const Eigen::Vector2d& p, const Eigen::Vector2d& a,
+                            const Eigen::Vector2d& b) {
+  const Eigen::Vector2d d = b - a;
+  const double len_sq = d.squaredNorm();
+  const double t =
+      len_sq > 0 ? std::clamp((p - a).dot(d) / len_sq, 0.0, 1.0) : 0.0;
+  return (p - (a + t * d)).norm();
+}
+
+// Counter-clockwise convex polygon of >= 3 vertices; boundary counts.
+bool InsideConvex(const std::vector<Eigen::Vector2d>& poly,
+                  const Eigen::Vector2d& q) {
+  if (poly.size() < 3) return false;
+  for (size_t i = 0; i < poly.size(); ++i) {
+    if (Cross2(poly[i], poly[(i + 1) % poly.size()], q) < 0) return false;
+  }
+  return true;
+}
+
+bool SegmentsIntersect(const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                       const Eigen::Vector2d& c, const Eigen::Vector2d& d) {
+  const double d1 = Cross2(c, d, a), d2 = Cross2(c, d, b);
+  const double d3 = Cross2(a, b, c), d4 = Cross2(a, b, d);
+  return ((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) &&
+         ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0));
+}
+
+}  // namespace
+
+double ConvexDistance(const std::vector<Eigen::Vector2d>& a,
+                      const std::vector<Eigen::Vector2d>& b) {
+  if (a.empty() || b.empty()) return std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector2d& p : a) {
+    if (InsideConvex(b, p)) return 0.0;
+  }
+  for (const Eigen::Vector2d& p : b) {
+    if (InsideConvex(a, p)) return 0.0;
+  }
+  // Edge i of a polygon runs from vertex i to vertex i + 1 (a point is one
+  // zero-length edge, a segment one edge).
+  auto edges = [](const std::vector<Eigen::Vector2d>& poly) {
+    return poly.size() <= 2 ? size_t{1} : poly.size();
+  };
+  auto vertex = [](const std::vector<Eigen::Vector2d>& poly, size_t i) {
+    return poly[i % poly.size()];
+  };
+  double best = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < edges(a); ++i) {
+    const Eigen::Vector2d a0 = vertex(a, i), a1 = vertex(a, i + 1);
+    for (size_t j = 0; j < edges(b); ++j) {
+      const Eigen::Vector2d b0 = vertex(b, j), b1 = vertex(b, j + 1);
+      if (SegmentsIntersect(a0, a1, b0, b1)) return 0.0;
+      best = std::min({best, PointSegmentDistance(a0, b0, b1),
+                       PointSegmentDistance(b0, a0, a1)});
+    }
+  }
+  return best;
+}
+
+std::vector<size_t> SelectTablePatches(
+    const std::vector<std::vector<Eigen::Vector2d>>& hulls,
+    const std::vector<long>& weights, double min_share, double max_gap_m) {
+  std::vector<size_t> order(std::min(hulls.size(), weights.size()));
+  std::iota(order.begin(), order.end(), size_t{0});
+  if (order.empty()) return {};
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t x, size_t y) { return weights[x] > weights[y]; });
+  std::vector<size_t> chosen{order[0]};
+  const double min_weight = min_share * static_cast<double>(weights[order[0]]);
+  std::vector<Eigen::Vector2d> united = hulls[order[0]];
+  std::vector<char> taken(hulls.size(), 0);
+  taken[order[0]] = 1;
+  for (bool grew = true; grew;) {
+    grew = false;
+    for (size_t k = 1; k < order.size(); ++k) {
+      const size_t i = order[k];
+      if (taken[i] || static_cast<double>(weights[i]) < min_weight) continue;
+      if (ConvexDistance(united, hulls[i]) > max_gap_m) continue;
+      taken[i] = 1;
+      chosen.push_back(i);
+      united.insert(united.end(), hulls[i].begin(), hulls[i].end());
+      united = ConvexHull(std::move(united));
+      grew = true;
+    }
+  }
+  return chosen;
 }
 
 DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,

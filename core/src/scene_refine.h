@@ -64,5 +64,28 @@ double ConvexIntersectionArea(const std::vector<Eigen::Vector2d>& a,
                               const std::vector<Eigen::Vector2d>& b);
 double PolygonArea(const std::vector<Eigen::Vector2d>& poly);
 
+// Distance between two convex polygons (counter-clockwise, as ConvexHull
+// returns them; 1 or 2 vertices are a point or a segment): 0 when they
+// touch or overlap, else the shortest vertex-to-edge distance. Infinity
+// when either is empty.
+double ConvexDistance(const std::vector<Eigen::Vector2d>& a,
+                      const std::vector<Eigen::Vector2d>& b);
+
+// Which connected patches of the plane's inliers make up the table.
+// Objects standing in a row from the image's bottom edge to the back (with
+// their occlusion shadows) cut the table's visible surface into several
+// patches; the heaviest alone would leave the objects beyond the cut
+// "outside the table". Starting from the heaviest patch, a patch joins when
+// it weighs at least min_share of the heaviest and its convex hull lies
+// within max_gap_m of the hull of the patches joined so far (repeated
+// until nothing joins). Far surfaces that only graze the plane (a box top
+// across the room, a strip of wall) stay out by the gap.
+// hulls[i]: convex hull of patch i in plane coordinates; weights[i]: the
+// points it stands for. Returns the chosen patch ids, heaviest first;
+// empty input gives an empty result.
+std::vector<size_t> SelectTablePatches(
+    const std::vector<std::vector<Eigen::Vector2d>>& hulls,
+    const std::vector<long>& weights, double min_share, double max_gap_m);
+
 }  // namespace internal
 }  // namespace mugshot

@@ -472,12 +472,55 @@ Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
   return plane;
 }
 
-// The plane's extent is the hull of its largest connected patch, not of all
-// its inliers: the infinite table plane also grazes far things at table
-// height (a strip of the back wall, the tops of boxes across the room), and a
-// hull reaching them would let a whole distant wall count as "on the table".
+// The plane's extent is the hull of its connected patches near its largest
+// one, not of all its inliers: the infinite table plane also grazes far
+// things at table height (a strip of the back wall, the tops of boxes across
+// the room), and a hull reaching them would let a whole distant wall count
+// as "on the table". Nor the largest patch alone: a row of objects from the
+// image's bottom edge to the back (each hiding the table behind it) cuts the
+// visible table in two, and the objects beyond the cut would fall outside.
+// Patches of at least kTablePatchMinShare of the largest join when their
+// hulls come within kTablePatchMaxGapM (internal::SelectTablePatches): an
+// object's own footprint and shadow are narrower across than that.
 // Connectivity is 8-neighbourhood on a kPatchCellM grid in plane coordinates.
 constexpr float kPatchCellM = 0.03f;
+constexpr double kTablePatchMinShare = 0.05;
+constexpr double kTablePatchMaxGapM = 0.25;
+
+// keep[i] for each patch (its points in plane coordinates, and the points
+// it stands for; null weights = one per point).
+std::vector<char> ChooseTablePatches(
+    const std::vector<std::vector<Eigen::Vector2d>>& points,
+    const std::vector<long>* weights = nullptr) {
+  std::vector<long> w;
+  if (weights) {
+    w = *weights;
+  } else {
+    for (const auto& p : points) w.push_back(static_cast<long>(p.size()));
+  }
+  const long heaviest = w.empty() ? 0 : *std::max_element(w.begin(), w.end());
+  std::vector<char> keep(points.size(), 0);
+  // Hulls only of patches that can join: the rest are most of the patches
+  // (noise specks) and none of the time. The usual single candidate needs
+  // no hull at all.
+  std::vector<size_t> candidates;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (static_cast<double>(w[i]) >= kTablePatchMinShare * heaviest) {
+      candidates.push_back(i);
+    }
+  }
+  if (candidates.size() == 1) {
+    keep[candidates[0]] = 1;
+    return keep;
+  }
+  std::vector<std::vector<Eigen::Vector2d>> hulls(points.size());
+  for (size_t i : candidates) hulls[i] = internal::ConvexHull(points[i]);
+  for (size_t i : internal::SelectTablePatches(hulls, w, kTablePatchMinShare,
+                                               kTablePatchMaxGapM)) {
+    keep[i] = 1;
+  }
+  return keep;
+}
 // weight[i]: full-resolution points that projected[i] stands for.
 std::vector<Eigen::Vector2f> LargestPatch(
     const std::vector<Eigen::Vector2f>& projected,
@@ -514,16 +557,26 @@ std::vector<Eigen::Vector2f> LargestPatch(
       }
     }
   }
-  std::vector<long> weight(cells.size(), 0);
+  std::vector<int> patch_of_root(cells.size(), -1);
+  std::vector<std::vector<Eigen::Vector2d>> points;
+  std::vector<long> weights;
+  std::vector<int> patch(projected.size());
   for (size_t i = 0; i < projected.size(); ++i) {
-    weight[find(cell_of[i])] += weight_of[i];
+    const int r = find(cell_of[i]);
+    if (patch_of_root[r] < 0) {
+      patch_of_root[r] = static_cast<int>(points.size());
+      points.emplace_back();
+      weights.push_back(0);
+    }
+    patch[i] = patch_of_root[r];
+    points[patch[i]].push_back(projected[i].cast<double>());
+    weights[patch[i]] += weight_of[i];
   }
-  const int best = static_cast<int>(
-      std::max_element(weight.begin(), weight.end()) - weight.begin());
+  const std::vector<char> keep = ChooseTablePatches(points, &weights);
   std::vector<Eigen::Vector2f> out;
   out.reserve(projected.size());
   for (size_t i = 0; i < projected.size(); ++i) {
-    if (find(cell_of[i]) == best) out.push_back(projected[i]);
+    if (keep[patch[i]]) out.push_back(projected[i]);
   }
   return out;
 }
@@ -1200,19 +1253,23 @@ std::vector<Eigen::Vector2f> LargestPatchOrganized(
       if (x != y) parent[std::max(x, y)] = std::min(x, y);
     }
   }
-  std::vector<int> count(s.pt.size(), 0);
-  int best = -1;
-  for (int c : inliers) {
-    const int r = root(c);
-    ++count[r];
-    if (best < 0 || count[r] > count[best] ||
-        (count[r] == count[best] && r < best)) {
-      best = r;
+  // Patches in order of their lowest sample (deterministic ids).
+  std::vector<int> patch_of_root(s.pt.size(), -1);
+  std::vector<std::vector<Eigen::Vector2d>> points;
+  std::vector<int> patch(inliers.size());
+  for (size_t i = 0; i < inliers.size(); ++i) {
+    const int r = root(inliers[i]);
+    if (patch_of_root[r] < 0) {
+      patch_of_root[r] = static_cast<int>(points.size());
+      points.emplace_back();
     }
+    patch[i] = patch_of_root[r];
+    points[patch[i]].push_back(frame.Project(s.pt[inliers[i]]).cast<double>());
   }
+  const std::vector<char> keep = ChooseTablePatches(points);
   std::vector<Eigen::Vector2f> out;
-  for (int c : inliers) {
-    if (root(c) == best) out.push_back(frame.Project(s.pt[c]));
+  for (size_t i = 0; i < inliers.size(); ++i) {
+    if (keep[patch[i]]) out.push_back(frame.Project(s.pt[inliers[i]]));
   }
   return out;
 }

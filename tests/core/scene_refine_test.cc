@@ -28,6 +28,43 @@ TEST(ConvexIntersectionTest, OverlapDisjointAndContained) {
   EXPECT_NEAR(PolygonArea(Square(3, 4, 2)), 4.0, 1e-12);
 }
 
+TEST(ConvexDistanceTest, GapTouchOverlapAndDegenerate) {
+  EXPECT_NEAR(ConvexDistance(Square(0, 0, 1), Square(1.5, 0, 1)), 0.5, 1e-12);
+  // Diagonal gap: corner (1, 1) to corner (2, 2).
+  EXPECT_NEAR(ConvexDistance(Square(0, 0, 1), Square(2, 2, 1)), std::sqrt(2.0),
+              1e-12);
+  EXPECT_EQ(ConvexDistance(Square(0, 0, 1), Square(1, 0, 1)), 0.0);  // touch
+  EXPECT_EQ(ConvexDistance(Square(0, 0, 1), Square(0.2, 0.2, 0.5)), 0.0);
+  EXPECT_EQ(ConvexDistance(Square(0.2, 0.2, 0.5), Square(0, 0, 1)), 0.0);
+  // A plus sign: no vertex of either lies inside the other.
+  const Poly wide = {{-2, -0.1}, {2, -0.1}, {2, 0.1}, {-2, 0.1}};
+  const Poly tall = {{-0.1, -2}, {0.1, -2}, {0.1, 2}, {-0.1, 2}};
+  EXPECT_EQ(ConvexDistance(wide, tall), 0.0);
+  // A point and a segment.
+  EXPECT_NEAR(ConvexDistance({{3, 0.5}}, Square(0, 0, 1)), 2.0, 1e-12);
+  EXPECT_NEAR(ConvexDistance({{0, 2}, {1, 2}}, Square(0, 0, 1)), 1.0, 1e-12);
+  EXPECT_TRUE(std::isinf(ConvexDistance({}, Square(0, 0, 1))));
+}
+
+TEST(SelectTablePatchesTest, JoinsNearPatchesOnlyAndChains) {
+  // 0: the heaviest; 1: 0.1 m to its right; 2: 0.1 m beyond 1 (0.9 m from
+  // 0's hull, reached through 1); 3: 2 m away; 4: near but a speck.
+  const std::vector<Poly> hulls = {Square(0, 0, 1), Square(1.1, 0, 0.5),
+                                   Square(1.7, 0, 0.5), Square(4, 0, 1),
+                                   Square(0, 1.05, 0.1)};
+  const std::vector<long> weights = {1000, 200, 100, 900, 10};
+  const std::vector<size_t> chosen =
+      SelectTablePatches(hulls, weights, 0.05, 0.25);
+  EXPECT_EQ(chosen, (std::vector<size_t>{0, 1, 2}));
+  // A gap of 0.1 m does not join at max_gap 0.05.
+  EXPECT_EQ(SelectTablePatches(hulls, weights, 0.05, 0.05),
+            (std::vector<size_t>{0}));
+  // The speck joins when min_share allows it.
+  const std::vector<size_t> all = SelectTablePatches(hulls, weights, 0.0, 0.25);
+  EXPECT_EQ(all.size(), 4u);
+  EXPECT_TRUE(SelectTablePatches({}, {}, 0.05, 0.25).empty());
+}
+
 // A horizontal table seen by a camera above it: plane y = 0.7 in camera
 // coordinates: points at ranges 0.6 to 1.6 m get Gaussian axial noise
 // sigma(r) = 1 mm + 3 mm * r^2, of which the plane sees the normal share.

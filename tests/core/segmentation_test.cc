@@ -530,6 +530,41 @@ TEST(SegmentSceneOrganizedTest, NarrowShadowDoesNotSplitAnObject) {
   }
 }
 
+// A long low divider from below the image's bottom edge to beyond the 3 m
+// range cuts the visible table in two (pixels, and the divider's shadow in
+// plane coordinates); a box on the smaller side still stands on the table.
+// Found in mugshot eval's multi-object set (frame 12 of seed 9): a row of
+// mugs in front of a box hid half the table, and the objects beyond the
+// row were dropped as "outside the table". Both paths must keep it.
+TEST(SegmentSceneOrganizedTest, ObjectBeyondARowThatSplitsTheTableIsKept) {
+  const std::vector<PinholeFrame::Box> boxes = {
+      {0.06f, 0.10f, 0.20f, 3.50f, 0.12f},    // divider
+      {0.30f, 0.40f, 1.00f, 1.10f, 0.07f},    // object on the smaller side
+      {-0.30f, -0.20f, 1.00f, 1.10f, 0.07f},  // object on the larger side
+  };
+  const PinholeFrame frame(320, 240, 0.30f, boxes);
+  Cloud flat;
+  std::vector<int> flat_box;
+  for (size_t i = 0; i < frame.cloud.size(); ++i) {
+    if (!std::isfinite(frame.cloud[i].z)) continue;
+    flat.push_back(frame.cloud[i]);
+    flat_box.push_back(frame.box_of[i]);
+  }
+  for (const bool organized : {true, false}) {
+    auto result =
+        SegmentScene(organized ? frame.cloud : flat, SegmentationOptions{});
+    ASSERT_TRUE(result.ok()) << result.status();
+    const std::vector<int>& box_of = organized ? frame.box_of : flat_box;
+    std::vector<int> found(boxes.size(), 0);
+    for (const auto& o : result->objects) {
+      const int b = box_of[o.indices.front()];
+      if (b >= 0) ++found[b];
+    }
+    EXPECT_EQ(found[1], 1) << (organized ? "organized" : "voxel");
+    EXPECT_EQ(found[2], 1) << (organized ? "organized" : "voxel");
+  }
+}
+
 TEST(SegmentSceneOrganizedTest, PlaneWithoutObjectsAndAllNaN) {
   const PinholeFrame empty_table(320, 240, 0.30f, {});
   auto result = SegmentScene(empty_table.cloud, SegmentationOptions{});
