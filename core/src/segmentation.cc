@@ -461,7 +461,16 @@ struct Candidate {
   long weight = 0;           // full-res points in the inlier voxels
   float facing = 0.0f;       // |cos| of normal vs. ray to the inlier centroid
   long supported = 0;        // full-res points of clusters standing on it
-  std::unique_ptr<PlaneFrame> frame;
+  std::unique_ptr<PlaneFrame> frame;  // hull: the largest patch
+  // The chosen plane's extent, when patches near the largest one join it
+  // (see SelectTablePatches); empty when none do.
+  std::vector<Eigen::Vector2f> joined_extent;
+};
+
+// Points of a plane's largest connected patch, and of the patches near it.
+struct Patches {
+  std::vector<Eigen::Vector2f> largest;
+  std::vector<Eigen::Vector2f> joined;  // empty when nothing joins
 };
 
 Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
@@ -481,7 +490,10 @@ Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
 // visible table in two, and the objects beyond the cut would fall outside.
 // Patches of at least kTablePatchMinShare of the largest join when their
 // hulls come within kTablePatchMaxGapM (internal::SelectTablePatches): an
-// object's own footprint and shadow are narrower across than that.
+// object's own footprint and shadow are narrower across than that. The
+// joined extent is only the chosen plane's: which plane is the table is
+// decided on the largest patches, else a floor that the table cuts into
+// pieces would span the table and win as "supporting" everything on it.
 // Connectivity is 8-neighbourhood on a kPatchCellM grid in plane coordinates.
 constexpr float kPatchCellM = 0.03f;
 constexpr double kTablePatchMinShare = 0.05;
@@ -522,10 +534,9 @@ std::vector<char> ChooseTablePatches(
   return keep;
 }
 // weight[i]: full-resolution points that projected[i] stands for.
-std::vector<Eigen::Vector2f> LargestPatch(
-    const std::vector<Eigen::Vector2f>& projected,
-    const std::vector<int>& weight_of) {
-  if (projected.size() < 3) return projected;
+Patches LargestPatch(const std::vector<Eigen::Vector2f>& projected,
+                     const std::vector<int>& weight_of) {
+  if (projected.size() < 3) return {projected, {}};
   std::unordered_map<uint64_t, int> cell_id;
   std::vector<int> cell_of(projected.size());
   std::vector<std::pair<int64_t, int64_t>> cells;
@@ -573,10 +584,16 @@ std::vector<Eigen::Vector2f> LargestPatch(
     weights[patch[i]] += weight_of[i];
   }
   const std::vector<char> keep = ChooseTablePatches(points, &weights);
-  std::vector<Eigen::Vector2f> out;
-  out.reserve(projected.size());
+  const size_t heaviest = static_cast<size_t>(
+      std::max_element(weights.begin(), weights.end()) - weights.begin());
+  Patches out;
+  const bool joins =
+      std::count(keep.begin(), keep.end(), static_cast<char>(1)) > 1;
   for (size_t i = 0; i < projected.size(); ++i) {
-    if (keep[patch[i]]) out.push_back(projected[i]);
+    if (static_cast<size_t>(patch[i]) == heaviest) {
+      out.largest.push_back(projected[i]);
+    }
+    if (joins && keep[patch[i]]) out.joined.push_back(projected[i]);
   }
   return out;
 }
@@ -659,7 +676,9 @@ std::vector<Candidate> FitCandidates(const Grid& grid,
       weights.push_back(grid.weight[v]);
       taken[v] = 1;
     }
-    cand.frame->BuildHull(LargestPatch(projected, weights));
+    Patches patches = LargestPatch(projected, weights);
+    cand.frame->BuildHull(patches.largest);
+    cand.joined_extent = std::move(patches.joined);
     remaining_weight -= cand.weight;
     cand.inliers = std::move(inliers);
     out.push_back(std::move(cand));
@@ -1014,6 +1033,9 @@ Status ValidateOptions(const SegmentationOptions& o) {
 // every 4th pixel of every 4th row. It stands in for the voxel grid: at
 // 0.5-2 m a sample covers 4-15 mm, the scale of the 5 mm voxels.
 constexpr int kSampleStride = 4;
+// Cluster tolerance of the sampled support estimate, in pixel tolerances
+// (see SupportedWeightOrganized).
+constexpr float kSupportToleranceFactor = 3.0f;
 // Pinhole check (IsPinholeImage): this share of the samples must reproject
 // within kPinholeMaxResidualPx of their own pixel.
 constexpr double kPinholeMinShare = 0.99;
@@ -1213,10 +1235,11 @@ Eigen::Vector4f RefitPlane(const std::vector<Eigen::Vector3f>& pts,
 // 8-neighbourhood of kPatchCellM cells bridges. (Plane-coordinate cells of
 // the samples themselves would break a plane seen at a grazing angle, whose
 // samples lie far more than a cell apart.)
-std::vector<Eigen::Vector2f> LargestPatchOrganized(
-    const Cloud& scene, const Samples& s, const std::vector<int>& inliers,
-    const std::vector<int>& cand_of, int k, const Eigen::Vector4f& plane,
-    float thr, const PlaneFrame& frame) {
+Patches LargestPatchOrganized(const Cloud& scene, const Samples& s,
+                              const std::vector<int>& inliers,
+                              const std::vector<int>& cand_of, int k,
+                              const Eigen::Vector4f& plane, float thr,
+                              const PlaneFrame& frame) {
   const int w = static_cast<int>(scene.width);
   const int h = static_cast<int>(scene.height);
   const float step_sq = 4.0f * kPatchCellM * kPatchCellM;
@@ -1267,9 +1290,17 @@ std::vector<Eigen::Vector2f> LargestPatchOrganized(
     points[patch[i]].push_back(frame.Project(s.pt[inliers[i]]).cast<double>());
   }
   const std::vector<char> keep = ChooseTablePatches(points);
-  std::vector<Eigen::Vector2f> out;
+  size_t heaviest = 0;
+  for (size_t i = 1; i < points.size(); ++i) {
+    if (points[i].size() > points[heaviest].size()) heaviest = i;
+  }
+  Patches out;
+  const bool joins =
+      std::count(keep.begin(), keep.end(), static_cast<char>(1)) > 1;
   for (size_t i = 0; i < inliers.size(); ++i) {
-    if (keep[patch[i]]) out.push_back(frame.Project(s.pt[inliers[i]]));
+    const Eigen::Vector2f q = frame.Project(s.pt[inliers[i]]);
+    if (static_cast<size_t>(patch[i]) == heaviest) out.largest.push_back(q);
+    if (joins && keep[patch[i]]) out.joined.push_back(q);
   }
   return out;
 }
@@ -1341,9 +1372,10 @@ std::vector<Candidate> FitCandidatesOrganized(
 
     cand.frame = std::make_unique<PlaneFrame>(cand.plane);
     for (int c : inliers) (*cand_of)[c] = k;
-    cand.frame->BuildHull(LargestPatchOrganized(scene, s, inliers, *cand_of,
-                                                k, cand.plane, thr,
-                                                *cand.frame));
+    Patches patches = LargestPatchOrganized(scene, s, inliers, *cand_of, k,
+                                            cand.plane, thr, *cand.frame);
+    cand.frame->BuildHull(patches.largest);
+    cand.joined_extent = std::move(patches.joined);
     remaining_weight -= cand.weight;
     cand.inliers = std::move(inliers);
     out.push_back(std::move(cand));
@@ -1570,8 +1602,17 @@ long SupportedWeightOrganized(const Samples& s,
     cells.push_back(c);
   }
   std::vector<int> label;
+  // Samples lie kSampleStride pixels apart, so neighbouring samples of one
+  // surface are up to kSampleStride times farther apart than neighbouring
+  // pixels: with the pixel tolerance a small far object (a mug at 1.5 m,
+  // ~20 samples) broke into specks below min_cluster_points, its table
+  // "supported" nothing and the floor won. This is only the support
+  // estimate; the objects themselves are clustered at full resolution.
+  SegmentationOptions support_options = options;
+  support_options.cluster_tolerance_m =
+      options.cluster_tolerance_m * kSupportToleranceFactor;
   const auto clusters = ClusterGrid(
-      s.w, s.h, cells, [&](int i) { return s.pt[i]; }, frame, options,
+      s.w, s.h, cells, [&](int i) { return s.pt[i]; }, frame, support_options,
       &label);
   const float contact = options.min_object_height_m + kContactSlackM;
   long supported = 0;
@@ -1634,6 +1675,7 @@ StatusOr<SceneSegmentation> SegmentOrganized(
   });
   const Candidate& chosen = cands[best];
   PlaneFrame& frame = *cands[best].frame;
+  if (!chosen.joined_extent.empty()) frame.BuildHull(chosen.joined_extent);
   // 2 cm cells (at most 64k): the per-pixel hull test below is mostly one
   // look-up.
   frame.BuildRaster(0.02f, 1 << 16);
@@ -1801,6 +1843,9 @@ StatusOr<SceneSegmentation> SegmentSceneImpl(
     return SupportedWeight(grid, cands, i, options);
   });
   const Candidate& chosen = cands[best];
+  if (!chosen.joined_extent.empty()) {
+    chosen.frame->BuildHull(chosen.joined_extent);
+  }
 
   SceneSegmentation result;
   result.plane.coefficients = chosen.plane;
