@@ -21,6 +21,7 @@
 // best candidate scores lowest).
 #include "mugshot/core/classifier.h"
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -37,9 +38,8 @@
 #include <unordered_map>
 #include <utility>
 
-#include <Eigen/Core>
-
 #include "mugshot/core/index.h"
+#include "parallel.h"
 
 namespace mugshot {
 namespace {
@@ -52,6 +52,9 @@ constexpr float kMaxColorDistance = 6.9f;  // -ln(1e-3)
 // Views used by the leave-one-out calibration at most (chosen with a fixed
 // seed when there are more): keeps it at ~1e3 searches.
 constexpr std::size_t kMaxCalibrationViews = 1000;
+// Sampled views per calibration thread at least: smaller sets are not worth
+// a thread.
+constexpr std::size_t kCalibrationChunk = 128;
 constexpr double kThresholdQuantile = 0.99;
 constexpr double kThresholdMargin = 1.5;
 // A geometry mismatch of up to 3 sigma is never grounds for rejection.
@@ -630,6 +633,43 @@ struct ModelSet::Impl {
     ids.reserve(views.size());
     for (const auto& [id, v] : views) ids.push_back(id);
     std::sort(ids.begin(), ids.end());
+    // The object of each view as a small integer, looked up by id: the
+    // filtered searches below call their filter for every row they probe
+    // (millions at 100k views), and a hash look-up plus a string compare per
+    // row was a third of the cold start. Database ids are dense (SQLite
+    // rowids), so a flat array by id - lo; a map when they are not.
+    const int64_t lo_id = ids.empty() ? 0 : ids.front();
+    const bool dense_ids =
+        !ids.empty() && static_cast<uint64_t>(ids.back() - lo_id) <
+                            4 * static_cast<uint64_t>(ids.size()) + 1024;
+    std::vector<int32_t> object_dense;
+    std::unordered_map<int64_t, int32_t> object_sparse;
+    if (dense_ids) {
+      object_dense.assign(static_cast<std::size_t>(ids.back() - lo_id) + 1, -1);
+    } else {
+      object_sparse.reserve(ids.size());
+    }
+    {
+      int32_t next = 0;
+      for (const auto& [object, members] : by_object) {
+        for (int64_t id : members) {
+          if (dense_ids) {
+            object_dense[static_cast<std::size_t>(id - lo_id)] = next;
+          } else {
+            object_sparse.emplace(id, next);
+          }
+        }
+        ++next;
+      }
+    }
+    auto object_of = [&](int64_t id) -> int32_t {
+      if (dense_ids) {
+        const uint64_t k = static_cast<uint64_t>(id - lo_id);
+        return k < object_dense.size() ? object_dense[k] : -1;
+      }
+      auto it = object_sparse.find(id);
+      return it == object_sparse.end() ? -1 : it->second;
+    };
     if (ids.size() > kMaxCalibrationViews) {
       std::mt19937 rng(0x6d756773);  // fixed: calibration is reproducible
       std::shuffle(ids.begin(), ids.end(), rng);
@@ -665,96 +705,124 @@ struct ModelSet::Impl {
       if (vfh.ok()) d.vfh = std::move(vfh).value();
       sampled.emplace(id, std::move(d));
     }
-    for (int64_t id : ids) {
-      const View& v = views.at(id);
-      const ViewDescriptor& vd = sampled.at(id);
-      const auto& same = by_object.at(v.object);
-      const View* best = nullptr;
-      float best_d = std::numeric_limits<float>::infinity();
-      const View* rival = nullptr;
-      float rival_d = std::numeric_limits<float>::infinity();
-      // Both the VFH-nearest same-object view and the VFH-nearest view of
-      // another object come from the index's kNN, k grown until both are
-      // found: scanning every view for each sampled view made the first
-      // Classify O(1000 N) (75 s at 100k views). Below exact_search_max the
-      // kNN is exact with ties by ascending id, i.e. the same views the
-      // scans below pick (by_object lists are ascending).
-      const bool want_same = same.size() >= 2;
-      const bool want_rival = by_object.size() >= 2;
-      // One kNN of 32; what it misses comes from the filtered searches
-      // below (growing k instead re-ranked up to 4 x 2048 rows exactly per
-      // sampled view, ~40 s at 100k views under load).
-      for (std::size_t k = 32; (want_same || want_rival) && k <= 32; k *= 4) {
-        const std::size_t kk = std::min(k, views.size());
-        auto nn = index.Search(vd.vfh, kk, opt.metric);
-        if (!nn.ok()) break;
-        for (const Neighbor& n : *nn) {
-          if (n.id == id) continue;
-          const View& o = views.at(n.id);
-          if (o.object == v.object) {
-            if (!best) {
-              best = &o;
-              best_d = n.distance;
+    // The sampled views are independent: chunks of them run on both cores
+    // (internal::ParallelChunks; the index and the colour table are
+    // read-only here), and their figures are concatenated in sample order,
+    // so the scales are those of one thread.
+    struct ScaleFigures {
+      std::vector<double> dv, dg, dc, geo_votes, col_votes;
+    };
+    std::vector<ScaleFigures> scale_parts(
+        internal::ChunkCount(ids.size(), kCalibrationChunk));
+    internal::ParallelChunks(
+        ids.size(), kCalibrationChunk,
+        [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+          ScaleFigures& acc = scale_parts[chunk];
+          for (std::size_t si = begin; si < end; ++si) {
+            const int64_t id = ids[si];
+            const View& v = views.at(id);
+            const ViewDescriptor& vd = sampled.at(id);
+            const auto& same = by_object.at(v.object);
+            const View* best = nullptr;
+            float best_d = std::numeric_limits<float>::infinity();
+            const View* rival = nullptr;
+            float rival_d = std::numeric_limits<float>::infinity();
+            // Both the VFH-nearest same-object view and the VFH-nearest view of
+            // another object come from the index's kNN, k grown until both are
+            // found: scanning every view for each sampled view made the first
+            // Classify O(1000 N) (75 s at 100k views). Below exact_search_max
+            // the kNN is exact with ties by ascending id, i.e. the same views
+            // the scans below pick (by_object lists are ascending).
+            const bool want_same = same.size() >= 2;
+            const bool want_rival = by_object.size() >= 2;
+            // One kNN of 32; what it misses comes from the filtered searches
+            // below (growing k instead re-ranked up to 4 x 2048 rows exactly
+            // per sampled view, ~40 s at 100k views under load).
+            for (std::size_t k = 32; (want_same || want_rival) && k <= 32;
+                 k *= 4) {
+              const std::size_t kk = std::min(k, views.size());
+              auto nn = index.Search(vd.vfh, kk, opt.metric);
+              if (!nn.ok()) break;
+              for (const Neighbor& n : *nn) {
+                if (n.id == id) continue;
+                const View& o = views.at(n.id);
+                if (o.object == v.object) {
+                  if (!best) {
+                    best = &o;
+                    best_d = n.distance;
+                  }
+                } else if (!rival) {
+                  rival = &o;
+                  rival_d = n.distance;
+                }
+                if ((best || !want_same) && (rival || !want_rival)) break;
+              }
+              if ((best || !want_same) && (rival || !want_rival)) break;
+              // The approximate path returns at most its re-ranked candidates:
+              // growing k further would not help, the filtered searches below
+              // finish the job.
+              if (kk >= views.size() || nn->size() < kk) break;
             }
-          } else if (!rival) {
-            rival = &o;
-            rival_d = n.distance;
+            // Only when the kNN missed: a search restricted to the wanted views
+            // (exact below exact_search_max, i.e. the original scans'
+            // definition with ties by ascending id; the clustered path probes
+            // further until it holds such views instead of scanning all N: with
+            // many views per object the rival lay beyond the 64 re-ranked
+            // candidates for most sampled views, and the O(N) scan made the
+            // first Classify 70 s).
+            auto nearest_where = [&](const VfhIndex::Filter& accept,
+                                     float* dist) -> const View* {
+              auto nn = index.Search(vd.vfh, 1, opt.metric, accept);
+              if (!nn.ok() || nn->empty()) return nullptr;
+              *dist = nn->front().distance;
+              return &views.at(nn->front().id);
+            };
+            const int32_t own = object_of(id);
+            if (!best && want_same) {
+              best = nearest_where(
+                  [&](int64_t other) {
+                    return other != id && object_of(other) == own;
+                  },
+                  &best_d);
+            }
+            if (!best) continue;
+            if (std::isfinite(best_d)) acc.dv.push_back(best_d);
+            Candidate c;
+            FillGeometry(vd, *best, &c);
+            acc.dg.push_back(c.geometry_distance);
+            // Object-level colour distance, as Score uses it.
+            auto object_color = [&](const std::string& object) {
+              return ObjectColor(vd, object, &id, &colors);
+            };
+            const auto cd = object_color(v.object);
+            if (cd) acc.dc.push_back(*cd);
+            // The VFH-nearest view of another object: the confuser the later
+            // stages must beat.
+            if (!rival && want_rival) {
+              rival = nearest_where(
+                  [&](int64_t other) { return object_of(other) != own; },
+                  &rival_d);
+            }
+            if (!rival) continue;
+            Candidate cr;
+            FillGeometry(vd, *rival, &cr);
+            acc.geo_votes.push_back(
+                Vote(c.geometry_distance, cr.geometry_distance));
+            if (cd) {
+              if (auto cdr = object_color(rival->object)) {
+                acc.col_votes.push_back(Vote(*cd, *cdr));
+              }
+            }
           }
-          if ((best || !want_same) && (rival || !want_rival)) break;
-        }
-        if ((best || !want_same) && (rival || !want_rival)) break;
-        // The approximate path returns at most its re-ranked candidates:
-        // growing k further would not help, the filtered searches below
-        // finish the job.
-        if (kk >= views.size() || nn->size() < kk) break;
-      }
-      // Only when the kNN missed: a search restricted to the wanted views
-      // (exact below exact_search_max, i.e. the original scans' definition
-      // with ties by ascending id; the clustered path probes further until
-      // it holds such views instead of scanning all N: with many views per
-      // object the rival lay beyond the 64 re-ranked candidates for most
-      // sampled views, and the O(N) scan made the first Classify 70 s).
-      auto nearest_where = [&](const VfhIndex::Filter& accept, float* dist)
-          -> const View* {
-        auto nn = index.Search(vd.vfh, 1, opt.metric, accept);
-        if (!nn.ok() || nn->empty()) return nullptr;
-        *dist = nn->front().distance;
-        return &views.at(nn->front().id);
-      };
-      if (!best && want_same) {
-        best = nearest_where(
-            [&](int64_t other) {
-              return other != id && views.at(other).object == v.object;
-            },
-            &best_d);
-      }
-      if (!best) continue;
-      if (std::isfinite(best_d)) dv.push_back(best_d);
-      Candidate c;
-      FillGeometry(vd, *best, &c);
-      dg.push_back(c.geometry_distance);
-      // Object-level colour distance, as Score uses it.
-      auto object_color = [&](const std::string& object) {
-        return ObjectColor(vd, object, &id, &colors);
-      };
-      const auto cd = object_color(v.object);
-      if (cd) dc.push_back(*cd);
-      // The VFH-nearest view of another object: the confuser the later
-      // stages must beat.
-      if (!rival && want_rival) {
-        rival = nearest_where(
-            [&](int64_t other) { return views.at(other).object != v.object; },
-            &rival_d);
-      }
-      if (!rival) continue;
-      Candidate cr;
-      FillGeometry(vd, *rival, &cr);
-      geo_votes.push_back(Vote(c.geometry_distance, cr.geometry_distance));
-      if (cd) {
-        if (auto cdr = object_color(rival->object)) {
-          col_votes.push_back(Vote(*cd, *cdr));
-        }
-      }
+        });
+    for (const ScaleFigures& part : scale_parts) {
+      dv.insert(dv.end(), part.dv.begin(), part.dv.end());
+      dg.insert(dg.end(), part.dg.begin(), part.dg.end());
+      dc.insert(dc.end(), part.dc.begin(), part.dc.end());
+      geo_votes.insert(geo_votes.end(), part.geo_votes.begin(),
+                       part.geo_votes.end());
+      col_votes.insert(col_votes.end(), part.col_votes.begin(),
+                       part.col_votes.end());
     }
     cal.w_geo = Weight(geo_votes);
     cal.w_col = Weight(col_votes);
@@ -780,20 +848,40 @@ struct ModelSet::Impl {
     // Thresholds: classify every (sampled) view against all the others.
     if (views.size() < 2) return cal;  // nothing to compare with: no rejection
     std::vector<double> lv, lg, lc, ls;
-    for (int64_t id : ids) {
-      const ViewDescriptor& vd = sampled.at(id);
-      auto cands = Score(vd, opt, cal, &id, &colors);
-      if (!cands.ok() || cands->empty()) continue;
-      float min_vfh = std::numeric_limits<float>::infinity();
-      for (const Candidate& c : *cands) min_vfh = std::min(min_vfh, c.vfh_distance);
-      const Candidate& best = cands->front();
-      if (std::isfinite(min_vfh)) lv.push_back(min_vfh);
-      if (UsesGeometry(opt.stages)) lg.push_back(best.geometry_distance);
-      if (UsesColor(opt.stages) &&
-          ColorDistance(vd, views.at(best.view_id).descriptor)) {
-        lc.push_back(best.color_distance);
-      }
-      if (std::isfinite(best.score)) ls.push_back(best.score);
+    struct ThresholdFigures {
+      std::vector<double> lv, lg, lc, ls;
+    };
+    std::vector<ThresholdFigures> threshold_parts(
+        internal::ChunkCount(ids.size(), kCalibrationChunk));
+    internal::ParallelChunks(
+        ids.size(), kCalibrationChunk,
+        [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+          ThresholdFigures& acc = threshold_parts[chunk];
+          for (std::size_t si = begin; si < end; ++si) {
+            const int64_t id = ids[si];
+            const ViewDescriptor& vd = sampled.at(id);
+            auto cands = Score(vd, opt, cal, &id, &colors);
+            if (!cands.ok() || cands->empty()) continue;
+            float min_vfh = std::numeric_limits<float>::infinity();
+            for (const Candidate& c : *cands) {
+              min_vfh = std::min(min_vfh, c.vfh_distance);
+            }
+            const Candidate& best = cands->front();
+            if (std::isfinite(min_vfh)) acc.lv.push_back(min_vfh);
+            if (UsesGeometry(opt.stages))
+              acc.lg.push_back(best.geometry_distance);
+            if (UsesColor(opt.stages) &&
+                ColorDistance(vd, views.at(best.view_id).descriptor)) {
+              acc.lc.push_back(best.color_distance);
+            }
+            if (std::isfinite(best.score)) acc.ls.push_back(best.score);
+          }
+        });
+    for (const ThresholdFigures& part : threshold_parts) {
+      lv.insert(lv.end(), part.lv.begin(), part.lv.end());
+      lg.insert(lg.end(), part.lg.begin(), part.lg.end());
+      lc.insert(lc.end(), part.lc.begin(), part.lc.end());
+      ls.insert(ls.end(), part.ls.begin(), part.ls.end());
     }
     auto threshold = [](const std::vector<double>& v, double floor) {
       if (v.empty()) return std::numeric_limits<double>::infinity();

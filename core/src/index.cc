@@ -4,15 +4,17 @@
 #include <flann/algorithms/kdtree_index.h>
 #include <flann/util/matrix.h>
 #include <flann/util/params.h>
+#include <sys/mman.h>
 
 #include <Eigen/Core>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <exception>
 #include <limits>
 #include <mutex>
+#include <new>
 #include <numeric>
 #include <random>
 #include <shared_mutex>
@@ -20,6 +22,8 @@
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
+
+#include "parallel.h"
 
 namespace mugshot {
 namespace {
@@ -217,6 +221,28 @@ struct Clusters {
   }
 };
 
+// Nearest centroid of each of the m rows at `rows` (row-major, c.dim wide)
+// into out[0, m): blocks of kBlock rows through one matrix product each
+// (the m x nlist product at once would be 126 MB at 100k rows), the blocks
+// split over internal::BulkThreads() (the same answer as one thread: each
+// row's argmin is its own).
+void AssignRows(const Clusters& c, const float* rows, std::size_t m,
+                std::vector<int>* out) {
+  constexpr std::size_t kBlock = 4096;
+  out->resize(m);
+  internal::ParallelChunks(
+      m, kBlock / 2, [&](std::size_t, std::size_t begin, std::size_t end) {
+        std::vector<int> part;
+        for (std::size_t b = begin; b < end; b += kBlock) {
+          const std::size_t len = std::min(kBlock, end - b);
+          c.Assign(Eigen::Map<const RowMatrixXf>(rows + b * c.dim,
+                                                 Eigen::Index(len), c.dim),
+                   &part);
+          std::copy(part.begin(), part.end(), out->begin() + b);
+        }
+      });
+}
+
 // Lloyd's k-means on a fixed-seed sample of the live rows, then every live
 // row assigned; about sqrt(N) lists so a list holds about sqrt(N) rows.
 std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
@@ -243,7 +269,7 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
   std::vector<int> assign;
   for (int iter = 0; iter < 8; ++iter) {
     c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
-    c->Assign(x, &assign);
+    AssignRows(*c, x.data(), sample.size(), &assign);
     RowMatrixXf sum = RowMatrixXf::Zero(nlist, dim);
     std::vector<int> count(nlist, 0);
     for (std::size_t i = 0; i < sample.size(); ++i) {
@@ -257,18 +283,11 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
   }
   c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
   c->rows.assign(nlist, {});
-  // Blocks of contiguous rows (dead ones included and skipped) through one
-  // matrix product each.
-  constexpr std::size_t kBlock = 4096;
-  for (std::size_t b = 0; b < dead.size(); b += kBlock) {
-    const std::size_t m = std::min(kBlock, dead.size() - b);
-    c->Assign(Eigen::Map<const RowMatrixXf>(space_rows + b * dim, m, dim),
-              &assign);
-    for (std::size_t i = 0; i < m; ++i) {
-      if (dead[b + i]) continue;
-      c->Insert(assign[i], static_cast<uint32_t>(b + i),
-                space_rows + (b + i) * dim);
-    }
+  // Every row (dead ones too, then skipped): contiguous blocks.
+  AssignRows(*c, space_rows, dead.size(), &assign);
+  for (std::size_t r = 0; r < dead.size(); ++r) {
+    if (dead[r]) continue;
+    c->Insert(assign[r], static_cast<uint32_t>(r), space_rows + r * dim);
   }
   // Doubling left up to half of each list unused.
   for (int j = 0; j < nlist; ++j) {
@@ -314,9 +333,74 @@ class Matrix {
     capacity_ = 0;
   }
 
+  // In place: row i becomes the old row order[i], rows() becomes
+  // order.size(); rows not in order are dropped. order must hold distinct
+  // row numbers below rows(). The storage does not move (a copy into a new
+  // block first-touched another 250 MB at 100k views), so FLANN trees over
+  // it must still be dropped: their rows changed.
+  void Gather(const std::vector<uint32_t>& order) {
+    const std::size_t n = rows_;
+    // Completed to a permutation of all n rows: the dropped ones go last.
+    std::vector<uint32_t> perm(order);
+    {
+      std::vector<char> used(n, 0);
+      for (uint32_t r : order) used[r] = 1;
+      for (std::size_t r = 0; r < n; ++r) {
+        if (!used[r]) perm.push_back(static_cast<uint32_t>(r));
+      }
+    }
+    // Cycle by cycle: position j takes row perm[j]; that row is still
+    // unwritten when it is read, except the cycle's first (saved in tmp).
+    std::vector<float> tmp(dim_);
+    std::vector<char> done(n, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (done[i] || perm[i] == i) continue;
+      std::copy(row(i), row(i) + dim_, tmp.begin());
+      std::size_t j = i;
+      for (;;) {
+        done[j] = 1;
+        const std::size_t k = perm[j];
+        if (k == i) {
+          std::copy(tmp.begin(), tmp.end(), row(j));
+          break;
+        }
+        std::copy(row(k), row(k) + dim_, row(j));
+        j = k;
+      }
+    }
+    rows_ = order.size();
+  }
+
  private:
+  struct Free {
+    void operator()(float* p) const { std::free(p); }
+  };
+  using Storage = std::unique_ptr<float[], Free>;
+
+  // Blocks of 2 MB and more are 2 MB-aligned and advised as transparent
+  // huge pages: first touching the ~250 MB of a 100k-view load in 4 KB
+  // pages was a fifth of the cold start on a VM, in page faults alone.
+  // Throws std::bad_alloc, as new[] did.
+  static Storage Allocate(std::size_t floats) {
+    constexpr std::size_t kHuge = std::size_t(2) << 20;
+    const std::size_t bytes = std::max<std::size_t>(1, floats * sizeof(float));
+    void* p = nullptr;
+    if (bytes >= kHuge) {
+      const std::size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
+      if (posix_memalign(&p, kHuge, rounded) != 0) p = nullptr;
+#ifdef MADV_HUGEPAGE
+      // Only advice: without THP the block is ordinary pages.
+      if (p) (void)madvise(p, rounded, MADV_HUGEPAGE);
+#endif
+    } else {
+      p = std::malloc(bytes);
+    }
+    if (!p) throw std::bad_alloc();
+    return Storage(static_cast<float*>(p));
+  }
+
   void Reallocate(std::size_t cap) {
-    std::unique_ptr<float[]> next(new float[cap * dim_]);
+    Storage next = Allocate(cap * dim_);
     if (rows_ > 0) std::copy(data_.get(), data_.get() + rows_ * dim_,
                              next.get());
     data_ = std::move(next);
@@ -326,7 +410,7 @@ class Matrix {
   int dim_;
   std::size_t rows_ = 0;
   std::size_t capacity_ = 0;
-  std::unique_ptr<float[]> data_;
+  Storage data_;
 };
 
 }  // namespace
@@ -407,21 +491,16 @@ struct VfhIndex::Impl {
   // order[i] becoming row i (no dead row may be listed). Drops the trees,
   // which are keyed by row; the caller drops or renumbers the rest.
   void Permute(const std::vector<uint32_t>& order) {
-    Matrix v(dim), s(dim);
-    v.Reserve(order.size());
-    s.Reserve(order.size());
     std::vector<int64_t> new_ids;
     new_ids.reserve(order.size());
     row_of.clear();
     row_of.reserve(order.size());
     for (const uint32_t r : order) {
-      v.Append(values.row(r));
-      s.Append(sqrt_values.row(r));
       row_of[ids[r]] = new_ids.size();
       new_ids.push_back(ids[r]);
     }
-    values = std::move(v);
-    sqrt_values = std::move(s);
+    values.Gather(order);
+    sqrt_values.Gather(order);
     ids = std::move(new_ids);
     dead.assign(ids.size(), 0);
     dead_count = 0;

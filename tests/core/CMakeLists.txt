@@ -11,3 +11,10 @@ mugshot_add_test(scene_refine_test SOURCES scene_refine_test.cc
   LIBS mugshot::core)
 target_include_directories(scene_refine_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
+# The fork-join loop of the bulk passes (core/src/parallel.h, internal).
+mugshot_add_test(parallel_test SOURCES parallel_test.cc LIBS mugshot::core)
+target_include_directories(parallel_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
+# classifier_test pins internal::BulkThreadsOverride to compare a serial
+# calibration with a parallel one.
+target_include_directories(classifier_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "mugshot/core/metrics.h"
+#include "parallel.h"
 #include "random_histograms.h"
 
 namespace mugshot {
@@ -452,6 +453,46 @@ TEST(ClassifierTest, ConcurrentClassifyWhileAddingAndRemoving) {
   EXPECT_EQ(bad.load(), 0);
   EXPECT_GT(runs.load(), 0);
   EXPECT_EQ(set.size(), 30u + 60u - 20u);
+}
+
+// The calibration's sampled views run in chunks on several threads
+// (internal::ParallelChunks); its scales, weights and thresholds, and so
+// every score, must be those of a serial pass. 60 views per object: above
+// the 2 x 128 views where it starts to split.
+TEST(ClassifierTest, ParallelCalibrationEqualsSerial) {
+  auto run = [](std::size_t threads) {
+    internal::BulkThreadsOverride() = threads;
+    ModelSet set;
+    Generator gen(23);
+    Fill(&set, &gen, 60);
+    std::vector<Recognition> out;
+    for (int i = 0; i < 14; ++i) {
+      auto r = set.Classify(gen.View(Specs()[i % Specs().size()]),
+                            ClassifyOptions{});
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (r.ok()) out.push_back(*r);
+    }
+    internal::BulkThreadsOverride() = 0;
+    return out;
+  };
+  internal::BulkThreadsOverride() = 3;
+  const std::size_t chunks = internal::ChunkCount(Specs().size() * 60, 128);
+  internal::BulkThreadsOverride() = 0;
+  ASSERT_GE(chunks, 2u) << "the parallel run would be serial too";
+  const std::vector<Recognition> serial = run(1);
+  const std::vector<Recognition> parallel = run(3);
+  ASSERT_EQ(serial.size(), 14u);
+  ASSERT_EQ(parallel.size(), serial.size());
+  for (std::size_t q = 0; q < serial.size(); ++q) {
+    EXPECT_EQ(parallel[q].label, serial[q].label) << q;
+    EXPECT_EQ(parallel[q].confidence, serial[q].confidence) << q;
+    ASSERT_EQ(parallel[q].candidates.size(), serial[q].candidates.size());
+    for (std::size_t c = 0; c < serial[q].candidates.size(); ++c) {
+      EXPECT_EQ(parallel[q].candidates[c].view_id,
+                serial[q].candidates[c].view_id);
+      EXPECT_EQ(parallel[q].candidates[c].score, serial[q].candidates[c].score);
+    }
+  }
 }
 
 }  // namespace
