@@ -296,20 +296,168 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
   return model;
 }
 
+namespace {
+
+// Extent of a cluster across the horizontal line of sight to `ref`'s
+// centroid (the cluster's own when ref is null): [lo, hi] in metres.
+std::pair<double, double> Across(const Cloud& cloud, const Eigen::Vector3f& n,
+                                 const Cloud* ref = nullptr) {
+  const Cloud& r = ref ? *ref : cloud;
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  size_t k = 0;
+  for (const Point& p : r.points) {
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+      c += p.getVector3fMap().cast<double>();
+      ++k;
+    }
+  }
+  if (k == 0) return {0.0, 0.0};
+  c /= double(k);
+  const Eigen::Vector3d nd = n.cast<double>().normalized();
+  Eigen::Vector3d ahead = c - c.dot(nd) * nd;
+  if (!(ahead.norm() > 1e-9)) return {0.0, 0.0};
+  const Eigen::Vector3d across = nd.cross(ahead.normalized());
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const Point& p : cloud.points) {
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+      const double t = across.dot(p.getVector3fMap().cast<double>());
+      lo = std::min(lo, t);
+      hi = std::max(hi, t);
+    }
+  }
+  if (!(lo <= hi)) return {0.0, 0.0};
+  return {lo, hi};
+}
+
+}  // namespace
+
+double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n) {
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  size_t count = 0;
+  for (const Point& p : cloud.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      continue;
+    }
+    centroid += p.getVector3fMap().cast<double>();
+    ++count;
+  }
+  if (count < 9) return 0.0;
+  centroid /= static_cast<double>(count);
+  // Horizontal viewing direction (in the plane) and the lateral axis.
+  const Eigen::Vector3d nd = n.cast<double>().normalized();
+  Eigen::Vector3d ahead = centroid - centroid.dot(nd) * nd;
+  if (!(ahead.norm() > 1e-9)) return 0.0;
+  ahead.normalize();
+  const Eigen::Vector3d across = nd.cross(ahead);
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const Point& p : cloud.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      continue;
+    }
+    const double t = across.dot(p.getVector3fMap().cast<double>());
+    lo = std::min(lo, t);
+    hi = std::max(hi, t);
+  }
+  const double width = hi - lo;
+  if (!(width > 0.0)) return 0.0;
+  double sum[3] = {0, 0, 0};
+  size_t num[3] = {0, 0, 0};
+  for (const Point& p : cloud.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      continue;
+    }
+    const Eigen::Vector3d q = p.getVector3fMap().cast<double>();
+    const int third =
+        std::clamp(static_cast<int>(3.0 * (across.dot(q) - lo) / width), 0, 2);
+    sum[third] += ahead.dot(q);
+    ++num[third];
+  }
+  if (num[0] == 0 || num[1] == 0 || num[2] == 0) return 0.0;
+  const double middle = sum[1] / num[1];
+  const double sides = 0.5 * (sum[0] / num[0] + sum[2] / num[2]);
+  return (middle - sides) / width;
+}
+
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
-    float min_overlap) {
+    float min_overlap, const HalvesRule& halves) {
   Eigen::Vector3f n = plane.head<3>();
   if (!(n.norm() > 0.0f) || objects.size() < 2) return objects;
+  const float offset = plane[3] / n.norm();
   n.normalize();
   const auto [u, v] = PlaneAxes(n);
   std::vector<std::vector<Eigen::Vector2d>> hulls;
-  std::vector<double> areas;
+  std::vector<double> areas, majors, tops, ahead, concavity;
+  Eigen::Vector3f nn = n;
   for (const ObjectCluster& o : objects) {
     hulls.push_back(o.cloud ? Footprint(*o.cloud, u, v)
                             : std::vector<Eigen::Vector2d>{});
     areas.push_back(PolygonArea(hulls.back()));
+    majors.push_back(MinAreaRect(hulls.back()).major);
+    double top = 0.0;
+    if (o.cloud) {
+      for (const Point& p : o.cloud->points) {
+        if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+          top = std::max(top, double(n.dot(p.getVector3fMap()) + offset));
+        }
+      }
+    }
+    tops.push_back(top);
+    // Range along the horizontal viewing direction of the centroid, and
+    // how hollow the cluster looks from the sensor.
+    double depth = 0.0;
+    if (o.cloud && !o.cloud->empty()) {
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      size_t k = 0;
+      for (const Point& p : o.cloud->points) {
+        if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+          c += p.getVector3fMap().cast<double>();
+          ++k;
+        }
+      }
+      if (k > 0) {
+        c /= double(k);
+        depth = (c - c.dot(nn.cast<double>()) * nn.cast<double>()).norm();
+      }
+    }
+    ahead.push_back(depth);
+    concavity.push_back(o.cloud && halves.touch_gap_m > 0.0f
+                            ? ConcavityTowardSensor(*o.cloud, nn)
+                            : 0.0);
   }
+  // Two halves of one footprint (see HalvesRule): close, as tall, and
+  // together no longer than the longer alone.
+  auto halves_of_one = [&](size_t i, size_t j) {
+    if (!(halves.touch_gap_m > 0.0f) || hulls[i].empty() || hulls[j].empty()) {
+      return false;
+    }
+    // The farther one must be the inside of a hollow object: concave as
+    // the sensor sees it (a second object's front wall is convex).
+    const size_t far = ahead[i] > ahead[j] ? i : j;
+    if (concavity[far] < halves.min_concavity) return false;
+    const double top = std::max(tops[i], tops[j]);
+    if (std::abs(tops[i] - tops[j]) >
+        std::max(double(halves.top_tolerance_m), halves.top_share * top)) {
+      return false;
+    }
+    const double gap = std::max(double(halves.touch_gap_m),
+                                halves.gap_share * std::min(majors[i], majors[j]));
+    if (ConvexDistance(hulls[i], hulls[j]) > gap) return false;
+    std::vector<Eigen::Vector2d> both = hulls[i];
+    both.insert(both.end(), hulls[j].begin(), hulls[j].end());
+    const double longest = std::max(majors[i], majors[j]);
+    if (MinAreaRect(ConvexHull(std::move(both))).major >
+        halves.max_growth * longest) {
+      return false;
+    }
+    // The inside of the back wall lies between the ends of the front wall
+    // as the sensor sees them (across the line of sight).
+    const size_t near = far == i ? j : i;
+    const auto [lo_n, hi_n] = Across(*objects[near].cloud, nn);
+    const auto [lo_f, hi_f] = Across(*objects[far].cloud, nn, &*objects[near].cloud);
+    const double slack = halves.across_slack * (hi_n - lo_n);
+    return lo_f >= lo_n - slack && hi_f <= hi_n + slack;
+  };
   // Union-find over overlapping pairs; O(k^2) with k <= a few dozen.
   std::vector<int> parent(objects.size());
   std::iota(parent.begin(), parent.end(), 0);
@@ -323,7 +471,7 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       const double smaller = std::min(areas[i], areas[j]);
       if (!(smaller > 0.0)) continue;
       const double inter = ConvexIntersectionArea(hulls[i], hulls[j]);
-      if (inter >= min_overlap * smaller) {
+      if (inter >= min_overlap * smaller || halves_of_one(i, j)) {
         parent[find(static_cast<int>(j))] = find(static_cast<int>(i));
         merged_any = true;
       }

@@ -53,9 +53,45 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // another). Merged clusters keep their input-cloud indices (sorted) and
 // points; the result is sorted by size, largest first. Clusters with fewer
 // than 3 distinct footprint points never merge.
+//
+// HalvesRule also merges two clusters that are the two halves of one
+// footprint: a mug seen from above splits into its outer front wall and its
+// inner back wall when its inside bottom lies within the "above the table"
+// cut and the rim between them drops out (depth edges, low resolution);
+// the two footprints are opposite arcs that do not overlap (grazing-angle
+// dropout shortens both). They merge when the farther cluster is hollow
+// towards the sensor (ConcavityTowardSensor >= min_concavity: the inside
+// of a wall, where another object's front wall would be convex), their
+// hulls lie within
+// max(touch_gap_m, gap_share x the shorter's length), their tops (highest point above the
+// plane) differ by at most max(top_tolerance_m, top_share x the taller),
+// the hull of both is no longer (minimum-area rectangle) than
+// max_growth x the longer alone, and the farther lies between the nearer's
+// ends across the line of sight (across_slack). Two objects side by side or one behind the
+// other make a longer union; a small object against a tall one fails the
+// tops. touch_gap_m = 0 turns the rule off.
+struct HalvesRule {
+  float touch_gap_m = 0.0f;
+  float gap_share = 0.6f;
+  float top_tolerance_m = 0.01f;
+  float top_share = 0.2f;
+  float max_growth = 1.5f;
+  float min_concavity = 0.1f;
+  // The farther cluster's extent across the line of sight must lie within
+  // the nearer one's, widened by this share of its width on each side.
+  float across_slack = 0.1f;
+};
+
+// How hollow a cluster looks from the sensor (at the origin) over a plane
+// with normal n: split into thirds across the horizontal line of sight,
+// (mean depth of the middle third - mean depth of the outer thirds) /
+// width. Positive: the middle is farther (the inside of a mug's back
+// wall); negative: nearer (a convex front wall). 0 for fewer than 9 finite
+// points or no width.
+double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n);
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
-    float min_overlap);
+    float min_overlap, const HalvesRule& halves = HalvesRule{});
 
 // Area of the intersection of two convex polygons given counter-clockwise
 // (as ConvexHull returns them), by Sutherland-Hodgman clipping. 0 when

@@ -71,6 +71,14 @@ constexpr float kMaxNoiseToleranceM = 0.03f;
 // Two clusters standing on the same footprint (convex hulls on the plane
 // overlapping by half the smaller one) are one object.
 constexpr float kFootprintMergeOverlap = 0.5f;
+
+// The two halves of a mug seen from above (internal::HalvesRule): their
+// footprints within one cluster tolerance.
+internal::HalvesRule Halves(const SegmentationOptions& options) {
+  internal::HalvesRule rule;
+  rule.touch_gap_m = options.cluster_tolerance_m;
+  return rule;
+}
 // A floating cluster joins the nearest other cluster within this many
 // cluster tolerances: Kinect shadows around handles are ~2-2.5 cm wide, the
 // gap between a bowl's inner and outer wall at its silhouette ~3.5 cm.
@@ -1041,6 +1049,10 @@ constexpr float kSupportToleranceFactor = 3.0f;
 constexpr double kPinholeMinShare = 0.99;
 constexpr double kPinholeMaxResidualPx = 1.0;
 constexpr long kPinholeMinSamples = 32;
+// The focal length SegmentationOptions::min_cluster_points is meant for
+// (Kinect v1 VGA), and the fewest points a scaled limit may ask for.
+constexpr double kReferenceFocalPx = 525.0;
+constexpr int kMinClusterPointsFloor = 40;
 // RANSAC: fixed seed (repeatable answers), PCL's stopping rule.
 constexpr uint32_t kRansacSeed = 12345;
 constexpr double kRansacConfidence = 0.99;
@@ -1055,7 +1067,9 @@ constexpr size_t kRansacSamplePixels = 2000;
 // squares on the samples). Only then are pixel neighbours also neighbours
 // in space; anything else (points scattered into a grid, a cloud already
 // moved to another frame) takes the voxel path.
-bool IsPinholeImage(const Cloud& scene) {
+// The focal length (pixels, geometric mean of fx and fy) when the cloud is
+// a pinhole depth image, else 0.
+double PinholeFocalPx(const Cloud& scene) {
   const int w = static_cast<int>(scene.width);
   const int h = static_cast<int>(scene.height);
   if (w < 2 || h < 2 || scene.size() != static_cast<size_t>(w) * h) {
@@ -1076,15 +1090,15 @@ bool IsPinholeImage(const Cloud& scene) {
       sy += y, syy += y * y, syv += y * v, sv += v;
     }
   }
-  if (finite < kPinholeMinSamples || n < kPinholeMinSamples) return false;
+  if (finite < kPinholeMinSamples || n < kPinholeMinSamples) return 0.0;
   const double dx = n * sxx - sx * sx, dy = n * syy - sy * sy;
-  if (!(dx > 0) || !(dy > 0)) return false;
+  if (!(dx > 0) || !(dy > 0)) return 0.0;
   const double fx = (n * sxu - sx * su) / dx;
   const double cx = (su - fx * sx) / n;
   const double fy = (n * syv - sy * sv) / dy;
   const double cy = (sv - fy * sy) / n;
   if (!(fx > 0) || !(fy > 0) || !std::isfinite(cx) || !std::isfinite(cy)) {
-    return false;
+    return 0.0;
   }
   long good = 0;
   for (int v = 0; v < h; v += kSampleStride) {
@@ -1099,7 +1113,9 @@ bool IsPinholeImage(const Cloud& scene) {
       }
     }
   }
-  return good >= kPinholeMinShare * static_cast<double>(finite);
+  return good >= kPinholeMinShare * static_cast<double>(finite)
+             ? std::sqrt(fx * fy)
+             : 0.0;
 }
 
 // The valid (finite, in range) pixels of every kSampleStride-th row and
@@ -1627,8 +1643,12 @@ long SupportedWeightOrganized(const Samples& s,
   return supported;
 }
 
-StatusOr<SceneSegmentation> SegmentOrganized(
-    const Cloud& scene, const SegmentationOptions& options) {
+// floating_min_points: the size limit of a cluster that does not reach down
+// to the table (a fragment: the top face of a box seen edge-on, noise);
+// options.min_cluster_points is that of one standing on it.
+StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
+                                             const SegmentationOptions& options,
+                                             long floating_min_points) {
   const int w = static_cast<int>(scene.width);
   const int h = static_cast<int>(scene.height);
   const size_t n = scene.size();
@@ -1777,10 +1797,44 @@ StatusOr<SceneSegmentation> SegmentOrganized(
       [&](int i) -> Eigen::Vector3f { return scene.points[i].getVector3fMap(); },
       frame, cluster_options, &label);
   std::vector<int> slot(clusters.size(), -1);
+  const float contact = max_cut + kContactSlackM;
+  const long full_min =
+      std::max<long>(floating_min_points, options.min_cluster_points);
+  // A cluster only the scaled limit lets through whose footprint box comes
+  // within the floating fragments' reach (kAttachTolerances) of a full-size
+  // cluster's is a piece of it (a box's side face seen edge-on, its rows
+  // too far apart to join the front face), not an object of its own.
+  auto host_of = [&](size_t c) -> int {
+    const PixelCluster& pc = clusters[c];
+    const Eigen::Vector2f eps = Eigen::Vector2f::Constant(
+        kAttachTolerances * cluster_options.cluster_tolerance_m);
+    for (size_t o = 0; o < clusters.size(); ++o) {
+      const PixelCluster& big = clusters[o];
+      if (o == c || big.points < full_min ||
+          big.points > options.max_cluster_points) {
+        continue;
+      }
+      if ((pc.lo.array() <= (big.hi + eps).array()).all() &&
+          (pc.hi.array() >= (big.lo - eps).array()).all()) {
+        return static_cast<int>(o);
+      }
+    }
+    return -1;
+  };
+  std::vector<int> host(clusters.size(), -1);
   for (size_t c = 0; c < clusters.size(); ++c) {
     const long size = clusters[c].points;
-    if (size < options.min_cluster_points ||
-        size > options.max_cluster_points) {
+    if (size >= options.min_cluster_points && size < full_min) {
+      host[c] = host_of(c);
+    }
+  }
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    const long size = clusters[c].points;
+    const long min_points = clusters[c].min_height > contact
+                                ? full_min
+                                : options.min_cluster_points;
+    if (size < min_points || size > options.max_cluster_points ||
+        host[c] >= 0) {
       continue;
     }
     slot[c] = static_cast<int>(result.objects.size());
@@ -1796,11 +1850,18 @@ StatusOr<SceneSegmentation> SegmentOrganized(
     obj.cloud->is_dense = true;
     result.objects.push_back(std::move(obj));
   }
+  // Pieces go with their host (which was kept: it is full size).
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    if (host[c] >= 0) slot[c] = slot[host[c]];
+  }
   for (const int i : cells) {
     if (label[i] < 0 || slot[label[i]] < 0) continue;
     ObjectCluster& obj = result.objects[slot[label[i]]];
     obj.indices.push_back(i);
     obj.cloud->points.push_back(scene.points[i]);
+  }
+  for (ObjectCluster& obj : result.objects) {
+    obj.cloud->width = static_cast<uint32_t>(obj.cloud->points.size());
   }
   std::sort(result.objects.begin(), result.objects.end(),
             [](const ObjectCluster& a, const ObjectCluster& b) {
@@ -1812,25 +1873,59 @@ StatusOr<SceneSegmentation> SegmentOrganized(
   return result;
 }
 
+StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
+                                         const SegmentationOptions& scaled,
+                                         const SegmentationOptions& options);
+StatusOr<SceneSegmentation> SegmentVoxels(const Cloud& scene,
+                                          const SegmentationOptions& options);
+
 StatusOr<SceneSegmentation> SegmentSceneImpl(
     const Cloud& scene, const SegmentationOptions& options) {
   MUGSHOT_RETURN_IF_ERROR(ValidateOptions(options));
   if (scene.empty()) return InvalidArgumentError("scene cloud is empty");
 
-  if (IsPinholeImage(scene)) {
-    StatusOr<SceneSegmentation> r = SegmentOrganized(scene, options);
+  const double focal_px = PinholeFocalPx(scene);
+  if (focal_px > 0.0) {
+    // min_cluster_points suits a Kinect-class VGA camera (f ~ 525 px); a
+    // camera of another resolution sees the same object in (f / 525)^2 as
+    // many pixels, so a QVGA frame lost every small mug, and a 1280 x 720
+    // one kept noise specks a VGA frame drops.
+    // Only objects that stand on the table get the lower limit: a fragment
+    // that does not reach down to it keeps the full one.
+    SegmentationOptions scaled = options;
+    const double ratio = focal_px / kReferenceFocalPx;
+    scaled.min_cluster_points = static_cast<int>(std::max<double>(
+        std::min(options.min_cluster_points, kMinClusterPointsFloor),
+        std::round(options.min_cluster_points * ratio * ratio)));
+    return SegmentImage(scene, scaled, options);
+  }
+  return SegmentVoxels(scene, options);
+}
+
+// scaled: options with min_cluster_points for this camera's resolution;
+// the voxel fallback, which does not know it, takes `options`.
+StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
+                                         const SegmentationOptions& scaled,
+                                         const SegmentationOptions& options) {
+  {
+    StatusOr<SceneSegmentation> r =
+        SegmentOrganized(scene, scaled, options.min_cluster_points);
     if (r.ok() && !r->objects.empty()) {
       r->objects = internal::MergeFootprintOverlaps(
           std::move(r->objects), r->plane.coefficients,
-          kFootprintMergeOverlap);
+          kFootprintMergeOverlap, Halves(options));
       return r;
     }
     // The image path's table extent comes from a strided sample; on a far
     // table seen at a low angle (patchy returns) it can miss the objects'
-    // part of the table. The voxel path below is slower but sees every
-    // point: it decides whenever the fast path found nothing.
+    // part of the table. The voxel path is slower but sees every point: it
+    // decides whenever the fast path found nothing.
   }
+  return SegmentVoxels(scene, options);
+}
 
+StatusOr<SceneSegmentation> SegmentVoxels(const Cloud& scene,
+                                          const SegmentationOptions& options) {
   Grid grid;
   BuildGrid(scene, options.max_range_m, options.voxel_leaf_m, &grid);
   if (static_cast<long>(grid.point_index.size()) < options.min_cluster_points) {
@@ -1886,7 +1981,7 @@ StatusOr<SceneSegmentation> SegmentSceneImpl(
       grid, *chosen.frame, options, any_wall ? &walls : nullptr);
   result.objects = internal::MergeFootprintOverlaps(
       MapToFullResolution(scene, grid, *chosen.frame, clusters, options),
-      chosen.plane, kFootprintMergeOverlap);
+      chosen.plane, kFootprintMergeOverlap, Halves(options));
   return result;
 }
 

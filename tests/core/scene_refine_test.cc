@@ -175,5 +175,74 @@ TEST(MergeFootprintOverlapsTest, TouchingNeighboursStaySeparate) {
   EXPECT_TRUE(MergeFootprintOverlaps({}, kPlane, 0.5f).empty());
 }
 
+// An arc of a vertical cylinder wall around (cx, cz) seen from the origin:
+// the front half (facing the sensor, convex) or the back half (its inside,
+// concave), heights [h0, h1] above the plane y = 0.5.
+ObjectCluster Arc(float cx, float cz, float rad, bool back, float h0, float h1,
+                  int first_index, int n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  ObjectCluster o;
+  o.cloud.reset(new Cloud);
+  for (int i = 0; i < n; ++i) {
+    // Angles of +-70 degrees around the direction towards (back) or away
+    // from (front) the sensor: grazing-angle dropout takes the rest.
+    const float a = (unit(rng) - 0.5f) * 2.44f + (back ? 1.5708f : -1.5708f);
+    Point p;
+    p.x = cx + rad * std::cos(a);
+    p.z = cz + rad * std::sin(a);
+    p.y = 0.5f - (h0 + (h1 - h0) * unit(rng));
+    o.cloud->push_back(p);
+    o.indices.push_back(first_index + i);
+  }
+  return o;
+}
+
+TEST(ConcavityTest, InsideOfAWallIsHollowFrontIsNot) {
+  const Eigen::Vector3f n(0, -1, 0);
+  EXPECT_GT(ConcavityTowardSensor(*Arc(0, 1, 0.04f, true, 0.01f, 0.09f, 0,
+                                       300, 1).cloud, n),
+            0.1);
+  EXPECT_LT(ConcavityTowardSensor(*Arc(0, 1, 0.04f, false, 0.01f, 0.09f, 0,
+                                       300, 2).cloud, n),
+            -0.1);
+  EXPECT_EQ(ConcavityTowardSensor(Cloud(), n), 0.0);
+}
+
+// A mug seen from above: its outer front wall and the inside of its back
+// wall, 4 cm radius, footprints apart (no overlap at all).
+TEST(MergeFootprintOverlapsTest, HalvesOfOneMugMergeOnlyWithTheRule) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  in.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 3));
+  in.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 4));
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f).size(), 2u);
+  const auto out = MergeFootprintOverlaps(in, kPlane, 0.5f, rule);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices.size(), 500u);
+}
+
+TEST(MergeFootprintOverlapsTest, SecondMugBehindOrBesideStaysSeparate) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  // Behind: both front walls (convex), 2 cm between the footprints.
+  std::vector<ObjectCluster> behind;
+  behind.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 5));
+  behind.push_back(Arc(0, 1.10f, 0.04f, false, 0.005f, 0.10f, 1000, 300, 6));
+  EXPECT_EQ(MergeFootprintOverlaps(behind, kPlane, 0.5f, rule).size(), 2u);
+  // Beside, and the inside of its back wall visible: the union is twice as
+  // long as either part.
+  std::vector<ObjectCluster> beside;
+  beside.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 7));
+  beside.push_back(Arc(0.09f, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 8));
+  EXPECT_EQ(MergeFootprintOverlaps(beside, kPlane, 0.5f, rule).size(), 2u);
+  // A short object against the inside of a tall one: tops differ.
+  std::vector<ObjectCluster> short_one;
+  short_one.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.04f, 0, 300, 9));
+  short_one.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 10));
+  EXPECT_EQ(MergeFootprintOverlaps(short_one, kPlane, 0.5f, rule).size(), 2u);
+}
+
 }  // namespace
 }  // namespace mugshot::internal

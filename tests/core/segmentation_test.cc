@@ -472,8 +472,12 @@ TEST(SegmentSceneOrganizedTest, PinholeFrameGivesExactBoxes) {
               result->objects[1].indices.size());
 }
 
+// At VGA (f = 525 px, the focal length min_cluster_points is meant for) the
+// two paths make the same decisions. At lower resolution they may not: the
+// organized path knows the camera and scales the limit (see
+// SmallObjectAtLowResolutionIsKept).
 TEST(SegmentSceneOrganizedTest, AgreesWithTheVoxelPathOnTheSamePoints) {
-  const PinholeFrame frame(320, 240, 0.30f, kTwoBoxes);
+  const PinholeFrame frame(640, 480, 0.30f, kTwoBoxes);
   Cloud flat;  // the same points, unorganized: the voxel path
   for (const auto& p : frame.cloud) {
     if (std::isfinite(p.z)) flat.push_back(p);
@@ -563,6 +567,35 @@ TEST(SegmentSceneOrganizedTest, ObjectBeyondARowThatSplitsTheTableIsKept) {
     EXPECT_EQ(found[1], 1) << (organized ? "organized" : "voxel");
     EXPECT_EQ(found[2], 1) << (organized ? "organized" : "voxel");
   }
+}
+
+// min_cluster_points is meant for a VGA Kinect (f = 525 px). A 160 x 120
+// frame (f = 131 px) sees a 4 cm box 0.8 m away in ~60 pixels; the
+// organized path scales the limit by (f / 525)^2 (floor 40) and keeps it,
+// the voxel path, which cannot know the camera, drops it.
+TEST(SegmentSceneOrganizedTest, SmallObjectAtLowResolutionIsKept) {
+  const std::vector<PinholeFrame::Box> boxes = {
+      {-0.02f, 0.02f, 0.80f, 0.84f, 0.06f},
+  };
+  const PinholeFrame frame(160, 120, 0.30f, boxes);
+  long box_pixels = 0;
+  Cloud flat;
+  for (size_t i = 0; i < frame.cloud.size(); ++i) {
+    box_pixels += frame.box_of[i] == 0 ? 1 : 0;
+    if (std::isfinite(frame.cloud[i].z)) flat.push_back(frame.cloud[i]);
+  }
+  ASSERT_GT(box_pixels, 40);
+  ASSERT_LT(box_pixels, SegmentationOptions{}.min_cluster_points);
+  auto organized = SegmentScene(frame.cloud, SegmentationOptions{});
+  ASSERT_TRUE(organized.ok()) << organized.status();
+  ASSERT_EQ(organized->objects.size(), 1u);
+  for (int i : organized->objects[0].indices) ASSERT_EQ(frame.box_of[i], 0);
+  auto voxel = SegmentScene(flat, SegmentationOptions{});
+  ASSERT_TRUE(voxel.ok()) << voxel.status();
+  EXPECT_TRUE(voxel->objects.empty());
+  std::printf("[figure] 160x120 frame: 4 cm box %ld pixels, organized "
+              "cluster %zu points\n",
+              box_pixels, organized->objects[0].indices.size());
 }
 
 TEST(SegmentSceneOrganizedTest, PlaneWithoutObjectsAndAllNaN) {
