@@ -440,8 +440,9 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
         std::max(double(halves.top_tolerance_m), halves.top_share * top)) {
       return false;
     }
-    const double gap = std::max(double(halves.touch_gap_m),
-                                halves.gap_share * std::min(majors[i], majors[j]));
+    const double gap =
+        std::max(double(halves.touch_gap_m),
+                 halves.gap_share * std::min(majors[i], majors[j]));
     if (ConvexDistance(hulls[i], hulls[j]) > gap) return false;
     std::vector<Eigen::Vector2d> both = hulls[i];
     both.insert(both.end(), hulls[j].begin(), hulls[j].end());
@@ -454,7 +455,8 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     // as the sensor sees them (across the line of sight).
     const size_t near = far == i ? j : i;
     const auto [lo_n, hi_n] = Across(*objects[near].cloud, nn);
-    const auto [lo_f, hi_f] = Across(*objects[far].cloud, nn, &*objects[near].cloud);
+    const auto [lo_f, hi_f] =
+        Across(*objects[far].cloud, nn, &*objects[near].cloud);
     const double slack = halves.across_slack * (hi_n - lo_n);
     return lo_f >= lo_n - slack && hi_f <= hi_n + slack;
   };

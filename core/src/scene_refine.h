@@ -63,13 +63,13 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // towards the sensor (ConcavityTowardSensor >= min_concavity: the inside
 // of a wall, where another object's front wall would be convex), their
 // hulls lie within
-// max(touch_gap_m, gap_share x the shorter's length), their tops (highest point above the
-// plane) differ by at most max(top_tolerance_m, top_share x the taller),
-// the hull of both is no longer (minimum-area rectangle) than
+// max(touch_gap_m, gap_share x the shorter's length), their tops (highest point
+// above the plane) differ by at most max(top_tolerance_m, top_share x the
+// taller), the hull of both is no longer (minimum-area rectangle) than
 // max_growth x the longer alone, and the farther lies between the nearer's
-// ends across the line of sight (across_slack). Two objects side by side or one behind the
-// other make a longer union; a small object against a tall one fails the
-// tops. touch_gap_m = 0 turns the rule off.
+// ends across the line of sight (across_slack). Two objects side by side or one
+// behind the other make a longer union; a small object against a tall one fails
+// the tops. touch_gap_m = 0 turns the rule off.
 struct HalvesRule {
   float touch_gap_m = 0.0f;
   float gap_share = 0.6f;

@@ -1912,8 +1912,8 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
         SegmentOrganized(scene, scaled, options.min_cluster_points);
     if (r.ok() && !r->objects.empty()) {
       r->objects = internal::MergeFootprintOverlaps(
-          std::move(r->objects), r->plane.coefficients,
-          kFootprintMergeOverlap, Halves(options));
+          std::move(r->objects), r->plane.coefficients, kFootprintMergeOverlap,
+          Halves(options));
       return r;
     }
     // The image path's table extent comes from a strided sample; on a far

@@ -200,11 +200,11 @@ ObjectCluster Arc(float cx, float cz, float rad, bool back, float h0, float h1,
 
 TEST(ConcavityTest, InsideOfAWallIsHollowFrontIsNot) {
   const Eigen::Vector3f n(0, -1, 0);
-  EXPECT_GT(ConcavityTowardSensor(*Arc(0, 1, 0.04f, true, 0.01f, 0.09f, 0,
-                                       300, 1).cloud, n),
+  EXPECT_GT(ConcavityTowardSensor(
+                *Arc(0, 1, 0.04f, true, 0.01f, 0.09f, 0, 300, 1).cloud, n),
             0.1);
-  EXPECT_LT(ConcavityTowardSensor(*Arc(0, 1, 0.04f, false, 0.01f, 0.09f, 0,
-                                       300, 2).cloud, n),
+  EXPECT_LT(ConcavityTowardSensor(
+                *Arc(0, 1, 0.04f, false, 0.01f, 0.09f, 0, 300, 2).cloud, n),
             -0.1);
   EXPECT_EQ(ConcavityTowardSensor(Cloud(), n), 0.0);
 }

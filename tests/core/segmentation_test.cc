@@ -593,9 +593,10 @@ TEST(SegmentSceneOrganizedTest, SmallObjectAtLowResolutionIsKept) {
   auto voxel = SegmentScene(flat, SegmentationOptions{});
   ASSERT_TRUE(voxel.ok()) << voxel.status();
   EXPECT_TRUE(voxel->objects.empty());
-  std::printf("[figure] 160x120 frame: 4 cm box %ld pixels, organized "
-              "cluster %zu points\n",
-              box_pixels, organized->objects[0].indices.size());
+  std::printf(
+      "[figure] 160x120 frame: 4 cm box %ld pixels, organized "
+      "cluster %zu points\n",
+      box_pixels, organized->objects[0].indices.size());
 }
 
 TEST(SegmentSceneOrganizedTest, PlaneWithoutObjectsAndAllNaN) {
