@@ -434,7 +434,11 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     // The farther one must be the inside of a hollow object: concave as
     // the sensor sees it (a second object's front wall is convex).
     const size_t far = ahead[i] > ahead[j] ? i : j;
-    if (concavity[far] < halves.min_concavity) return false;
+    const size_t front = far == i ? j : i;
+    if (concavity[far] < halves.min_concavity ||
+        concavity[front] > -halves.min_concavity) {
+      return false;
+    }
     const double top = std::max(tops[i], tops[j]);
     if (std::abs(tops[i] - tops[j]) >
         std::max(double(halves.top_tolerance_m), halves.top_share * top)) {

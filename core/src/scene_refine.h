@@ -60,8 +60,9 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // cut and the rim between them drops out (depth edges, low resolution);
 // the two footprints are opposite arcs that do not overlap (grazing-angle
 // dropout shortens both). They merge when the farther cluster is hollow
-// towards the sensor (ConcavityTowardSensor >= min_concavity: the inside
-// of a wall, where another object's front wall would be convex), their
+// towards the sensor and the nearer is not (ConcavityTowardSensor beyond
+// +-min_concavity: the inside of a wall behind an outer wall; a second
+// object's front wall behind the first would be convex), their
 // hulls lie within
 // max(touch_gap_m, gap_share x the shorter's length), their tops (highest point
 // above the plane) differ by at most max(top_tolerance_m, top_share x the
@@ -74,9 +75,13 @@ struct HalvesRule {
   float touch_gap_m = 0.0f;
   float gap_share = 0.6f;
   float top_tolerance_m = 0.01f;
-  float top_share = 0.2f;
+  // Noise eats the rim of the front wall first: its top may be well below
+  // the inside's.
+  float top_share = 0.45f;
   float max_growth = 1.5f;
-  float min_concavity = 0.1f;
+  // The farther must be at least this hollow, the nearer at least this
+  // convex (ConcavityTowardSensor <= -min_concavity): an outer wall.
+  float min_concavity = 0.03f;
   // The farther cluster's extent across the line of sight must lie within
   // the nearer one's, widened by this share of its width on each side.
   float across_slack = 0.1f;
