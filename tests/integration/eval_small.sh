@@ -48,14 +48,15 @@ case "$scenario" in
   far)
     # Tested 1.4-2.0 m away (trained at the usual 0.6-1.4 m): small far
     # objects are the first to be lost by segmentation (a table that
-    # "supports" nothing, so the floor wins). 0.9286 here at 9d020ff+1,
-    # 0.8393 before the sampled support estimate was fixed.
+    # "supports" nothing, so the floor wins) or split in two halves. 0.9643
+    # here at bb75bee, 0.9286 before the halves rule, 0.8393 before the
+    # sampled support estimate was fixed.
     "$mugshot" synth --objects paper --views "$views" --seed 101 "$work/train"
     "$mugshot" synth --objects paper --views "$views" --seed 404 \
       --camera-distance 1.4,2.0 "$work/test"
     "$mugshot" eval --train "$work/train" --test "$work/test" --metrics chi2 \
       --stages vfh+geometry+color --report "$work/report" \
-      --check "vfh+geometry+color>=${MUGSHOT_EVAL_FAR_BAR:-0.88}"
+      --check "vfh+geometry+color>=${MUGSHOT_EVAL_FAR_BAR:-0.92}"
     ;;
   *) echo "unknown scenario $scenario"; exit 2 ;;
 esac
