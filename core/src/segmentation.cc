@@ -463,12 +463,19 @@ class PlaneFrame {
 
 // --- Candidates --------------------------------------------------------------
 
+// What stands on a candidate plane (see ChooseCandidate).
+struct Support {
+  long supported = 0;  // clusters reaching down to the plane
+  long hosted = 0;     // every cluster above it and inside its extent
+};
+
 struct Candidate {
   Eigen::Vector4f plane;     // oriented, d >= 0
   std::vector<int> inliers;  // voxel ids
   long weight = 0;           // full-res points in the inlier voxels
   float facing = 0.0f;       // |cos| of normal vs. ray to the inlier centroid
   long supported = 0;        // full-res points of clusters standing on it
+  long hosted = 0;           // ... of every cluster above it, standing or not
   std::unique_ptr<PlaneFrame> frame;  // hull: the largest patch
   // The chosen plane's extent, when patches near the largest one join it
   // (see SelectTablePatches); empty when none do.
@@ -833,32 +840,33 @@ std::vector<VoxelCluster> ClusterVoxels(const Grid& grid,
 
 // Full-res points of the clusters standing on the candidate's plane, with
 // the other candidates' inliers excluded.
-long SupportedWeight(const Grid& grid, const std::vector<Candidate>& cands,
-                     size_t which, const SegmentationOptions& options) {
+Support SupportedWeight(const Grid& grid, const std::vector<Candidate>& cands,
+                        size_t which, const SegmentationOptions& options) {
   std::vector<char> excluded(grid.centroids->size(), 0);
   for (size_t j = 0; j < cands.size(); ++j) {
     if (j == which) continue;
     for (int v : cands[j].inliers) excluded[v] = 1;
   }
   const float contact = options.min_object_height_m + kContactSlackM;
-  long supported = 0;
+  Support out;
   for (const auto& c :
        ClusterVoxels(grid, *cands[which].frame, options, &excluded)) {
     if (c.weight < options.min_cluster_points ||
-        c.weight > options.max_cluster_points || c.min_height > contact) {
+        c.weight > options.max_cluster_points) {
       continue;
     }
-    supported += c.weight;
+    out.hosted += c.weight;
+    if (c.min_height <= contact) out.supported += c.weight;
   }
-  return supported;
+  return out;
 }
 
 // Picks the plane that objects stand on: a plane that supports clusters beats
 // one that does not (a wall behind a table supports nothing once the table's
 // own points are excluded); among equals, more points (full resolution, so
 // nearer planes weigh more) and a plane facing the sensor win.
-// supported_weight(i): full-res points of the clusters standing on
-// candidate i (SupportedWeight, or its organized-frame estimate).
+// supported_weight(i): the Support of candidate i, full-res points of the
+// clusters above it (SupportedWeight, or its organized-frame estimate).
 template <typename SupportedFn>
 size_t ChooseCandidate(std::vector<Candidate>* cands,
                        const SegmentationOptions& options,
@@ -869,7 +877,9 @@ size_t ChooseCandidate(std::vector<Candidate>* cands,
   double best_score = -1;
   for (size_t i = 0; i < cands->size(); ++i) {
     Candidate& c = (*cands)[i];
-    c.supported = supported_weight(i);
+    const Support support = supported_weight(i);
+    c.supported = support.supported;
+    c.hosted = support.hosted;
     const bool supports = c.supported >= options.min_cluster_points;
     const double facing = std::min(1.0f, c.facing / kFullFacingCos);
     const double score = facing * static_cast<double>(c.weight + c.supported);
@@ -890,6 +900,24 @@ size_t ChooseCandidate(std::vector<Candidate>* cands,
     for (size_t i = 0; i < cands->size(); ++i) {
       const Candidate& c = (*cands)[i];
       if (c.supported < options.min_cluster_points) continue;
+      if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
+      if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
+    }
+    best = top;
+  }
+  // The same for a top surface whose objects do not visibly reach it (seen
+  // steeply from above, a sitting teddy's lowest visible point is 6 cm up;
+  // noise eats the bottoms): a parallel plane nearer the sensor wins when
+  // the object weight above it exceeds what the chosen plane supports.
+  {
+    const Eigen::Vector3f n_best = (*cands)[best].plane.head<3>();
+    const long floor_supported = (*cands)[best].supported;
+    size_t top = best;
+    for (size_t i = 0; i < cands->size(); ++i) {
+      const Candidate& c = (*cands)[i];
+      if (c.hosted < options.min_cluster_points || c.hosted <= floor_supported) {
+        continue;
+      }
       if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
       if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
     }
@@ -1601,7 +1629,7 @@ std::vector<PixelCluster> ClusterGrid(int w, int h,
 }
 
 // SupportedWeight on the samples.
-long SupportedWeightOrganized(const Samples& s,
+Support SupportedWeightOrganized(const Samples& s,
                               const std::vector<int>& cand_of,
                               const std::vector<Candidate>& cands,
                               size_t which,
@@ -1631,16 +1659,17 @@ long SupportedWeightOrganized(const Samples& s,
       s.w, s.h, cells, [&](int i) { return s.pt[i]; }, frame, support_options,
       &label);
   const float contact = options.min_object_height_m + kContactSlackM;
-  long supported = 0;
+  Support out;
   for (const PixelCluster& c : clusters) {
     const long weight = std::lround(static_cast<double>(c.points) * s.scale);
     if (weight < options.min_cluster_points ||
-        weight > options.max_cluster_points || c.min_height > contact) {
+        weight > options.max_cluster_points) {
       continue;
     }
-    supported += weight;
+    out.hosted += weight;
+    if (c.min_height <= contact) out.supported += weight;
   }
-  return supported;
+  return out;
 }
 
 // floating_min_points: the size limit of a cluster that does not reach down
