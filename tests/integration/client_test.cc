@@ -472,17 +472,19 @@ TEST_F(ClientTest, OrganizedPcdTravelsAsRgbdFrame) {
 
 TEST_F(ClientTest, DeadlineIsHonoured) {
   ASSERT_TRUE(client_->AddView("can", Cluster(Shape::kCylinder, 40)).ok());
+  // A deadline that has passed when the call starts: DEADLINE_EXCEEDED
+  // however fast the server is. (1 ms was racy: Classify of one small
+  // cluster on a warm channel came back in under 1 ms.) If the client did
+  // not set the deadline on the call, the call would succeed.
   CallOptions tiny;
-  tiny.timeout = std::chrono::milliseconds(1);
-  // A fresh channel: even connecting takes longer than 1 ms budget allows
-  // for a whole classification.
+  tiny.timeout = std::chrono::milliseconds(0);
   auto fresh = Client::Create(server_.address());
   StatusOr<ClassifyResult> r =
       fresh->Classify(Cluster(Shape::kCylinder, 41), {}, tiny);
   EXPECT_EQ(r.status().code(), StatusCode::kDeadlineExceeded) << r.status();
   // The client-wide default applies too.
   ClientOptions opts;
-  opts.timeout = std::chrono::milliseconds(1);
+  opts.timeout = std::chrono::milliseconds(0);
   auto hasty = Client::Create(server_.address(), opts);
   EXPECT_EQ(hasty->Classify(Cluster(Shape::kCylinder, 42)).status().code(),
             StatusCode::kDeadlineExceeded);
