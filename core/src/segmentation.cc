@@ -13,6 +13,7 @@
 #include <pcl/sample_consensus/ransac.h>
 #include <pcl/sample_consensus/sac_model_plane.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -20,12 +21,10 @@
 #include <exception>
 #include <limits>
 #include <memory>
-#include <unordered_map>
-
-#include <Eigen/Eigenvalues>
 #include <numeric>
 #include <random>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -60,9 +59,9 @@ constexpr size_t kRansacSampleVoxels = 4000;
 // depth shadow (a bottle's handle, a bowl's outer wall behind its rim).
 constexpr float kContactSlackM = 0.015f;
 // Noise-adaptive object cut (organized path): residuals within kNoiseBandM
-// of the plane, every kNoiseStride-th pixel (~24k of a VGA frame), cut at kNoiseCutSigmas sigma
-// (a Gaussian tail beyond 3.5 sigma is 2.3e-4 of the table: isolated points
-// far sparser than the clustering tolerance).
+// of the plane, every kNoiseStride-th pixel (~24k of a VGA frame), cut at
+// kNoiseCutSigmas sigma (a Gaussian tail beyond 3.5 sigma is 2.3e-4 of the
+// table: isolated points far sparser than the clustering tolerance).
 constexpr float kNoiseBandM = 0.04f;
 constexpr int kNoiseStride = 13;
 constexpr float kNoiseCutSigmas = 3.5f;
@@ -239,9 +238,9 @@ void BuildGrid(const Cloud& scene, float max_range, float leaf, Grid* grid) {
       bool inserted = false;
       int id = last_id;
       if (c != last_cell) {
-        id = grid->table->FindOrInsert(PackKey(c.x(), c.y(), c.z()),
-                                       static_cast<int>(sums.size()),
-                                       &inserted);
+        id =
+            grid->table->FindOrInsert(PackKey(c.x(), c.y(), c.z()),
+                                      static_cast<int>(sums.size()), &inserted);
         last_cell = c;
         last_id = id;
       }
@@ -378,8 +377,8 @@ class PlaneFrame {
     raster_.clear();
     if (hull_.size() < 3) return;
     const Eigen::Vector2f size = hi_ - lo_;
-    cell = std::max(cell, std::sqrt(size.x() * size.y() /
-                                    static_cast<float>(max_cells)));
+    cell = std::max(
+        cell, std::sqrt(size.x() * size.y() / static_cast<float>(max_cells)));
     if (!(cell > 0.0f)) return;
     inv_cell_ = 1.0f / cell;
     rw_ = static_cast<int>(size.x() * inv_cell_) + 1;
@@ -482,6 +481,28 @@ struct Candidate {
   std::vector<Eigen::Vector2f> joined_extent;
 };
 
+// Whether candidate j is a wall next to the chosen table `best` (see the
+// wall passes of both paths): roughly perpendicular to it, with inliers
+// spanning kWallMinSpanM in height or reaching kWallBelowTopM below the
+// table top. point_of(inlier) is that inlier's position.
+template <typename PointOf>
+bool IsWall(const std::vector<Candidate>& cands, size_t best, size_t j,
+            PointOf point_of) {
+  if (j == best) return false;
+  const Candidate& table = cands[best];
+  const float cos_normals =
+      std::abs(cands[j].plane.head<3>().dot(table.plane.head<3>()));
+  if (cos_normals > kWallMaxCos) return false;
+  float lo = std::numeric_limits<float>::max();
+  float hi = std::numeric_limits<float>::lowest();
+  for (int c : cands[j].inliers) {
+    const float h = table.frame->Height(point_of(c));
+    lo = std::min(lo, h);
+    hi = std::max(hi, h);
+  }
+  return !(hi - lo < kWallMinSpanM && lo > -kWallBelowTopM);
+}
+
 // Points of a plane's largest connected patch, and of the patches near it.
 struct Patches {
   std::vector<Eigen::Vector2f> largest;
@@ -556,8 +577,10 @@ Patches LargestPatch(const std::vector<Eigen::Vector2f>& projected,
   std::vector<int> cell_of(projected.size());
   std::vector<std::pair<int64_t, int64_t>> cells;
   for (size_t i = 0; i < projected.size(); ++i) {
-    const int64_t cx = static_cast<int64_t>(std::floor(projected[i].x() / kPatchCellM));
-    const int64_t cy = static_cast<int64_t>(std::floor(projected[i].y() / kPatchCellM));
+    const int64_t cx =
+        static_cast<int64_t>(std::floor(projected[i].x() / kPatchCellM));
+    const int64_t cy =
+        static_cast<int64_t>(std::floor(projected[i].y() / kPatchCellM));
     const uint64_t key = (static_cast<uint64_t>(cx + (1 << 30)) << 32) |
                          static_cast<uint64_t>(cy + (1 << 30));
     auto it = cell_id.emplace(key, static_cast<int>(cells.size()));
@@ -915,7 +938,8 @@ size_t ChooseCandidate(std::vector<Candidate>* cands,
     size_t top = best;
     for (size_t i = 0; i < cands->size(); ++i) {
       const Candidate& c = (*cands)[i];
-      if (c.hosted < options.min_cluster_points || c.hosted <= floor_supported) {
+      if (c.hosted < options.min_cluster_points ||
+          c.hosted <= floor_supported) {
         continue;
       }
       if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
@@ -1465,8 +1489,8 @@ int FindRootPtr(int* parent, int i) {
 // Every pass runs over `cells`, never over the whole grid.
 template <typename PointAt>
 std::vector<PixelCluster> ClusterGrid(int w, int h,
-                                      const std::vector<int>& cells,
-                                      PointAt at, const PlaneFrame& frame,
+                                      const std::vector<int>& cells, PointAt at,
+                                      const PlaneFrame& frame,
                                       const SegmentationOptions& options,
                                       std::vector<int>* label) {
   const float tol = options.cluster_tolerance_m;
@@ -1503,7 +1527,8 @@ std::vector<PixelCluster> ClusterGrid(int w, int h,
       join(i, j);
       return true;
     };
-    const bool left = last_in_row >= 0 && link(last_in_row) && last_in_row == i - 1;
+    const bool left =
+        last_in_row >= 0 && link(last_in_row) && last_in_row == i - 1;
     const bool up =
         last_in_col[u] >= 0 && link(last_in_col[u]) && last_in_col[u] == i - w;
     // With both direct neighbours joined, the diagonal ones are almost
@@ -1623,17 +1648,18 @@ std::vector<PixelCluster> ClusterGrid(int w, int h,
     kept.push_back(c);
   }
   std::vector<int> final_of(nc);
-  for (int c = 0; c < nc; ++c) final_of[c] = renumber[slot[FindRoot(merged, c)]];
+  for (int c = 0; c < nc; ++c)
+    final_of[c] = renumber[slot[FindRoot(merged, c)]];
   for (const int i : cells) comp[i] = final_of[comp[i]];
   return kept;
 }
 
 // SupportedWeight on the samples.
 Support SupportedWeightOrganized(const Samples& s,
-                              const std::vector<int>& cand_of,
-                              const std::vector<Candidate>& cands,
-                              size_t which,
-                              const SegmentationOptions& options) {
+                                 const std::vector<int>& cand_of,
+                                 const std::vector<Candidate>& cands,
+                                 size_t which,
+                                 const SegmentationOptions& options) {
   const PlaneFrame& frame = *cands[which].frame;
   std::vector<int> cells;
   for (int c : s.valid) {
@@ -1694,8 +1720,8 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
   // A separate counting pass is made only where the answer may be an error.
   Samples s;
   BuildSamples(scene, options.max_range_m, &s);
-  long estimate = static_cast<long>(s.valid.size()) * kSampleStride *
-                  kSampleStride;
+  long estimate =
+      static_cast<long>(s.valid.size()) * kSampleStride * kSampleStride;
   bool counted = false;
   if (estimate < 4L * options.min_cluster_points) {
     estimate = count_valid();
@@ -1735,19 +1761,9 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
   const float thr = options.plane_distance_threshold_m;
   std::vector<size_t> walls;
   for (size_t j = 0; j < cands.size(); ++j) {
-    if (j == best) continue;
-    const float cos_normals =
-        std::abs(cands[j].plane.head<3>().dot(chosen.plane.head<3>()));
-    if (cos_normals > kWallMaxCos) continue;
-    float lo = std::numeric_limits<float>::max();
-    float hi = std::numeric_limits<float>::lowest();
-    for (int c : cands[j].inliers) {
-      const float hh = frame.Height(s.pt[c]);
-      lo = std::min(lo, hh);
-      hi = std::max(hi, hh);
+    if (IsWall(cands, best, j, [&](int c) { return s.pt[c]; })) {
+      walls.push_back(j);
     }
-    if (hi - lo < kWallMinSpanM && lo > -kWallBelowTopM) continue;
-    walls.push_back(j);
   }
   auto on_wall = [&](const Eigen::Vector3f& p) {
     for (size_t j : walls) {
@@ -1769,9 +1785,9 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
   const float offset = chosen.plane[3];
   // The "above the table" cut follows the sensor's own noise, measured on
   // this frame's table: max(min_object_height_m, kNoiseCutSigmas * sigma(r)
-  // * |cos(ray, normal)|) at range r. On a Kinect v1 at <= 1.2 m that is the fixed 8 mm; on a
-  // noisier camera it keeps the table's noise tail from forming a
-  // table-sized "object" (internal::FitPlaneNoise, scene_refine.h).
+  // * |cos(ray, normal)|) at range r. On a Kinect v1 at <= 1.2 m that is the
+  // fixed 8 mm; on a noisier camera it keeps the table's noise tail from
+  // forming a table-sized "object" (internal::FitPlaneNoise, scene_refine.h).
   const internal::DepthNoise noise = internal::FitPlaneNoise(
       scene, chosen.plane, kNoiseBandM, options.max_range_m, kNoiseStride);
   float max_cut = options.min_object_height_m;
@@ -1790,8 +1806,8 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
     float cut = options.min_object_height_m;
     if (noise.samples > 0) {
       const float r = p.norm();
-      cut = std::max(cut, kNoiseCutSigmas * noise.Sigma(r) *
-                              std::abs(normal.dot(p)) / r);
+      cut = std::max(
+          cut, kNoiseCutSigmas * noise.Sigma(r) * std::abs(normal.dot(p)) / r);
     }
     if (hh < cut) continue;
     max_cut = std::max(max_cut, cut);
@@ -1823,7 +1839,9 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
   }
   const std::vector<PixelCluster> clusters = ClusterGrid(
       w, h, cells,
-      [&](int i) -> Eigen::Vector3f { return scene.points[i].getVector3fMap(); },
+      [&](int i) -> Eigen::Vector3f {
+        return scene.points[i].getVector3fMap();
+      },
       frame, cluster_options, &label);
   std::vector<int> slot(clusters.size(), -1);
   const float contact = max_cut + kContactSlackM;
@@ -1990,24 +2008,16 @@ StatusOr<SceneSegmentation> SegmentVoxels(const Cloud& scene,
   std::vector<char> walls(grid.centroids->size(), 0);
   bool any_wall = false;
   for (size_t j = 0; j < cands.size(); ++j) {
-    if (j == best) continue;
-    const float cos_normals =
-        std::abs(cands[j].plane.head<3>().dot(chosen.plane.head<3>()));
-    if (cos_normals > kWallMaxCos) continue;
-    float lo = std::numeric_limits<float>::max();
-    float hi = std::numeric_limits<float>::lowest();
-    for (int v : cands[j].inliers) {
-      const float h =
-          chosen.frame->Height((*grid.centroids)[v].getVector3fMap());
-      lo = std::min(lo, h);
-      hi = std::max(hi, h);
+    if (!IsWall(cands, best, j, [&](int v) {
+          return Eigen::Vector3f((*grid.centroids)[v].getVector3fMap());
+        })) {
+      continue;
     }
-    if (hi - lo < kWallMinSpanM && lo > -kWallBelowTopM) continue;
     for (int v : cands[j].inliers) walls[v] = 1;
     any_wall = true;
   }
-  const std::vector<VoxelCluster> clusters = ClusterVoxels(
-      grid, *chosen.frame, options, any_wall ? &walls : nullptr);
+  const std::vector<VoxelCluster> clusters =
+      ClusterVoxels(grid, *chosen.frame, options, any_wall ? &walls : nullptr);
   result.objects = internal::MergeFootprintOverlaps(
       MapToFullResolution(scene, grid, *chosen.frame, clusters, options),
       chosen.plane, kFootprintMergeOverlap, Halves(options));
