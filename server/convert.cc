@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <system_error>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -49,7 +51,8 @@ StatusOr<wire::ColorCodec> ColorCodecOf(int e) {
 }
 
 StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
-                                   const wire::Limits& limits) {
+                                   const wire::Limits& limits,
+                                   std::size_t threads) {
   if (f.width() == 0 || f.height() == 0) {
     return InvalidArgumentError(fmt::format(
         "frame width and height must be > 0 (got {}x{})", f.width(),
@@ -89,27 +92,44 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
         "frame.color is set but color_encoding is COLOR_ENCODING_NONE");
   }
 
-  auto depth = wire::DecodeDepth(f.depth(), depth_codec, f.width(),
-                                 f.height(), limits);
-  if (!depth.ok()) return Annotate(depth.status(), "frame.depth");
-  wire::ColorImage color;
+  // The colour image decodes on a second thread while the depth decodes
+  // here, when the caller has one to spare (an idle server).
+  StatusOr<wire::ColorImage> color = wire::ColorImage();
+  StatusOr<wire::DepthImage> depth = InternalError("depth not decoded");
+  std::thread color_thread;
+  auto decode_color = [&] {
+    color = wire::DecodeColor(f.color(), color_codec, f.width(), f.height(),
+                              limits);
+  };
   if (color_codec != wire::ColorCodec::kNone) {
-    auto c = wire::DecodeColor(f.color(), color_codec, f.width(), f.height(),
-                               limits);
-    if (!c.ok()) return Annotate(c.status(), "frame.color");
-    color = std::move(c).value();
+    if (threads > 1) {
+      try {
+        color_thread = std::thread(decode_color);
+      } catch (const std::system_error&) {
+        decode_color();  // no thread to be had
+      }
+    } else {
+      decode_color();
+    }
   }
+  {
+    // Joined on every way out, an exception included.
+    struct Join {
+      std::thread& t;
+      ~Join() {
+        if (t.joinable()) t.join();
+      }
+    } join{color_thread};
+    depth = wire::DecodeDepth(f.depth(), depth_codec, f.width(), f.height(),
+                              limits);
+  }
+  if (!depth.ok()) return Annotate(depth.status(), "frame.depth");
+  if (!color.ok()) return Annotate(color.status(), "frame.color");
   wire::Intrinsics intr;
   intr.fx = f.fx();
   intr.fy = f.fy();
   intr.cx = f.cx();
   intr.cy = f.cy();
-  auto pts = wire::PointsFromFrame(*depth, color, intr, f.depth_unit_m());
-  if (!pts.ok()) return Annotate(pts.status(), "frame");
-  const std::size_t n = static_cast<std::size_t>(f.width()) * f.height();
-  if (pts->xyz.size() != 3 * n || pts->rgb.size() != 3 * n) {
-    return InternalError("PointsFromFrame returned a wrong-sized cloud");
-  }
 
   DecodedCloud out;
   out.from_frame = true;
@@ -119,20 +139,19 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
   c.width = f.width();
   c.height = f.height();
   c.is_dense = false;
-  c.points.resize(n);
-  std::size_t finite = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    Point& p = c.points[i];
-    p.x = pts->xyz[3 * i];
-    p.y = pts->xyz[3 * i + 1];
-    p.z = pts->xyz[3 * i + 2];
-    p.r = pts->rgb[3 * i];
-    p.g = pts->rgb[3 * i + 1];
-    p.b = pts->rgb[3 * i + 2];
-    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
-      ++finite;
-    }
-  }
+  c.points.resize(static_cast<std::size_t>(f.width()) * f.height());
+  // Back-projected straight into the PCL points (colour is stored BGRA).
+  wire::PointSink sink;
+  sink.xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);
+  sink.xyz_stride = sizeof(Point);
+  sink.rgb[0] = &c.points[0].r;
+  sink.rgb[1] = &c.points[0].g;
+  sink.rgb[2] = &c.points[0].b;
+  sink.rgb_stride = sizeof(Point);
+  auto finite_or =
+      wire::PointsFromFrameInto(*depth, *color, intr, f.depth_unit_m(), sink);
+  if (!finite_or.ok()) return Annotate(finite_or.status(), "frame");
+  const std::size_t finite = *finite_or;
   if (finite == 0) {
     return InvalidArgumentError(
         "frame has no valid depth: every pixel is 0 (no return)");
@@ -264,14 +283,17 @@ bool IsValidUtf8(std::string_view s) {
 }
 
 StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
-                                   const wire::Limits& limits) {
+                                   const wire::Limits& limits,
+                                   std::size_t threads) {
   if (!v1::Cloud_Kind_IsValid(msg.kind())) {
     return InvalidArgumentError(
         fmt::format("cloud.kind has unknown value {}", msg.kind()));
   }
   StatusOr<DecodedCloud> out = InvalidArgumentError("cloud is missing");
   switch (msg.data_case()) {
-    case v1::Cloud::kFrame: out = DecodeFrame(msg.frame(), limits); break;
+    case v1::Cloud::kFrame:
+      out = DecodeFrame(msg.frame(), limits, threads);
+      break;
     case v1::Cloud::kCluster: out = DecodePacked(msg.cluster(), limits); break;
     case v1::Cloud::DATA_NOT_SET:
       return InvalidArgumentError(

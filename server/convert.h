@@ -37,8 +37,11 @@ struct DecodedCloud {
 // unspecified or unknown encodings/kinds, zero or over-limit dimensions,
 // non-finite or non-positive intrinsics, depth_unit_m <= 0, quantum_m <= 0,
 // a bad plane, payloads that do not decode, and clouds with no finite point.
+// threads > 1 lets a frame's colour image decode on a second, short-lived
+// thread beside its depth; the result is the same.
 StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
-                                   const wire::Limits& limits);
+                                   const wire::Limits& limits,
+                                   std::size_t threads = 1);
 
 // 1..128 bytes of valid UTF-8 without control characters (C0, DEL, C1).
 Status ValidateObjectName(std::string_view name);

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -22,6 +23,11 @@
 
 namespace mugshot::server {
 namespace {
+
+std::size_t HardwareThreads() {
+  const unsigned hw = std::thread::hardware_concurrency();
+  return hw == 0 ? 1 : hw;
+}
 
 using Clock = std::chrono::steady_clock;
 
@@ -581,8 +587,15 @@ Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
   MUGSHOT_ASSIGN_OR_RETURN(
       PipelineOptions options,
       ApplyClassifyOptions(req.options(), config_.defaults));
-  MUGSHOT_ASSIGN_OR_RETURN(DecodedCloud in,
-                           DecodeCloud(req.cloud(), config_.limits));
+  // This worker plus the pool's idle ones' share of the cores: on an idle
+  // server that halves a multi-object frame's latency (the colour image
+  // decodes beside the depth, clusters are described in parallel); on a
+  // busy one (no idle worker) it is 1 and costs nothing.
+  options.threads = static_cast<int>(
+      std::min<std::size_t>(1 + pool_->idle(), HardwareThreads()));
+  MUGSHOT_ASSIGN_OR_RETURN(
+      DecodedCloud in, DecodeCloud(req.cloud(), config_.limits,
+                                   static_cast<std::size_t>(options.threads)));
   const double decode_ms = MsSince(t0);
   if (models_->size() == 0) {
     return FailedPreconditionError(

@@ -47,6 +47,13 @@ std::size_t ThreadPool::queued() const {
   return queue_.size();
 }
 
+std::size_t ThreadPool::idle() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (stopping_) return 0;
+  const std::size_t taken = running_ + queue_.size();
+  return taken >= threads_.size() ? 0 : threads_.size() - taken;
+}
+
 void ThreadPool::Run() {
   for (;;) {
     std::function<void()> job;
@@ -58,8 +65,12 @@ void ThreadPool::Run() {
       if (queue_.empty()) return;
       job = std::move(queue_.front());
       queue_.pop_front();
+      ++running_;
     }
     job();
+    job = nullptr;  // the job's captures die before it stops counting
+    std::lock_guard<std::mutex> lock(mu_);
+    --running_;
   }
 }
 

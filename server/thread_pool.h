@@ -38,6 +38,10 @@ class ThreadPool {
   std::size_t workers() const { return threads_.size(); }
   std::size_t queue_limit() const { return queue_limit_; }
   std::size_t queued() const;
+  // Workers that neither run a job nor have one waiting for them: what a
+  // running job may borrow for its own helper threads without the cores
+  // being oversubscribed. A snapshot; 0 once the pool is shutting down.
+  std::size_t idle() const;
 
  private:
   void Run();
@@ -47,6 +51,7 @@ class ThreadPool {
   std::condition_variable cv_;
   std::deque<std::function<void()>> queue_;
   bool stopping_ = false;
+  std::size_t running_ = 0;  // jobs being run, guarded by mu_
   std::vector<std::thread> threads_;
 };
 

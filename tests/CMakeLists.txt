@@ -28,6 +28,7 @@ add_subdirectory(core)
 add_subdirectory(wire)
 add_subdirectory(db)
 add_subdirectory(sim)
+add_subdirectory(server)
 add_subdirectory(integration)
 add_subdirectory(deploy)
 

@@ -1,7 +1,12 @@
-// A fork-join loop for the one-off bulk passes of mugshot_core (index list
-// build, calibration) that run while nothing else is: at a 100k-view cold
-// start they are seconds of independent work, and the machine's other core
-// sat idle. Private to mugshot_core.
+// Fork-join loops of mugshot_core. Private to mugshot_core.
+//
+// ParallelChunks serves the one-off bulk passes (index list build,
+// calibration) that run while nothing else is: at a 100k-view cold start
+// they are seconds of independent work, and the machine's other core sat
+// idle. ParallelFor serves one request's per-object work (descriptors of a
+// scene's clusters), whose items differ in cost and whose thread budget the
+// caller decides (a server with idle workers lends them, a busy one does
+// not).
 //
 // Contract: ParallelChunks(n, min_chunk, fn) splits [0, n) into contiguous
 // chunks, in order, and calls fn(chunk, begin, end) once per chunk, the
@@ -76,6 +81,68 @@ void ParallelChunks(std::size_t n, std::size_t min_chunk, Fn&& fn) {
   for (const std::exception_ptr& e : errors) {
     if (e) std::rethrow_exception(e);
   }
+}
+
+// Contract: ParallelFor(n, threads, fn, stop) calls fn(i) at most once for
+// each i in [0, n), on up to `threads` threads: the calling thread and
+// threads - 1 short-lived std::threads (fewer when n is smaller, or when no
+// thread can be had). Each thread claims the next unclaimed index, so items
+// of uneven cost balance; which thread runs an item is unspecified, so fn
+// must write its result to a slot of its own (results are then in index
+// order whatever the thread count). fn returns false to stop the loop:
+// items not yet claimed are skipped, running ones finish. stop() is polled
+// on the calling thread only, before each item that thread claims while
+// any is left (it may
+// hold state that is not thread-safe, e.g. a server call's context); true
+// stops the loop likewise. Returns the number of items fn was called for;
+// items were skipped iff that is < n. An exception from fn stops the loop
+// and is rethrown here (the one of the lowest index) after all threads have
+// joined. threads <= 1 runs everything inline, in order.
+template <typename Fn, typename Stop>
+std::size_t ParallelFor(std::size_t n, std::size_t threads, Fn&& fn,
+                        Stop&& stop) {
+  std::atomic<std::size_t> next{0};
+  std::atomic<std::size_t> called{0};
+  std::atomic<bool> stopped{false};
+  std::vector<std::exception_ptr> errors(n);
+  auto run = [&](bool caller) {
+    for (;;) {
+      if (stopped.load(std::memory_order_acquire)) return;
+      if (caller) {
+        // No poll once everything is claimed: the work is done.
+        if (next.load(std::memory_order_relaxed) >= n) return;
+        if (stop()) {
+          stopped.store(true, std::memory_order_release);
+          return;
+        }
+      }
+      const std::size_t i = next.fetch_add(1, std::memory_order_relaxed);
+      if (i >= n) return;
+      called.fetch_add(1, std::memory_order_relaxed);
+      bool go = false;
+      try {
+        go = fn(i);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+      if (!go) stopped.store(true, std::memory_order_release);
+    }
+  };
+  const std::size_t helpers =
+      threads <= 1 || n <= 1 ? 0 : std::min(threads, n) - 1;
+  std::vector<std::thread> pool;
+  pool.reserve(helpers);
+  try {
+    for (std::size_t t = 0; t < helpers; ++t) pool.emplace_back(run, false);
+  } catch (const std::system_error&) {
+    // Fewer helpers: the calling thread claims the rest.
+  }
+  run(true);
+  for (std::thread& t : pool) t.join();
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  return called.load();
 }
 
 }  // namespace internal

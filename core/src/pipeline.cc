@@ -10,6 +10,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -18,6 +19,7 @@
 #include <utility>
 #include <vector>
 
+#include "parallel.h"
 #include "planar.h"
 
 namespace mugshot {
@@ -183,21 +185,68 @@ StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
   const std::optional<Eigen::Vector4f> plane = seg->plane.coefficients;
   const std::size_t n = Limit(seg->objects.size(), options.max_objects);
   MUGSHOT_RETURN_IF_ERROR(CheckCancelled(options, 0, n));
-  for (std::size_t i = 0; i < n; ++i) {
-    if (i > 0) MUGSHOT_RETURN_IF_ERROR(CheckCancelled(options, i, n));
-    ObjectCluster& cluster = seg->objects[i];
-    if (!cluster.cloud) continue;
+
+  // One slot per cluster, so that the result is in cluster order whichever
+  // thread described which cluster.
+  struct Slot {
+    bool ran = false;
+    Status status;
     ObjectResult obj;
-    Status s = RecognizeOne(*cluster.cloud, plane, models, options, &obj,
-                            &result.timings);
-    // A cluster whose points cannot carry descriptors (e.g. too few with
-    // normals) is not the scene's fault: skip it, keep the others.
-    if (s.code() == StatusCode::kInvalidArgument) continue;
-    if (!s.ok()) return s;
-    obj.indices = std::move(cluster.indices);
-    result.objects.push_back(std::move(obj));
+    Timings timings;
+  };
+  std::vector<Slot> slots(n);
+  std::atomic<std::size_t> finished{0};
+  bool first_poll = true;
+  Status cancelled;
+  internal::ParallelFor(
+      n, static_cast<std::size_t>(std::max(1, options.threads)),
+      [&](std::size_t i) {
+        Slot& slot = slots[i];
+        slot.ran = true;
+        if (seg->objects[i].cloud) {
+          slot.status = RecognizeOne(*seg->objects[i].cloud, plane, models,
+                                     options, &slot.obj, &slot.timings);
+        }
+        finished.fetch_add(1);
+        // A cluster whose points cannot carry descriptors (e.g. too few with
+        // normals) is not the scene's fault: it is skipped, the others go on.
+        return slot.status.ok() ||
+               slot.status.code() == StatusCode::kInvalidArgument;
+      },
+      [&] {
+        // The first poll repeats the check just made above.
+        if (!first_poll) {
+          cancelled = CheckCancelled(options, finished.load(), n);
+        }
+        first_poll = false;
+        return !cancelled.ok();
+      });
+  if (!cancelled.ok()) return cancelled;
+  double descriptors = 0.0, matching = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    Slot& slot = slots[i];
+    descriptors += slot.timings.descriptors_ms;
+    matching += slot.timings.matching_ms;
+    // Clusters are claimed in order, so an error is met before any cluster
+    // it left unclaimed.
+    if (!slot.ran) {
+      return InternalError("recognition skipped cluster " + std::to_string(i));
+    }
+    if (slot.status.code() == StatusCode::kInvalidArgument) continue;
+    if (!slot.status.ok()) return slot.status;
+    if (!seg->objects[i].cloud) continue;
+    slot.obj.indices = std::move(seg->objects[i].indices);
+    result.objects.push_back(std::move(slot.obj));
   }
-  result.timings.total_ms = Ms(start, Clock::now());
+  // Wall-clock stages: with several threads the clusters' section is split
+  // between descriptors and matching in proportion to their thread times.
+  const auto end = Clock::now();
+  const double section = Ms(t_seg, end);
+  const double busy = descriptors + matching;
+  result.timings.descriptors_ms =
+      busy > 0.0 ? section * descriptors / busy : section;
+  result.timings.matching_ms = busy > 0.0 ? section * matching / busy : 0.0;
+  result.timings.total_ms = Ms(start, end);
   return result;
 }
 

@@ -1,13 +1,19 @@
-// Tests of internal::ParallelChunks (core/src/parallel.h), the fork-join
-// loop of the index build and the calibration: chunks in order, covering
-// every item once, exceptions carried back to the caller.
+// Tests of the fork-join loops of core/src/parallel.h: ParallelChunks (the
+// index build and the calibration: chunks in order, covering every item
+// once, exceptions carried back to the caller) and ParallelFor (a scene's
+// clusters: every item once, stopping, the stop poll on the caller only).
 #include "parallel.h"
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <mutex>
 #include <numeric>
+#include <set>
 #include <stdexcept>
+#include <string>
+#include <thread>
 #include <vector>
 
 namespace mugshot::internal {
@@ -65,6 +71,122 @@ TEST_F(ParallelChunksTest, AnExceptionReachesTheCallerAfterAllJoined) {
                std::runtime_error);
   // The other chunks ran to the end before the rethrow.
   EXPECT_EQ(finished.size(), 2u);
+}
+
+TEST(ParallelForTest, EveryItemOnceOnUpToThreadsThreads) {
+  for (std::size_t threads : {0u, 1u, 2u, 4u, 64u}) {
+    const std::size_t n = 257;
+    std::vector<std::atomic<int>> hits(n);
+    std::mutex mu;
+    std::set<std::thread::id> ids;
+    const std::size_t called = ParallelFor(
+        n, threads,
+        [&](std::size_t i) {
+          ++hits[i];
+          std::lock_guard lock(mu);
+          ids.insert(std::this_thread::get_id());
+          return true;
+        },
+        [] { return false; });
+    EXPECT_EQ(called, n) << threads;
+    for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(hits[i].load(), 1) << i;
+    EXPECT_LE(ids.size(), std::max<std::size_t>(threads, 1)) << threads;
+    if (threads <= 1) EXPECT_EQ(ids.count(std::this_thread::get_id()), 1u);
+  }
+  // Nothing to do: fn and stop are never called.
+  int calls = 0;
+  EXPECT_EQ(ParallelFor(
+                0, 4, [&](std::size_t) { return ++calls, true; },
+                [&] { return ++calls, false; }),
+            0u);
+  EXPECT_EQ(calls, 0);
+}
+
+TEST(ParallelForTest, OneThreadRunsInOrderAndPollsBeforeEachItem) {
+  std::vector<std::size_t> order;
+  int polls = 0;
+  ParallelFor(
+      5, 1,
+      [&](std::size_t i) {
+        order.push_back(i);
+        EXPECT_EQ(polls, static_cast<int>(i) + 1);
+        return true;
+      },
+      [&] { return ++polls, false; });
+  EXPECT_EQ(order, (std::vector<std::size_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(polls, 5);  // not again once everything is claimed
+}
+
+TEST(ParallelForTest, FalseFromAnItemSkipsTheUnclaimedOnes) {
+  std::vector<std::atomic<int>> hits(100);
+  const std::size_t called = ParallelFor(
+      100, 1,
+      [&](std::size_t i) {
+        ++hits[i];
+        return i != 10;
+      },
+      [] { return false; });
+  EXPECT_EQ(called, 11u);
+  for (std::size_t i = 0; i < 100; ++i)
+    EXPECT_EQ(hits[i].load(), i <= 10 ? 1 : 0) << i;
+  // With helpers the items already claimed finish, but it still stops long
+  // before the end (each other item takes 1 ms, so a missed stop would run
+  // them all).
+  std::atomic<int> total{0};
+  const std::size_t called4 = ParallelFor(
+      1000, 4,
+      [&](std::size_t i) {
+        ++total;
+        if (i == 0) return false;
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        return true;
+      },
+      [] { return false; });
+  EXPECT_LT(called4, 500u);
+  EXPECT_EQ(static_cast<std::size_t>(total.load()), called4);
+}
+
+TEST(ParallelForTest, StopIsPolledOnTheCallingThreadOnly) {
+  const std::thread::id caller = std::this_thread::get_id();
+  std::atomic<int> polls{0}, foreign{0};
+  std::atomic<int> ran{0};
+  const std::size_t called = ParallelFor(
+      64, 4,
+      [&](std::size_t) {
+        ++ran;
+        std::this_thread::yield();
+        return true;
+      },
+      [&] {
+        ++polls;
+        if (std::this_thread::get_id() != caller) ++foreign;
+        return polls.load() > 3;  // stops after the caller's third claim
+      });
+  EXPECT_EQ(foreign.load(), 0);
+  EXPECT_GT(polls.load(), 0);
+  EXPECT_EQ(static_cast<std::size_t>(ran.load()), called);
+}
+
+TEST(ParallelForTest, TheLowestIndexExceptionIsRethrownAfterAllJoined) {
+  std::atomic<int> finished{0};
+  try {
+    ParallelFor(
+        3, 3,
+        [&](std::size_t i) -> bool {
+          if (i > 0) throw std::runtime_error("item " + std::to_string(i));
+          // Item 0 outlasts the others, which must still be joined.
+          std::this_thread::sleep_for(std::chrono::milliseconds(20));
+          ++finished;
+          return true;
+        },
+        [] { return false; });
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    // Item 1 is always claimed (claims go in index order and only a throw
+    // stops the loop) and throws; item 2 may or may not have run.
+    EXPECT_STREQ(e.what(), "item 1");
+  }
+  EXPECT_EQ(finished.load(), 1);
 }
 
 }  // namespace

@@ -6,12 +6,14 @@
 #include <pcl/io/pcd_io.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <map>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "mugshot/core/classifier.h"
@@ -298,6 +300,88 @@ TEST(SceneRecognitionTest, RecognizesTheMilkCartonScene) {
               r->objects.empty() ? 0.0 : r->objects[0].recognition.confidence,
               r->timings.segmentation_ms, r->timings.descriptors_ms,
               r->timings.matching_ms);
+}
+
+// PipelineOptions::threads spreads the clusters over helper threads; the
+// result must be the one a single thread gives, in the same order, and the
+// cancellation hook (which may hold a server call's context) must only be
+// polled on the calling thread.
+TEST(SceneRecognitionTest, ThreadsDoNotChangeTheResult) {
+  MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
+  Cloud scene, milk;
+  ASSERT_EQ(
+      pcl::io::loadPCDFile(
+          testing::DataPath("pcl-scenes/milk_cartoon_all_small_clorox.pcd")
+              .string(),
+          scene),
+      0);
+  ASSERT_EQ(pcl::io::loadPCDFile(
+                testing::DataPath("pcl-scenes/milk_color.pcd").string(), milk),
+            0);
+  PipelineOptions opt;
+  opt.max_objects = 0;
+  auto view = DescribeView(milk, InputKind::kCluster, std::nullopt, opt);
+  ASSERT_TRUE(view.ok()) << view.status();
+  ModelSet set;
+  ASSERT_TRUE(set.Add({1, "milk", *view}).ok());
+
+  const std::thread::id caller = std::this_thread::get_id();
+  std::atomic<int> polls{0}, foreign_polls{0};
+  opt.cancelled = [&] {
+    ++polls;
+    if (std::this_thread::get_id() != caller) ++foreign_polls;
+    return false;
+  };
+  opt.threads = 1;
+  auto serial = RecognizeScene(scene, set, opt);
+  ASSERT_TRUE(serial.ok()) << serial.status();
+  ASSERT_GE(serial->objects.size(), 4u);  // enough to spread
+  const int serial_polls = polls.exchange(0);
+  EXPECT_EQ(serial_polls, static_cast<int>(serial->objects.size()));
+  for (int threads : {2, 3, 8}) {
+    opt.threads = threads;
+    auto par = RecognizeScene(scene, set, opt);
+    ASSERT_TRUE(par.ok()) << par.status();
+    ASSERT_EQ(par->objects.size(), serial->objects.size()) << threads;
+    for (std::size_t i = 0; i < par->objects.size(); ++i) {
+      const ObjectResult& a = serial->objects[i];
+      const ObjectResult& b = par->objects[i];
+      EXPECT_EQ(a.indices, b.indices) << threads << " object " << i;
+      EXPECT_EQ(a.descriptor.vfh, b.descriptor.vfh) << threads << " " << i;
+      EXPECT_EQ(a.recognition.label, b.recognition.label) << i;
+      EXPECT_EQ(a.recognition.confidence, b.recognition.confidence) << i;
+      EXPECT_EQ(a.plane_box.extents, b.plane_box.extents) << i;
+    }
+    EXPECT_GE(par->timings.total_ms,
+              par->timings.descriptors_ms + par->timings.matching_ms);
+  }
+  EXPECT_GT(polls.load(), 0);
+  EXPECT_EQ(foreign_polls.load(), 0);
+
+  // Cancelled once the first cluster is claimed. One thread polls before
+  // its second cluster, so it stops there.
+  int calls = 0;
+  opt.cancelled = [&] { return ++calls > 1; };
+  opt.threads = 1;
+  auto r = RecognizeScene(scene, set, opt);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDeadlineExceeded);
+  // With helpers the caller polls only before the clusters it claims, and
+  // the helpers may claim all the rest first: then the work is done and is
+  // returned whole. Either way never a partial result.
+  for (int round = 0; round < 5; ++round) {
+    calls = 0;
+    opt.threads = 3;
+    auto p = RecognizeScene(scene, set, opt);
+    if (!p.ok()) {
+      EXPECT_EQ(p.status().code(), StatusCode::kDeadlineExceeded);
+      continue;
+    }
+    ASSERT_EQ(p->objects.size(), serial->objects.size());
+    for (std::size_t i = 0; i < p->objects.size(); ++i) {
+      EXPECT_EQ(p->objects[i].indices, serial->objects[i].indices) << i;
+    }
+  }
 }
 
 // Descriptor-option sweep for tuning; opt-in (MUGSHOT_KITCHEN_SWEEP=1)

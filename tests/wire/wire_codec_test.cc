@@ -580,6 +580,62 @@ TEST(WireOrganized, PointsFromFrameRejectsInconsistentInput) {
             StatusCode::kInvalidArgument);
 }
 
+// A caller's own point layout (here PCL's: xyz padded to 16 bytes, colour
+// stored B, G, R, A) is filled in place with what PointsFromFrame returns.
+TEST(WireOrganized, PointsFromFrameIntoFillsAStridedLayout) {
+  struct alignas(16) PclLike {
+    float x, y, z, pad;
+    uint8_t b, g, r, a;
+    float rest[3];
+  };
+  const DepthImage d = SyntheticDepth(16, 8, 5);
+  const ColorImage c = SyntheticColor(16, 8, 6);
+  const Intrinsics k{500.0f, 510.0f, 7.5f, 3.5f};
+  auto plain = PointsFromFrame(d, c, k, 0.001f);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  std::vector<PclLike> pts(d.data.size(), PclLike{1, 2, 3, 4, 5, 6, 7, 8, {}});
+  PointSink sink;
+  sink.xyz = reinterpret_cast<unsigned char*>(&pts[0].x);
+  sink.xyz_stride = sizeof(PclLike);
+  sink.rgb[0] = &pts[0].r;
+  sink.rgb[1] = &pts[0].g;
+  sink.rgb[2] = &pts[0].b;
+  sink.rgb_stride = sizeof(PclLike);
+  auto finite = PointsFromFrameInto(d, c, k, 0.001f, sink);
+  ASSERT_TRUE(finite.ok()) << finite.status();
+  std::size_t expect_finite = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const float* xyz = &plain->xyz[3 * i];
+    if (std::isnan(xyz[0])) {
+      EXPECT_TRUE(std::isnan(pts[i].x) && std::isnan(pts[i].y) &&
+                  std::isnan(pts[i].z))
+          << i;
+    } else {
+      ++expect_finite;
+      EXPECT_EQ(pts[i].x, xyz[0]) << i;
+      EXPECT_EQ(pts[i].y, xyz[1]) << i;
+      EXPECT_EQ(pts[i].z, xyz[2]) << i;
+    }
+    EXPECT_EQ(pts[i].r, plain->rgb[3 * i]) << i;
+    EXPECT_EQ(pts[i].g, plain->rgb[3 * i + 1]) << i;
+    EXPECT_EQ(pts[i].b, plain->rgb[3 * i + 2]) << i;
+    EXPECT_EQ(pts[i].pad, 4.0f) << i;  // bytes outside the sink untouched
+    EXPECT_EQ(pts[i].a, 8) << i;
+  }
+  EXPECT_GT(expect_finite, 0u);
+  EXPECT_LT(expect_finite, pts.size());  // the synthetic depth has holes
+  EXPECT_EQ(*finite, expect_finite);
+  // Bad input is refused before anything is written.
+  pts.assign(pts.size(), PclLike{1, 2, 3, 4, 5, 6, 7, 8, {}});
+  EXPECT_EQ(PointsFromFrameInto(d, SyntheticColor(8, 16, 1), k, 0.001f, sink)
+                .status()
+                .code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(pts[0].x, 1.0f);
+  EXPECT_EQ(PointsFromFrameInto(d, c, k, 0.001f, PointSink{}).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
 // --- hostile input
 // ----------------------------------------------------------------------
 

@@ -1087,10 +1087,11 @@ StatusOr<OrganizedFrame> FrameFromOrganizedPoints(const float* xyz,
   return frame;
 }
 
-StatusOr<Points> PointsFromFrame(const DepthImage& depth,
-                                 const ColorImage& color,
-                                 const Intrinsics& intrinsics,
-                                 float depth_unit_m) {
+StatusOr<std::size_t> PointsFromFrameInto(const DepthImage& depth,
+                                          const ColorImage& color,
+                                          const Intrinsics& intrinsics,
+                                          float depth_unit_m,
+                                          const PointSink& out) {
   MUGSHOT_RETURN_IF_ERROR(CheckEncodeDims("points from frame: depth",
                                           depth.width, depth.height,
                                           depth.data.size(), 1));
@@ -1115,15 +1116,16 @@ StatusOr<Points> PointsFromFrame(const DepthImage& depth,
     return InvalidArgumentError(
         "points from frame: depth unit must be finite and > 0");
   }
-  const size_t n = depth.data.size();
-  Points pts;
-  pts.xyz.resize(n * 3);
-  pts.rgb.resize(n * 3);
+  if (out.xyz == nullptr || out.rgb[0] == nullptr || out.rgb[1] == nullptr ||
+      out.rgb[2] == nullptr) {
+    return InvalidArgumentError("points from frame: no destination");
+  }
   const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::size_t finite = 0;
   for (uint32_t v = 0; v < depth.height; ++v) {
     for (uint32_t u = 0; u < depth.width; ++u) {
       const size_t i = size_t{v} * depth.width + u;
-      float* p = &pts.xyz[3 * i];
+      float p[3];
       if (depth.data[i] == 0) {
         p[0] = p[1] = p[2] = nan;
       } else {
@@ -1131,12 +1133,32 @@ StatusOr<Points> PointsFromFrame(const DepthImage& depth,
         p[0] = (static_cast<float>(u) - k.cx) * z / k.fx;
         p[1] = (static_cast<float>(v) - k.cy) * z / k.fy;
         p[2] = z;
+        ++finite;
       }
+      std::memcpy(out.xyz + i * out.xyz_stride, p, sizeof(p));
       for (int c = 0; c < 3; ++c) {
-        pts.rgb[3 * i + c] = has_color ? color.rgb[3 * i + c] : 128;
+        out.rgb[c][i * out.rgb_stride] = has_color ? color.rgb[3 * i + c] : 128;
       }
     }
   }
+  return finite;
+}
+
+StatusOr<Points> PointsFromFrame(const DepthImage& depth,
+                                 const ColorImage& color,
+                                 const Intrinsics& intrinsics,
+                                 float depth_unit_m) {
+  Points pts;
+  pts.xyz.resize(depth.data.size() * 3);
+  pts.rgb.resize(depth.data.size() * 3);
+  PointSink sink;
+  sink.xyz = reinterpret_cast<unsigned char*>(pts.xyz.data());
+  sink.xyz_stride = 3 * sizeof(float);
+  for (int c = 0; c < 3; ++c) sink.rgb[c] = pts.rgb.data() + c;
+  sink.rgb_stride = 3;
+  MUGSHOT_RETURN_IF_ERROR(
+      PointsFromFrameInto(depth, color, intrinsics, depth_unit_m, sink)
+          .status());
   return pts;
 }
 

@@ -19,11 +19,18 @@ struct PipelineOptions {
   DescriptorOptions descriptors;
   ClassifyOptions classify;
   int max_objects = 16;  // largest clusters first; 0 = no limit
+  // Threads RecognizeScene may use for the clusters' descriptors and
+  // matching: the calling thread plus threads - 1 short-lived helpers
+  // (values < 1 count as 1). The result does not depend on it. A server
+  // lends its idle workers' share here; on a busy one 1 avoids
+  // oversubscribing the cores.
+  int threads = 1;
   // Optional cancellation hook (e.g. "the request's deadline has passed"),
-  // polled by RecognizeScene after segmentation and before each cluster's
-  // descriptors; once it returns true the call stops with
+  // polled by RecognizeScene after segmentation and before each cluster
+  // the calling thread takes (helper threads never call it; clusters they
+  // are describing finish); once it returns true the call stops with
   // kDeadlineExceeded and no partial result. Empty = never cancelled. Must
-  // be cheap and callable from the thread running the pipeline.
+  // be cheap; it is only called on the thread that called RecognizeScene.
   std::function<bool()> cancelled;
 };
 
@@ -49,6 +56,9 @@ struct ObjectResult {
   PlaneBox plane_box;
 };
 
+// Wall-clock milliseconds per stage. When clusters run on several threads
+// (PipelineOptions::threads), their section's wall time is split between
+// descriptors and matching in proportion to the threads' time in each.
 struct Timings {
   double segmentation_ms = 0.0;
   double descriptors_ms = 0.0;

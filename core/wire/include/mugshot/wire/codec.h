@@ -9,6 +9,7 @@
 // kInvalidArgument for inconsistent inputs. All functions are thread-safe.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <string_view>
@@ -102,6 +103,25 @@ StatusOr<Points> PointsFromFrame(const DepthImage& depth,
                                  const ColorImage& color,
                                  const Intrinsics& intrinsics,
                                  float depth_unit_m);
+
+// Where PointsFromFrameInto writes pixel i (row-major): x, y, z as three
+// consecutive floats at xyz + i * xyz_stride bytes, and the red, green and
+// blue bytes at rgb[0], rgb[1], rgb[2] + i * rgb_stride, so a caller's own
+// point type (e.g. PCL's, colour stored as BGRA) is filled in place without
+// an intermediate copy. The caller owns the memory: width * height points.
+struct PointSink {
+  unsigned char* xyz = nullptr;
+  std::size_t xyz_stride = 0;
+  unsigned char* rgb[3] = {nullptr, nullptr, nullptr};
+  std::size_t rgb_stride = 0;
+};
+// PointsFromFrame into `out`; returns the number of finite points, or
+// kInvalidArgument as PointsFromFrame does (nothing written then).
+StatusOr<std::size_t> PointsFromFrameInto(const DepthImage& depth,
+                                          const ColorImage& color,
+                                          const Intrinsics& intrinsics,
+                                          float depth_unit_m,
+                                          const PointSink& out);
 
 // Lower-case hex SHA-256 of a byte string (OpenSSL), for content hashes.
 std::string ContentHash(std::string_view bytes);

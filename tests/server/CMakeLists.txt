@@ -1,0 +1,7 @@
+# Unit tests of mugshotd's own pieces that need no network (the server is an
+# executable, so a test compiles the source it covers).
+mugshot_add_test(thread_pool_test
+  SOURCES thread_pool_test.cc ${PROJECT_SOURCE_DIR}/server/thread_pool.cc
+  LIBS Threads::Threads
+  LABELS server)
+target_include_directories(thread_pool_test PRIVATE ${PROJECT_SOURCE_DIR}/server)
