@@ -436,7 +436,8 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     const size_t far = ahead[i] > ahead[j] ? i : j;
     const size_t front = far == i ? j : i;
     if (concavity[far] < halves.min_concavity ||
-        concavity[front] > -halves.min_concavity) {
+        concavity[front] > -halves.front_concavity ||
+        concavity[far] - concavity[front] < halves.min_contrast) {
       return false;
     }
     const double top = std::max(tops[i], tops[j]);
@@ -456,13 +457,13 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       return false;
     }
     // The inside of the back wall lies between the ends of the front wall
-    // as the sensor sees them (across the line of sight).
-    const size_t near = far == i ? j : i;
-    const auto [lo_n, hi_n] = Across(*objects[near].cloud, nn);
+    // as the sensor sees them (across the line of sight), but for a handle.
+    const auto [lo_n, hi_n] = Across(*objects[front].cloud, nn);
     const auto [lo_f, hi_f] =
-        Across(*objects[far].cloud, nn, &*objects[near].cloud);
-    const double slack = halves.across_slack * (hi_n - lo_n);
-    return lo_f >= lo_n - slack && hi_f <= hi_n + slack;
+        Across(*objects[far].cloud, nn, &*objects[front].cloud);
+    const double shorter = std::min(hi_n - lo_n, hi_f - lo_f);
+    const double shared = std::min(hi_n, hi_f) - std::max(lo_n, lo_f);
+    return shorter > 0.0 && shared >= halves.min_across_overlap * shorter;
   };
   // Union-find over overlapping pairs; O(k^2) with k <= a few dozen.
   std::vector<int> parent(objects.size());

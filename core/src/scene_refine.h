@@ -60,16 +60,19 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // cut and the rim between them drops out (depth edges, low resolution);
 // the two footprints are opposite arcs that do not overlap (grazing-angle
 // dropout shortens both). They merge when the farther cluster is hollow
-// towards the sensor and the nearer is not (ConcavityTowardSensor beyond
-// +-min_concavity: the inside of a wall behind an outer wall; a second
-// object's front wall behind the first would be convex), their
-// hulls lie within
-// max(touch_gap_m, gap_share x the shorter's length), their tops (highest point
-// above the plane) differ by at most max(top_tolerance_m, top_share x the
-// taller), the hull of both is no longer (minimum-area rectangle) than
-// max_growth x the longer alone, and the farther lies between the nearer's
-// ends across the line of sight (across_slack). Two objects side by side or one
-// behind the other make a longer union; a small object against a tall one fails
+// towards the sensor (ConcavityTowardSensor >= min_concavity: the inside
+// of a wall) and the nearer is convex (<= -front_concavity: an outer wall;
+// a box's flat front is not) and clearly less hollow than the farther (by
+// min_contrast: noise flattens a small front wall's arc, it does not make
+// the two alike), their hulls lie within max(touch_gap_m, gap_share x the
+// shorter's length), their tops (highest point above the plane) differ by
+// at most max(top_tolerance_m, top_share x the taller), the hull of both
+// is no longer (minimum-area rectangle) than max_growth x the longer
+// alone, and across the line of sight the shorter of the two extents lies
+// at least min_across_overlap within the longer (the inside of the back
+// wall lies between the front wall's ends; a handle may stick out on one
+// side). Two objects side by side or one behind the other make a longer
+// union or extents side by side; a small object against a tall one fails
 // the tops. touch_gap_m = 0 turns the rule off.
 struct HalvesRule {
   float touch_gap_m = 0.0f;
@@ -79,12 +82,10 @@ struct HalvesRule {
   // the inside's.
   float top_share = 0.45f;
   float max_growth = 1.5f;
-  // The farther must be at least this hollow, the nearer at least this
-  // convex (ConcavityTowardSensor <= -min_concavity): an outer wall.
   float min_concavity = 0.03f;
-  // The farther cluster's extent across the line of sight must lie within
-  // the nearer one's, widened by this share of its width on each side.
-  float across_slack = 0.1f;
+  float front_concavity = 0.01f;
+  float min_contrast = 0.06f;
+  float min_across_overlap = 0.8f;
 };
 
 // How hollow a cluster looks from the sensor (at the origin) over a plane

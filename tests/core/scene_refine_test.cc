@@ -223,6 +223,56 @@ TEST(MergeFootprintOverlapsTest, HalvesOfOneMugMergeOnlyWithTheRule) {
   EXPECT_EQ(out[0].indices.size(), 500u);
 }
 
+// The handle stands out sideways from the back half: across the line of
+// sight the far piece then reaches past the front wall's end on one side.
+TEST(MergeFootprintOverlapsTest, HalvesMergeWithTheHandleOnTheBackHalf) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  in.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 11));
+  ObjectCluster back = Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 12);
+  // A handle: 60 points 4-6.5 cm to the side, at mid height, behind the
+  // centre.
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  for (int i = 0; i < 60; ++i) {
+    Point p;
+    p.x = 0.04f + 0.025f * unit(rng);
+    p.z = 1.0f + 0.01f * unit(rng);
+    p.y = 0.5f - (0.04f + 0.04f * unit(rng));
+    back.cloud->push_back(p);
+    back.indices.push_back(2000 + i);
+  }
+  in.push_back(std::move(back));
+  const auto out = MergeFootprintOverlaps(in, kPlane, 0.5f, rule);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices.size(), 560u);
+}
+
+// A box's flat front before the inside of a mug is not a mug's outer wall.
+TEST(MergeFootprintOverlapsTest, AFlatFrontBeforeAHollowStaysSeparate) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  ObjectCluster flat;
+  flat.cloud.reset(new Cloud);
+  std::mt19937 rng(14);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  for (int i = 0; i < 300; ++i) {
+    Point p;
+    p.x = -0.035f + 0.07f * unit(rng);
+    p.z = 0.955f;
+    p.y = 0.5f - (0.005f + 0.095f * unit(rng));
+    flat.cloud->push_back(p);
+    flat.indices.push_back(i);
+  }
+  EXPECT_GT(ConcavityTowardSensor(*flat.cloud, Eigen::Vector3f(0, -1, 0)),
+            -0.005);
+  in.push_back(std::move(flat));
+  in.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 15));
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
+}
+
 TEST(MergeFootprintOverlapsTest, SecondMugBehindOrBesideStaysSeparate) {
   HalvesRule rule;
   rule.touch_gap_m = 0.015f;
