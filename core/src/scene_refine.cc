@@ -380,9 +380,14 @@ double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n) {
 
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
-    float min_overlap, const HalvesRule& halves) {
+    float min_overlap, const HalvesRule& halves, const Fragments& fragments) {
+  const size_t first_fragment = std::min(fragments.first, objects.size());
+  auto without_fragments = [&] {
+    objects.resize(first_fragment);
+    return std::move(objects);
+  };
   Eigen::Vector3f n = plane.head<3>();
-  if (!(n.norm() > 0.0f) || objects.size() < 2) return objects;
+  if (!(n.norm() > 0.0f) || objects.size() < 2) return without_fragments();
   const float offset = plane[3] / n.norm();
   n.normalize();
   const auto [u, v] = PlaneAxes(n);
@@ -484,7 +489,7 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       }
     }
   }
-  if (!merged_any) return objects;
+  if (!merged_any) return without_fragments();
   std::vector<std::vector<size_t>> groups;
   std::vector<int> group_of(objects.size(), -1);
   for (size_t i = 0; i < objects.size(); ++i) {
@@ -498,6 +503,13 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   std::vector<ObjectCluster> out;
   std::vector<std::pair<int, const Point*>> order;
   for (const std::vector<size_t>& members : groups) {
+    // Members are in index order: the first tells whether the group holds
+    // a cluster of full size.
+    if (members.front() >= first_fragment) {
+      size_t points = 0;
+      for (const size_t i : members) points += objects[i].indices.size();
+      if (members.size() == 1 || points < fragments.min_group_points) continue;
+    }
     if (members.size() == 1) {
       out.push_back(std::move(objects[members[0]]));
       continue;

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <limits>
 #include <vector>
 
 #include "mugshot/core/cloud.h"
@@ -95,9 +96,20 @@ struct HalvesRule {
 // wall); negative: nearer (a convex front wall). 0 for fewer than 9 finite
 // points or no width.
 double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n);
+// Pieces below the size limit that may still complete an object: a far
+// mug's two halves are each below min_cluster_points, or one half is. The
+// objects from index `first` on are such fragments: they merge like any
+// cluster, but a group without a member before `first` is kept only when
+// it holds at least min_group_points points, and a fragment that merges
+// with nothing is dropped.
+struct Fragments {
+  size_t first = std::numeric_limits<size_t>::max();
+  size_t min_group_points = 0;
+};
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
-    float min_overlap, const HalvesRule& halves = HalvesRule{});
+    float min_overlap, const HalvesRule& halves = HalvesRule{},
+    const Fragments& fragments = Fragments{});
 
 // Area of the intersection of two convex polygons given counter-clockwise
 // (as ConvexHull returns them), by Sutherland-Hodgman clipping. 0 when

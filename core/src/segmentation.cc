@@ -1105,6 +1105,13 @@ constexpr long kPinholeMinSamples = 32;
 // (Kinect v1 VGA), and the fewest points a scaled limit may ask for.
 constexpr double kReferenceFocalPx = 525.0;
 constexpr int kMinClusterPointsFloor = 40;
+// A piece below min_cluster_points that stands on the table is kept aside
+// as a fragment (internal::Fragments) when it has at least this share of
+// the limit, and at least kMinFragmentPoints: at 1.4-2 m a small mug splits
+// into halves of 120-145 points each (150 is the VGA limit), and a half
+// that alone would be dropped completes the other.
+constexpr double kFragmentShare = 0.25;
+constexpr long kMinFragmentPoints = 20;
 // RANSAC: fixed seed (repeatable answers), PCL's stopping rule.
 constexpr uint32_t kRansacSeed = 12345;
 constexpr double kRansacConfidence = 0.99;
@@ -1701,9 +1708,11 @@ Support SupportedWeightOrganized(const Samples& s,
 // floating_min_points: the size limit of a cluster that does not reach down
 // to the table (a fragment: the top face of a box seen edge-on, noise);
 // options.min_cluster_points is that of one standing on it.
-StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
-                                             const SegmentationOptions& options,
-                                             long floating_min_points) {
+// fragments (may be null) receives the clusters below the size limit that
+// stand on the table (internal::Fragments), in cluster order.
+StatusOr<SceneSegmentation> SegmentOrganized(
+    const Cloud& scene, const SegmentationOptions& options,
+    long floating_min_points, std::vector<ObjectCluster>* fragments) {
   const int w = static_cast<int>(scene.width);
   const int h = static_cast<int>(scene.height);
   const size_t n = scene.size();
@@ -1875,16 +1884,7 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
       host[c] = host_of(c);
     }
   }
-  for (size_t c = 0; c < clusters.size(); ++c) {
-    const long size = clusters[c].points;
-    const long min_points = clusters[c].min_height > contact
-                                ? full_min
-                                : options.min_cluster_points;
-    if (size < min_points || size > options.max_cluster_points ||
-        host[c] >= 0) {
-      continue;
-    }
-    slot[c] = static_cast<int>(result.objects.size());
+  auto new_cluster = [&](long size) {
     ObjectCluster obj;
     obj.indices.reserve(size);
     obj.cloud.reset(new Cloud);
@@ -1895,21 +1895,47 @@ StatusOr<SceneSegmentation> SegmentOrganized(const Cloud& scene,
     obj.cloud->width = static_cast<uint32_t>(size);
     obj.cloud->height = 1;
     obj.cloud->is_dense = true;
-    result.objects.push_back(std::move(obj));
+    return obj;
+  };
+  // Fragments: slots from kFragmentSlot down (-2, -3, ...).
+  std::vector<ObjectCluster> pieces;
+  const long fragment_min =
+      std::max<long>(kMinFragmentPoints,
+                     std::lround(kFragmentShare * options.min_cluster_points));
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    const long size = clusters[c].points;
+    const bool standing = clusters[c].min_height <= contact;
+    const long min_points = standing ? options.min_cluster_points : full_min;
+    if (size > options.max_cluster_points || host[c] >= 0) continue;
+    if (size < min_points) {
+      if (fragments != nullptr && standing && size >= fragment_min) {
+        slot[c] = -2 - static_cast<int>(pieces.size());
+        pieces.push_back(new_cluster(size));
+      }
+      continue;
+    }
+    slot[c] = static_cast<int>(result.objects.size());
+    result.objects.push_back(new_cluster(size));
   }
   // Pieces go with their host (which was kept: it is full size).
   for (size_t c = 0; c < clusters.size(); ++c) {
     if (host[c] >= 0) slot[c] = slot[host[c]];
   }
   for (const int i : cells) {
-    if (label[i] < 0 || slot[label[i]] < 0) continue;
-    ObjectCluster& obj = result.objects[slot[label[i]]];
+    if (label[i] < 0 || slot[label[i]] == -1) continue;
+    const int sl = slot[label[i]];
+    ObjectCluster& obj =
+        sl >= 0 ? result.objects[sl] : pieces[static_cast<size_t>(-2 - sl)];
     obj.indices.push_back(i);
     obj.cloud->points.push_back(scene.points[i]);
   }
   for (ObjectCluster& obj : result.objects) {
     obj.cloud->width = static_cast<uint32_t>(obj.cloud->points.size());
   }
+  for (ObjectCluster& obj : pieces) {
+    obj.cloud->width = static_cast<uint32_t>(obj.cloud->points.size());
+  }
+  if (fragments != nullptr) *fragments = std::move(pieces);
   std::sort(result.objects.begin(), result.objects.end(),
             [](const ObjectCluster& a, const ObjectCluster& b) {
               if (a.indices.size() != b.indices.size()) {
@@ -1955,13 +1981,20 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
                                          const SegmentationOptions& scaled,
                                          const SegmentationOptions& options) {
   {
+    std::vector<ObjectCluster> fragments;
     StatusOr<SceneSegmentation> r =
-        SegmentOrganized(scene, scaled, options.min_cluster_points);
-    if (r.ok() && !r->objects.empty()) {
+        SegmentOrganized(scene, scaled, options.min_cluster_points, &fragments);
+    if (r.ok() && !(r->objects.empty() && fragments.empty())) {
+      internal::Fragments f;
+      f.first = r->objects.size();
+      f.min_group_points = static_cast<size_t>(scaled.min_cluster_points);
+      r->objects.insert(r->objects.end(),
+                        std::make_move_iterator(fragments.begin()),
+                        std::make_move_iterator(fragments.end()));
       r->objects = internal::MergeFootprintOverlaps(
           std::move(r->objects), r->plane.coefficients, kFootprintMergeOverlap,
-          Halves(options));
-      return r;
+          Halves(options), f);
+      if (!r->objects.empty()) return r;
     }
     // The image path's table extent comes from a strided sample; on a far
     // table seen at a low angle (patchy returns) it can miss the objects'

@@ -273,6 +273,49 @@ TEST(MergeFootprintOverlapsTest, AFlatFrontBeforeAHollowStaysSeparate) {
   EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
 }
 
+// Fragments (pieces below the size limit) only count through a merge: a
+// half that completes a full cluster joins it, two halves that make an
+// object of full size together are kept, anything else is dropped.
+TEST(MergeFootprintOverlapsTest, FragmentsCountOnlyThroughAMerge) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  Fragments f;
+  f.first = 1;
+  f.min_group_points = 150;
+  // A full front wall and a back-half fragment: merged.
+  std::vector<ObjectCluster> joined;
+  joined.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 16));
+  joined.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 100, 17));
+  auto out = MergeFootprintOverlaps(joined, kPlane, 0.5f, rule, f);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices.size(), 400u);
+  // A lone fragment beside a full cluster: dropped, the cluster stays.
+  std::vector<ObjectCluster> lone;
+  lone.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 18));
+  lone.push_back(Blob(0.3f, 1.0f, 0.02f, 0.01f, 0.05f, 1000, 100, 19));
+  out = MergeFootprintOverlaps(lone, kPlane, 0.5f, rule, f);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices.size(), 300u);
+  // Two halves below the limit each (and a full cluster far away): kept
+  // together when they reach min_group_points, dropped when not.
+  for (const int half : {100, 60}) {
+    std::vector<ObjectCluster> two;
+    two.push_back(Blob(0.4f, 1.0f, 0.04f, 0.01f, 0.10f, 0, 300, 20));
+    two.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 1000, half, 21));
+    two.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 2000, half, 22));
+    out = MergeFootprintOverlaps(two, kPlane, 0.5f, rule, f);
+    if (2 * half >= 150) {
+      ASSERT_EQ(out.size(), 2u) << half;
+      EXPECT_EQ(out[1].indices.size(), static_cast<size_t>(2 * half));
+    } else {
+      ASSERT_EQ(out.size(), 1u) << half;
+    }
+    EXPECT_EQ(out[0].indices.size(), 300u);
+  }
+  // Without fragments nothing is dropped.
+  EXPECT_EQ(MergeFootprintOverlaps(lone, kPlane, 0.5f, rule).size(), 2u);
+}
+
 TEST(MergeFootprintOverlapsTest, SecondMugBehindOrBesideStaysSeparate) {
   HalvesRule rule;
   rule.touch_gap_m = 0.015f;
