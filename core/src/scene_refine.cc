@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <utility>
 
 #include "planar.h"
@@ -12,6 +13,10 @@
 namespace mugshot {
 namespace internal {
 namespace {
+
+bool Finite(const Point& p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
 
 constexpr int kNoiseBins = 8;
 constexpr int kMinNoiseSamples = 400;
@@ -71,7 +76,7 @@ std::vector<Eigen::Vector2d> Footprint(const Cloud& cloud,
   pts.reserve(cloud.size() / step + 1);
   for (size_t i = 0; i < cloud.size(); i += step) {
     const Point& p = cloud.points[i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+    if (!Finite(p)) {
       continue;
     }
     const Eigen::Vector3f q(p.x, p.y, p.z);
@@ -231,7 +236,7 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
   zr.reserve(scene.size() / static_cast<size_t>(stride) + 1);
   for (size_t i = 0; i < scene.size(); i += static_cast<size_t>(stride)) {
     const Point& p = scene.points[i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+    if (!Finite(p)) {
       continue;
     }
     const float range = std::sqrt(p.x * p.x + p.y * p.y + p.z * p.z);
@@ -298,84 +303,86 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 
 namespace {
 
-// Extent of a cluster across the horizontal line of sight to `ref`'s
-// centroid (the cluster's own when ref is null): [lo, hi] in metres.
-std::pair<double, double> Across(const Cloud& cloud, const Eigen::Vector3f& n,
-                                 const Cloud* ref = nullptr) {
-  const Cloud& r = ref ? *ref : cloud;
+// Mean of the finite points; count (may be null) gets their number.
+// nullopt when there is none.
+std::optional<Eigen::Vector3d> FiniteCentroid(const Cloud& cloud,
+                                              size_t* count = nullptr) {
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   size_t k = 0;
-  for (const Point& p : r.points) {
-    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
-      c += p.getVector3fMap().cast<double>();
-      ++k;
-    }
+  for (const Point& p : cloud.points) {
+    if (!Finite(p)) continue;
+    c += p.getVector3fMap().cast<double>();
+    ++k;
   }
-  if (k == 0) return {0.0, 0.0};
-  c /= double(k);
+  if (count != nullptr) *count = k;
+  if (k == 0) return std::nullopt;
+  return c / static_cast<double>(k);
+}
+
+// The horizontal line of sight from the sensor (the origin) to a point, in
+// the plane of normal n, and the lateral axis across it (unit vectors).
+// nullopt when the point lies on the normal through the sensor.
+struct Sight {
+  Eigen::Vector3d ahead;
+  Eigen::Vector3d across;
+};
+std::optional<Sight> SightTo(const Eigen::Vector3d& c,
+                             const Eigen::Vector3f& n) {
   const Eigen::Vector3d nd = n.cast<double>().normalized();
-  Eigen::Vector3d ahead = c - c.dot(nd) * nd;
-  if (!(ahead.norm() > 1e-9)) return {0.0, 0.0};
-  const Eigen::Vector3d across = nd.cross(ahead.normalized());
+  const Eigen::Vector3d ahead = c - c.dot(nd) * nd;
+  if (!(ahead.norm() > 1e-9)) return std::nullopt;
+  Sight s;
+  s.ahead = ahead.normalized();
+  s.across = nd.cross(s.ahead);
+  return s;
+}
+
+// Extent of a cluster's finite points along `across`: [lo, hi] in metres,
+// {0, 0} when it has none.
+std::pair<double, double> Extent(const Cloud& cloud,
+                                 const Eigen::Vector3d& across) {
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
   for (const Point& p : cloud.points) {
-    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
-      const double t = across.dot(p.getVector3fMap().cast<double>());
-      lo = std::min(lo, t);
-      hi = std::max(hi, t);
-    }
+    if (!Finite(p)) continue;
+    const double t = across.dot(p.getVector3fMap().cast<double>());
+    lo = std::min(lo, t);
+    hi = std::max(hi, t);
   }
   if (!(lo <= hi)) return {0.0, 0.0};
   return {lo, hi};
 }
 
-}  // namespace
-
-double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n) {
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  size_t count = 0;
-  for (const Point& p : cloud.points) {
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-      continue;
-    }
-    centroid += p.getVector3fMap().cast<double>();
-    ++count;
-  }
+// ConcavityTowardSensor for a cluster of `count` finite points whose line
+// of sight is `sight`.
+double Concavity(const Cloud& cloud, size_t count, const Sight& sight) {
   if (count < 9) return 0.0;
-  centroid /= static_cast<double>(count);
-  // Horizontal viewing direction (in the plane) and the lateral axis.
-  const Eigen::Vector3d nd = n.cast<double>().normalized();
-  Eigen::Vector3d ahead = centroid - centroid.dot(nd) * nd;
-  if (!(ahead.norm() > 1e-9)) return 0.0;
-  ahead.normalize();
-  const Eigen::Vector3d across = nd.cross(ahead);
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  for (const Point& p : cloud.points) {
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-      continue;
-    }
-    const double t = across.dot(p.getVector3fMap().cast<double>());
-    lo = std::min(lo, t);
-    hi = std::max(hi, t);
-  }
+  const auto [lo, hi] = Extent(cloud, sight.across);
   const double width = hi - lo;
   if (!(width > 0.0)) return 0.0;
   double sum[3] = {0, 0, 0};
   size_t num[3] = {0, 0, 0};
   for (const Point& p : cloud.points) {
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
-      continue;
-    }
+    if (!Finite(p)) continue;
     const Eigen::Vector3d q = p.getVector3fMap().cast<double>();
-    const int third =
-        std::clamp(static_cast<int>(3.0 * (across.dot(q) - lo) / width), 0, 2);
-    sum[third] += ahead.dot(q);
+    const int third = std::clamp(
+        static_cast<int>(3.0 * (sight.across.dot(q) - lo) / width), 0, 2);
+    sum[third] += sight.ahead.dot(q);
     ++num[third];
   }
   if (num[0] == 0 || num[1] == 0 || num[2] == 0) return 0.0;
   const double middle = sum[1] / num[1];
   const double sides = 0.5 * (sum[0] / num[0] + sum[2] / num[2]);
   return (middle - sides) / width;
+}
+
+}  // namespace
+
+double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n) {
+  size_t count = 0;
+  const std::optional<Eigen::Vector3d> c = FiniteCentroid(cloud, &count);
+  if (!c) return 0.0;
+  const std::optional<Sight> sight = SightTo(*c, n);
+  return sight ? Concavity(cloud, count, *sight) : 0.0;
 }
 
 std::vector<ObjectCluster> MergeFootprintOverlaps(
@@ -393,7 +400,8 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   const auto [u, v] = PlaneAxes(n);
   std::vector<std::vector<Eigen::Vector2d>> hulls;
   std::vector<double> areas, majors, tops, ahead, concavity;
-  Eigen::Vector3f nn = n;
+  std::vector<std::optional<Sight>> sights;
+  const Eigen::Vector3f nn = n;
   for (const ObjectCluster& o : objects) {
     hulls.push_back(o.cloud ? Footprint(*o.cloud, u, v)
                             : std::vector<Eigen::Vector2d>{});
@@ -402,32 +410,22 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     double top = 0.0;
     if (o.cloud) {
       for (const Point& p : o.cloud->points) {
-        if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+        if (Finite(p)) {
           top = std::max(top, double(n.dot(p.getVector3fMap()) + offset));
         }
       }
     }
     tops.push_back(top);
-    // Range along the horizontal viewing direction of the centroid, and
-    // how hollow the cluster looks from the sensor.
-    double depth = 0.0;
-    if (o.cloud && !o.cloud->empty()) {
-      Eigen::Vector3d c = Eigen::Vector3d::Zero();
-      size_t k = 0;
-      for (const Point& p : o.cloud->points) {
-        if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
-          c += p.getVector3fMap().cast<double>();
-          ++k;
-        }
-      }
-      if (k > 0) {
-        c /= double(k);
-        depth = (c - c.dot(nn.cast<double>()) * nn.cast<double>()).norm();
-      }
-    }
-    ahead.push_back(depth);
-    concavity.push_back(o.cloud && halves.touch_gap_m > 0.0f
-                            ? ConcavityTowardSensor(*o.cloud, nn)
+    // Range along the horizontal line of sight to the centroid, and how
+    // hollow the cluster looks from the sensor.
+    size_t count = 0;
+    const std::optional<Eigen::Vector3d> c =
+        o.cloud ? FiniteCentroid(*o.cloud, &count) : std::nullopt;
+    sights.push_back(c ? SightTo(*c, nn) : std::nullopt);
+    ahead.push_back(
+        c ? (*c - c->dot(nn.cast<double>()) * nn.cast<double>()).norm() : 0.0);
+    concavity.push_back(sights.back() && halves.touch_gap_m > 0.0f
+                            ? Concavity(*o.cloud, count, *sights.back())
                             : 0.0);
   }
   // Two halves of one footprint (see HalvesRule): close, as tall, and
@@ -463,9 +461,11 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     }
     // The inside of the back wall lies between the ends of the front wall
     // as the sensor sees them (across the line of sight), but for a handle.
-    const auto [lo_n, hi_n] = Across(*objects[front].cloud, nn);
-    const auto [lo_f, hi_f] =
-        Across(*objects[far].cloud, nn, &*objects[front].cloud);
+    // Both across the front wall's line of sight. (A cluster with no
+    // sight line is not concave, so it never gets here.)
+    const Eigen::Vector3d& lateral = sights[front]->across;
+    const auto [lo_n, hi_n] = Extent(*objects[front].cloud, lateral);
+    const auto [lo_f, hi_f] = Extent(*objects[far].cloud, lateral);
     const double shorter = std::min(hi_n - lo_n, hi_f - lo_f);
     const double shared = std::min(hi_n, hi_f) - std::max(lo_n, lo_f);
     return shorter > 0.0 && shared >= halves.min_across_overlap * shorter;
