@@ -1,8 +1,13 @@
 // Tests of the fork-join loops of core/src/parallel.h: ParallelChunks (the
 // index build and the calibration: chunks in order, covering every item
 // once, exceptions carried back to the caller) and ParallelFor (a scene's
-// clusters: every item once, stopping, the stop poll on the caller only).
+// clusters: every item once, stopping, the stop poll on the caller only),
+// and RecognizeScene on several threads, which TSan runs (a ray-cast frame:
+// no PCL I/O, whose OpenNI libraries TSan cannot load cleanly).
 #include "parallel.h"
+
+#include "mugshot/core/pipeline.h"
+#include "pinhole_frame.h"
 
 #include <gtest/gtest.h>
 
@@ -154,7 +159,16 @@ TEST(ParallelForTest, StopIsPolledOnTheCallingThreadOnly) {
       64, 4,
       [&](std::size_t) {
         ++ran;
-        std::this_thread::yield();
+        // Hold each item until the caller has polled once (bounded, so a
+        // caller that never polls fails the test instead of hanging it):
+        // the helpers can then claim at most one item each before the
+        // caller gets to claim, however the threads are scheduled.
+        for (int i = 0; i < 2000 && polls.load() == 0; ++i) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        }
+        // 1 ms per item: the helpers cannot finish all 64 while the caller
+        // runs its three.
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
         return true;
       },
       [&] {
@@ -165,6 +179,7 @@ TEST(ParallelForTest, StopIsPolledOnTheCallingThreadOnly) {
   EXPECT_EQ(foreign.load(), 0);
   EXPECT_GT(polls.load(), 0);
   EXPECT_EQ(static_cast<std::size_t>(ran.load()), called);
+  EXPECT_LT(called, 64u);  // the caller's stop took effect
 }
 
 TEST(ParallelForTest, TheLowestIndexExceptionIsRethrownAfterAllJoined) {
@@ -187,6 +202,55 @@ TEST(ParallelForTest, TheLowestIndexExceptionIsRethrownAfterAllJoined) {
     EXPECT_STREQ(e.what(), "item 1");
   }
   EXPECT_EQ(finished.load(), 1);
+}
+
+// Four boxes on a table in a VGA frame: the parallel clusters give what one
+// thread gives, in the same order.
+TEST(ParallelForTest, RecognizeSceneOnSeveralThreadsEqualsOne) {
+  const testing::PinholeFrame frame(
+      640, 480, 0.35f,
+      {{-0.30f, -0.20f, 1.10f, 1.18f, 0.16f},
+       {-0.10f, -0.02f, 1.00f, 1.06f, 0.09f},
+       {0.05f, 0.17f, 1.05f, 1.15f, 0.12f},
+       {0.24f, 0.30f, 0.95f, 1.01f, 0.06f}});
+  PipelineOptions opt;
+  opt.max_objects = 0;
+  auto seg = SegmentScene(frame.cloud, opt.segmentation);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  ASSERT_EQ(seg->objects.size(), 4u);
+  ModelSet set;
+  for (std::size_t i = 0; i < seg->objects.size(); ++i) {
+    auto d = ComputeDescriptors(*seg->objects[i].cloud,
+                                seg->plane.coefficients, opt.descriptors);
+    ASSERT_TRUE(d.ok()) << d.status();
+    ASSERT_TRUE(set.Add({static_cast<int64_t>(i + 1),
+                         "box" + std::to_string(i), *d})
+                    .ok());
+  }
+  opt.threads = 1;
+  auto serial = RecognizeScene(frame.cloud, set, opt);
+  ASSERT_TRUE(serial.ok()) << serial.status();
+  ASSERT_EQ(serial->objects.size(), 4u);
+  for (int threads : {2, 4}) {
+    opt.threads = threads;
+    auto par = RecognizeScene(frame.cloud, set, opt);
+    ASSERT_TRUE(par.ok()) << par.status();
+    ASSERT_EQ(par->objects.size(), 4u);
+    for (std::size_t i = 0; i < 4; ++i) {
+      const ObjectResult& a = serial->objects[i];
+      const ObjectResult& b = par->objects[i];
+      EXPECT_EQ(a.indices, b.indices) << threads << " " << i;
+      EXPECT_EQ(a.descriptor.vfh, b.descriptor.vfh) << threads << " " << i;
+      EXPECT_EQ(a.recognition.label, b.recognition.label) << i;
+      EXPECT_EQ(a.recognition.confidence, b.recognition.confidence) << i;
+    }
+  }
+  // Each box is recognised as itself, so the slots were not shuffled.
+  std::set<std::string> labels;
+  for (const ObjectResult& o : serial->objects) {
+    labels.insert(o.recognition.label);
+  }
+  EXPECT_EQ(labels.size(), 4u);
 }
 
 }  // namespace

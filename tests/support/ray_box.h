@@ -1,5 +1,5 @@
 // Ray / axis-aligned box intersection for the tests' tiny ray casters
-// (tests/integration/synthetic.h, segmentation_test's pinhole frames).
+// (tests/integration/synthetic.h, pinhole_frame.h).
 #pragma once
 
 #include <Eigen/Core>
