@@ -6,9 +6,6 @@
 // no PCL I/O, whose OpenNI libraries TSan cannot load cleanly).
 #include "parallel.h"
 
-#include "mugshot/core/pipeline.h"
-#include "pinhole_frame.h"
-
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -20,6 +17,9 @@
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "mugshot/core/pipeline.h"
+#include "pinhole_frame.h"
 
 namespace mugshot::internal {
 namespace {
@@ -207,12 +207,11 @@ TEST(ParallelForTest, TheLowestIndexExceptionIsRethrownAfterAllJoined) {
 // Four boxes on a table in a VGA frame: the parallel clusters give what one
 // thread gives, in the same order.
 TEST(ParallelForTest, RecognizeSceneOnSeveralThreadsEqualsOne) {
-  const testing::PinholeFrame frame(
-      640, 480, 0.35f,
-      {{-0.30f, -0.20f, 1.10f, 1.18f, 0.16f},
-       {-0.10f, -0.02f, 1.00f, 1.06f, 0.09f},
-       {0.05f, 0.17f, 1.05f, 1.15f, 0.12f},
-       {0.24f, 0.30f, 0.95f, 1.01f, 0.06f}});
+  const testing::PinholeFrame frame(640, 480, 0.35f,
+                                    {{-0.30f, -0.20f, 1.10f, 1.18f, 0.16f},
+                                     {-0.10f, -0.02f, 1.00f, 1.06f, 0.09f},
+                                     {0.05f, 0.17f, 1.05f, 1.15f, 0.12f},
+                                     {0.24f, 0.30f, 0.95f, 1.01f, 0.06f}});
   PipelineOptions opt;
   opt.max_objects = 0;
   auto seg = SegmentScene(frame.cloud, opt.segmentation);
@@ -220,12 +219,12 @@ TEST(ParallelForTest, RecognizeSceneOnSeveralThreadsEqualsOne) {
   ASSERT_EQ(seg->objects.size(), 4u);
   ModelSet set;
   for (std::size_t i = 0; i < seg->objects.size(); ++i) {
-    auto d = ComputeDescriptors(*seg->objects[i].cloud,
-                                seg->plane.coefficients, opt.descriptors);
+    auto d = ComputeDescriptors(*seg->objects[i].cloud, seg->plane.coefficients,
+                                opt.descriptors);
     ASSERT_TRUE(d.ok()) << d.status();
-    ASSERT_TRUE(set.Add({static_cast<int64_t>(i + 1),
-                         "box" + std::to_string(i), *d})
-                    .ok());
+    ASSERT_TRUE(
+        set.Add({static_cast<int64_t>(i + 1), "box" + std::to_string(i), *d})
+            .ok());
   }
   opt.threads = 1;
   auto serial = RecognizeScene(frame.cloud, set, opt);
