@@ -250,13 +250,24 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
     zr.emplace_back(range, d / along);
   }
   if (zr.size() < static_cast<size_t>(kMinNoiseSamples)) return model;
-  std::sort(zr.begin(), zr.end(),
-            [](const auto& l, const auto& r) { return l.first < r.first; });
+  // Equal-count bins in range order: partitioning at each bin boundary
+  // gives every bin the elements a full sort would (it only needs which
+  // bin, not the order inside one), in ~4.5 n instead of n log n.
+  const auto by_range = [](const auto& l, const auto& r) {
+    return l.first < r.first;
+  };
+  const size_t per_bin = zr.size() / kNoiseBins;
+  for (int b = 1; b < kNoiseBins; ++b) {
+    const auto from =
+        zr.begin() + static_cast<std::ptrdiff_t>((b - 1) * per_bin);
+    std::nth_element(from,
+                     zr.begin() + static_cast<std::ptrdiff_t>(b * per_bin),
+                     zr.end(), by_range);
+  }
   // Per bin: mean z^2 and robust sigma; then weighted least squares of
   // sigma = a + b z^2 (equal-count bins, so equal weights).
   std::vector<double> x2;
   std::vector<double> sig;
-  const size_t per_bin = zr.size() / kNoiseBins;
   for (int b = 0; b < kNoiseBins; ++b) {
     const size_t lo = static_cast<size_t>(b) * per_bin;
     const size_t hi = b + 1 == kNoiseBins ? zr.size() : lo + per_bin;

@@ -1811,7 +1811,11 @@ StatusOr<SceneSegmentation> SegmentOrganized(
     const Eigen::Vector3f p = pt.getVector3fMap();
     const float hh = normal.dot(p) + offset;
     if (std::abs(hh) <= thr) ++inliers;
-    if (hh > options.max_object_height_m) continue;
+    // Below the fixed minimum is below any cut (the cut only grows from
+    // it): most pixels are the table's, and need no range or noise then.
+    if (hh > options.max_object_height_m || hh < options.min_object_height_m) {
+      continue;
+    }
     float cut = options.min_object_height_m;
     if (noise.samples > 0) {
       const float r = p.norm();
