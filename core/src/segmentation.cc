@@ -913,40 +913,38 @@ size_t ChooseCandidate(std::vector<Candidate>* cands,
       best_score = score;
     }
   }
+  // The candidate parallel to `from` that lies nearest the sensor, by more
+  // than the margin each time it replaces the one before, among those
+  // `qualifies` accepts; `from` itself when there is none.
+  auto topmost_parallel = [&](size_t from, auto&& qualifies) {
+    const Eigen::Vector3f n = (*cands)[from].plane.head<3>();
+    size_t top = from;
+    for (size_t i = 0; i < cands->size(); ++i) {
+      const Candidate& c = (*cands)[i];
+      if (!qualifies(c)) continue;
+      if (std::abs(c.plane.head<3>().dot(n)) < kParallelCos) continue;
+      if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
+    }
+    return top;
+  };
   // Objects stand on the top surface: when a parallel plane nearer the
   // sensor (a table top above the floor) also supports objects, it wins even
   // though the floor has more points. Without this, a far view picks the
   // floor and the objects on the table are "too high" to be objects.
   if (best_supports) {
-    const Eigen::Vector3f n_best = (*cands)[best].plane.head<3>();
-    size_t top = best;
-    for (size_t i = 0; i < cands->size(); ++i) {
-      const Candidate& c = (*cands)[i];
-      if (c.supported < options.min_cluster_points) continue;
-      if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
-      if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
-    }
-    best = top;
+    best = topmost_parallel(best, [&](const Candidate& c) {
+      return c.supported >= options.min_cluster_points;
+    });
   }
   // The same for a top surface whose objects do not visibly reach it (seen
   // steeply from above, a sitting teddy's lowest visible point is 6 cm up;
   // noise eats the bottoms): a parallel plane nearer the sensor wins when
   // the object weight above it exceeds what the chosen plane supports.
-  {
-    const Eigen::Vector3f n_best = (*cands)[best].plane.head<3>();
-    const long floor_supported = (*cands)[best].supported;
-    size_t top = best;
-    for (size_t i = 0; i < cands->size(); ++i) {
-      const Candidate& c = (*cands)[i];
-      if (c.hosted < options.min_cluster_points ||
-          c.hosted <= floor_supported) {
-        continue;
-      }
-      if (std::abs(c.plane.head<3>().dot(n_best)) < kParallelCos) continue;
-      if (c.plane[3] < (*cands)[top].plane[3] - kTopSurfaceMarginM) top = i;
-    }
-    best = top;
-  }
+  const long chosen_supported = (*cands)[best].supported;
+  best = topmost_parallel(best, [&](const Candidate& c) {
+    return c.hosted >= options.min_cluster_points &&
+           c.hosted > chosen_supported;
+  });
   return best;
 }
 
