@@ -333,17 +333,20 @@ std::optional<Eigen::Vector3d> FiniteCentroid(const Cloud& cloud,
 // The horizontal line of sight from the sensor (the origin) to a point, in
 // the plane of normal n, and the lateral axis across it (unit vectors).
 // nullopt when the point lies on the normal through the sensor.
+// distance is the point's distance from the sensor along the line of sight.
 struct Sight {
   Eigen::Vector3d ahead;
   Eigen::Vector3d across;
+  double distance = 0.0;
 };
 std::optional<Sight> SightTo(const Eigen::Vector3d& c,
                              const Eigen::Vector3f& n) {
   const Eigen::Vector3d nd = n.cast<double>().normalized();
   const Eigen::Vector3d ahead = c - c.dot(nd) * nd;
-  if (!(ahead.norm() > 1e-9)) return std::nullopt;
   Sight s;
-  s.ahead = ahead.normalized();
+  s.distance = ahead.norm();
+  if (!(s.distance > 1e-9)) return std::nullopt;
+  s.ahead = ahead / s.distance;
   s.across = nd.cross(s.ahead);
   return s;
 }
@@ -412,7 +415,6 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   std::vector<std::vector<Eigen::Vector2d>> hulls;
   std::vector<double> areas, majors, tops, ahead, concavity;
   std::vector<std::optional<Sight>> sights;
-  const Eigen::Vector3f nn = n;
   for (const ObjectCluster& o : objects) {
     hulls.push_back(o.cloud ? Footprint(*o.cloud, u, v)
                             : std::vector<Eigen::Vector2d>{});
@@ -432,9 +434,10 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     size_t count = 0;
     const std::optional<Eigen::Vector3d> c =
         o.cloud ? FiniteCentroid(*o.cloud, &count) : std::nullopt;
-    sights.push_back(c ? SightTo(*c, nn) : std::nullopt);
-    ahead.push_back(
-        c ? (*c - c->dot(nn.cast<double>()) * nn.cast<double>()).norm() : 0.0);
+    sights.push_back(c ? SightTo(*c, n) : std::nullopt);
+    // (Without a sight line the cluster is not concave and never merges as
+    // a half, so its distance does not matter.)
+    ahead.push_back(sights.back() ? sights.back()->distance : 0.0);
     concavity.push_back(sights.back() && halves.touch_gap_m > 0.0f
                             ? Concavity(*o.cloud, count, *sights.back())
                             : 0.0);
@@ -471,9 +474,8 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       return false;
     }
     // The inside of the back wall lies between the ends of the front wall
-    // as the sensor sees them (across the line of sight), but for a handle.
-    // Both across the front wall's line of sight. (A cluster with no
-    // sight line is not concave, so it never gets here.)
+    // as the sensor sees them, but for a handle: both measured across the
+    // front wall's line of sight (which exists: it passed the concavity).
     const Eigen::Vector3d& lateral = sights[front]->across;
     const auto [lo_n, hi_n] = Extent(*objects[front].cloud, lateral);
     const auto [lo_f, hi_f] = Extent(*objects[far].cloud, lateral);

@@ -1899,7 +1899,7 @@ StatusOr<SceneSegmentation> SegmentOrganized(
     obj.cloud->is_dense = true;
     return obj;
   };
-  // Fragments: slots from kFragmentSlot down (-2, -3, ...).
+  // Fragments take slots -2, -3, ... (-1: the cluster is dropped).
   std::vector<ObjectCluster> pieces;
   const long fragment_min =
       std::max<long>(kMinFragmentPoints,
