@@ -253,17 +253,23 @@ TEST(KitchenRecognitionTest, RecognizeClusterAgreesWithClassify) {
             StatusCode::kFailedPrecondition);
 }
 
+// The Kinect milk-carton scene and the carton's own view (PCL's test data).
+void LoadMilkScene(Cloud* scene, Cloud* milk) {
+  ASSERT_EQ(
+      pcl::io::loadPCDFile(
+          testing::DataPath("pcl-scenes/milk_cartoon_all_small_clorox.pcd")
+              .string(),
+          *scene),
+      0);
+  ASSERT_EQ(pcl::io::loadPCDFile(
+                testing::DataPath("pcl-scenes/milk_color.pcd").string(), *milk),
+            0);
+}
+
 TEST(SceneRecognitionTest, RecognizesTheMilkCartonScene) {
   MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
   Cloud scene, milk;
-  ASSERT_EQ(pcl::io::loadPCDFile(
-                testing::DataPath("pcl-scenes/milk_cartoon_all_small_clorox.pcd")
-                    .string(),
-                scene),
-            0);
-  ASSERT_EQ(pcl::io::loadPCDFile(
-                testing::DataPath("pcl-scenes/milk_color.pcd").string(), milk),
-            0);
+  ASSERT_NO_FATAL_FAILURE(LoadMilkScene(&scene, &milk));
   EXPECT_EQ(DetectInputKind(scene), InputKind::kScene);
   EXPECT_EQ(DetectInputKind(milk), InputKind::kCluster);
   PipelineOptions opt;
@@ -309,15 +315,7 @@ TEST(SceneRecognitionTest, RecognizesTheMilkCartonScene) {
 TEST(SceneRecognitionTest, ThreadsDoNotChangeTheResult) {
   MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
   Cloud scene, milk;
-  ASSERT_EQ(
-      pcl::io::loadPCDFile(
-          testing::DataPath("pcl-scenes/milk_cartoon_all_small_clorox.pcd")
-              .string(),
-          scene),
-      0);
-  ASSERT_EQ(pcl::io::loadPCDFile(
-                testing::DataPath("pcl-scenes/milk_color.pcd").string(), milk),
-            0);
+  ASSERT_NO_FATAL_FAILURE(LoadMilkScene(&scene, &milk));
   PipelineOptions opt;
   opt.max_objects = 0;
   auto view = DescribeView(milk, InputKind::kCluster, std::nullopt, opt);
