@@ -19,5 +19,22 @@ target_link_libraries(mugshot_core
   PRIVATE mugshot::flann nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 
+# ModelSet::SavePrepared snapshots (the index's lists and the calibrations,
+# persisted by mugshotd) are valid only for the code that computed them: they
+# carry a hash of that code, and a snapshot of other code is recomputed.
+# CMAKE_CONFIGURE_DEPENDS re-runs the hash when either file changes.
+set(_mugshot_prepared_sources src/classifier.cc src/index.cc)
+set(_mugshot_prepared_hash "")
+foreach(_f IN LISTS _mugshot_prepared_sources)
+  file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/${_f}" _h)
+  string(APPEND _mugshot_prepared_hash "${_h}")
+endforeach()
+string(SHA256 _mugshot_prepared_hash "${_mugshot_prepared_hash}")
+string(SUBSTRING "${_mugshot_prepared_hash}" 0 16 _mugshot_prepared_hash)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+  ${_mugshot_prepared_sources})
+set_source_files_properties(src/classifier.cc PROPERTIES COMPILE_DEFINITIONS
+  "MUGSHOT_PREPARED_CODE=\"${_mugshot_prepared_hash}\"")
+
 add_subdirectory(wire)
 add_subdirectory(sim)

@@ -195,10 +195,21 @@ int Run(int argc, char** argv) {
     return 1;
   }
   spdlog::info("database {}: {} views loaded", db->path(), loaded);
+  // A restart of unchanged views takes the index's lists and the
+  // calibration back from the database instead of recomputing them.
+  auto prepared_key =
+      mugshot::server::PreparedKey(*db, config.defaults.descriptors);
+  if (prepared_key.ok() && loaded > 0) {
+    mugshot::server::RestorePrepared(*db, models, *prepared_key);
+  }
+  const bool was_prepared = models.IsPrepared(config.defaults.classify);
   s = mugshot::server::PrepareModels(models, config.defaults.classify);
   if (!s.ok()) {
     spdlog::error("refusing to start: {}", s.ToString());
     return 1;
+  }
+  if (prepared_key.ok() && loaded > 0 && !was_prepared) {
+    (void)mugshot::server::SavePrepared(*db, models, *prepared_key);
   }
 
   mugshot::server::ThreadPool pool(workers, queue_limit);
@@ -251,6 +262,14 @@ int Run(int argc, char** argv) {
   replication.reset();
   pool.Shutdown();
   server.reset();
+  // Views changed while serving (their snapshot is gone with the change):
+  // save what is prepared now, so that the next start reads it back.
+  // Nothing writes any more, so the key and the models agree.
+  if (auto key = mugshot::server::PreparedKey(*db, config.defaults.descriptors);
+      key.ok() && (!prepared_key.ok() || *key != *prepared_key) &&
+      models.size() > 0) {
+    (void)mugshot::server::SavePrepared(*db, models, *key);
+  }
   db.reset();
   spdlog::info("shut down cleanly");
   return 0;

@@ -125,4 +125,55 @@ Status PrepareModels(const ModelSet& models, const ClassifyOptions& options) {
   return OkStatus();
 }
 
+StatusOr<std::string> PreparedKey(db::Database& db,
+                                  const DescriptorOptions& options) {
+  MUGSHOT_ASSIGN_OR_RETURN(int64_t views, db.ViewCount());
+  MUGSHOT_ASSIGN_OR_RETURN(int64_t seq, db.LatestSeq());
+  return "views=" + std::to_string(views) + " seq=" + std::to_string(seq) +
+         " descriptors=" + options.Fingerprint();
+}
+
+bool RestorePrepared(db::Database& db, ModelSet& models,
+                     const std::string& key) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto entry = db.GetDerived(kPreparedEntry);
+  if (!entry.ok()) {
+    spdlog::warn("prepared-models snapshot not read: {}",
+                 entry.status().ToString());
+    return false;
+  }
+  if (!entry->has_value()) return false;
+  if ((*entry)->key != key) {
+    spdlog::info(
+        "prepared-models snapshot is stale ({}, the views: {}); "
+        "recomputing",
+        (*entry)->key, key);
+    return false;
+  }
+  Status s = models.LoadPrepared((*entry)->data);
+  if (!s.ok()) {
+    spdlog::warn("prepared-models snapshot not used: {}; recomputing",
+                 s.ToString());
+    return false;
+  }
+  const double ms = std::chrono::duration<double, std::milli>(
+                        std::chrono::steady_clock::now() - t0)
+                        .count();
+  spdlog::info("prepared-models snapshot restored in {:.0f} ms ({} bytes)", ms,
+               (*entry)->data.size());
+  return true;
+}
+
+Status SavePrepared(db::Database& db, const ModelSet& models,
+                    const std::string& key) {
+  const std::string data = models.SavePrepared();
+  Status s = db.PutDerived(kPreparedEntry, key, data);
+  if (!s.ok()) {
+    spdlog::warn("prepared-models snapshot not saved: {}", s.ToString());
+    return s;
+  }
+  spdlog::info("prepared-models snapshot saved ({} bytes)", data.size());
+  return OkStatus();
+}
+
 }  // namespace mugshot::server

@@ -1,9 +1,11 @@
 // Startup steps of mugshotd that touch the model database: the descriptor
-// settings check, the optional reindex, and loading every view into the
-// in-memory ModelSet.
+// settings check, the optional reindex, loading every view into the
+// in-memory ModelSet, and the prepared-models snapshot that spares a
+// restart the index's list build and the calibration.
 #pragma once
 
 #include <cstddef>
+#include <string>
 
 #include "mugshot/core/classifier.h"
 #include "mugshot/core/descriptors.h"
@@ -34,5 +36,26 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded);
 // before the server reports SERVING, so the first Classify is not the one
 // that pays for it (4+ s at 100k views). Logs the time taken.
 Status PrepareModels(const ModelSet& models, const ClassifyOptions& options);
+
+// Name of mugshotd's prepared-models snapshot (ModelSet::SavePrepared) in
+// the database's derived entries.
+inline constexpr const char* kPreparedEntry = "prepared_models";
+
+// What identifies the stored views a snapshot fits: the view count, the
+// change log's last sequence number and the descriptor settings. (The
+// database also drops the snapshot on any change to the views.)
+StatusOr<std::string> PreparedKey(db::Database& db,
+                                  const DescriptorOptions& options);
+
+// Takes back the stored snapshot (ModelSet::LoadPrepared) when its key is
+// `key`. Returns whether it did; a missing, stale or unreadable snapshot is
+// logged and ignored (Prepare then recomputes): it is only a cache.
+bool RestorePrepared(db::Database& db, ModelSet& models,
+                     const std::string& key);
+
+// Stores the models' snapshot under `key`. A failure (a read-only file, a
+// full disk) is logged and returned; the server runs on without it.
+Status SavePrepared(db::Database& db, const ModelSet& models,
+                    const std::string& key);
 
 }  // namespace mugshot::server

@@ -25,6 +25,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <memory>
@@ -34,6 +35,7 @@
 #include <random>
 #include <shared_mutex>
 #include <string>
+#include <string_view>
 #include <tuple>
 #include <unordered_map>
 #include <utility>
@@ -1001,7 +1003,11 @@ Status ModelSet::Prepare(const ClassifyOptions& options) const {
   { std::lock_guard gate(impl_->turnstile); }
   std::shared_lock lock(impl_->mu);
   if (impl_->views.empty()) return OkStatus();
+  MUGSHOT_RETURN_IF_ERROR(impl_->index.Prepare());
   (void)impl_->GetCalibration(options);
+  // Calibration builds it too, unless the calibration came from a snapshot
+  // (LoadPrepared): then the first Classify would (~0.15 s at 100k views).
+  if (UsesColor(options.stages)) (void)impl_->GetColorTable();
   return OkStatus();
 }
 
@@ -1011,6 +1017,224 @@ void ModelSet::Reserve(std::size_t views) {
   gate.unlock();
   impl_->index.Reserve(views);
   impl_->views.reserve(views);
+}
+
+namespace {
+
+// SavePrepared's layout, host byte order (the magic reads differently in
+// the other one): magic, format, code hash (length + bytes), view count,
+// has_lists; the lists (nlist, dim, nlist x dim centroid floats in the sqrt
+// space, as many raw ones, nlist sizes, id count, ids); calibration count, each
+// (metric, stages, k, the nine figures of Calibration).
+constexpr uint32_t kPreparedMagic = 0x3150534du;  // "MSP1" little-endian
+constexpr uint32_t kPreparedFormat = 1;
+// A hash of the code whose results a snapshot holds (classifier.cc and
+// index.cc, from CMake): a snapshot of other code is refused, never taken
+// for current.
+#ifndef MUGSHOT_PREPARED_CODE
+#define MUGSHOT_PREPARED_CODE "unversioned"
+#endif
+constexpr const char* kPreparedCode = MUGSHOT_PREPARED_CODE;
+
+class ByteWriter {
+ public:
+  template <typename T>
+  void Put(const T& v) {
+    const char* p = reinterpret_cast<const char*>(&v);
+    out_.append(p, sizeof(T));
+  }
+  template <typename T>
+  void PutArray(const std::vector<T>& v) {
+    out_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  std::string Take() { return std::move(out_); }
+
+ private:
+  std::string out_;
+};
+
+// Bounds-checked reads: every Get fails (and stays failed) past the end.
+class ByteReader {
+ public:
+  explicit ByteReader(std::string_view in) : in_(in) {}
+  template <typename T>
+  bool Get(T* v) {
+    if (!ok_ || in_.size() - pos_ < sizeof(T)) return ok_ = false;
+    std::memcpy(v, in_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return true;
+  }
+  template <typename T>
+  bool GetArray(std::size_t n, std::vector<T>* v) {
+    if (!ok_ || n > (in_.size() - pos_) / sizeof(T)) return ok_ = false;
+    v->resize(n);
+    std::memcpy(v->data(), in_.data() + pos_, n * sizeof(T));
+    pos_ += n * sizeof(T);
+    return true;
+  }
+  bool ok() const { return ok_; }
+  bool at_end() const { return pos_ == in_.size(); }
+
+ private:
+  std::string_view in_;
+  std::size_t pos_ = 0;
+  bool ok_ = true;
+};
+
+struct PreparedCalibration {
+  int32_t metric = 0, stages = 0, k = 0;
+  Calibration cal;
+};
+
+}  // namespace
+
+bool ModelSet::IsPrepared(const ClassifyOptions& options) const {
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  std::lock_guard cl(impl_->cache_mu);
+  auto it = impl_->cache.find(std::make_tuple(static_cast<int>(options.metric),
+                                              static_cast<int>(options.stages),
+                                              options.k));
+  return it != impl_->cache.end() &&
+         it->second.generation == impl_->generation &&
+         !impl_->index.NeedsLists();
+}
+
+std::string ModelSet::SavePrepared() const {
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  const Impl& im = *impl_;
+  ByteWriter w;
+  w.Put(kPreparedMagic);
+  w.Put(kPreparedFormat);
+  const std::string code = kPreparedCode;
+  w.Put(static_cast<uint32_t>(code.size()));
+  w.PutArray(std::vector<char>(code.begin(), code.end()));
+  w.Put(static_cast<uint64_t>(im.views.size()));
+  const std::optional<VfhIndex::Lists> lists = im.index.ExportLists();
+  w.Put(static_cast<uint8_t>(lists.has_value()));
+  if (lists) {
+    w.Put(static_cast<uint32_t>(lists->sizes.size()));
+    w.Put(static_cast<uint32_t>(im.index.dim()));
+    w.PutArray(lists->centroids);
+    w.PutArray(lists->raw_centroids);
+    w.PutArray(lists->sizes);
+    w.Put(static_cast<uint64_t>(lists->ids.size()));
+    w.PutArray(lists->ids);
+  }
+  std::vector<PreparedCalibration> cals;
+  {
+    std::lock_guard cl(im.cache_mu);
+    for (const auto& [key, cal] : im.cache) {
+      if (cal.generation != im.generation) continue;
+      cals.push_back(
+          {std::get<0>(key), std::get<1>(key), std::get<2>(key), cal});
+    }
+  }
+  w.Put(static_cast<uint32_t>(cals.size()));
+  for (const PreparedCalibration& p : cals) {
+    w.Put(p.metric);
+    w.Put(p.stages);
+    w.Put(p.k);
+    for (double v :
+         {p.cal.s_vfh, p.cal.s_geo, p.cal.s_col, p.cal.w_geo, p.cal.w_col,
+          p.cal.t_vfh, p.cal.t_geo, p.cal.t_col, p.cal.t_score}) {
+      w.Put(v);
+    }
+  }
+  return w.Take();
+}
+
+Status ModelSet::LoadPrepared(std::string_view bytes) {
+  ByteReader r(bytes);
+  uint32_t magic = 0, format = 0, code_size = 0;
+  if (!r.Get(&magic) || magic != kPreparedMagic) {
+    return DataLossError("not a prepared-models snapshot (bad magic)");
+  }
+  if (!r.Get(&format) || format != kPreparedFormat) {
+    return DataLossError("prepared-models snapshot format " +
+                         std::to_string(format) + ", this build reads " +
+                         std::to_string(kPreparedFormat));
+  }
+  std::vector<char> code;
+  if (!r.Get(&code_size) || !r.GetArray(code_size, &code)) {
+    return DataLossError("prepared-models snapshot truncated");
+  }
+  if (std::string(code.begin(), code.end()) != kPreparedCode) {
+    return FailedPreconditionError(
+        "prepared-models snapshot written by other classifier code (" +
+        std::string(code.begin(), code.end()) + ", this build " +
+        kPreparedCode + ")");
+  }
+  uint64_t views = 0;
+  uint8_t has_lists = 0;
+  r.Get(&views);
+  r.Get(&has_lists);
+  std::optional<VfhIndex::Lists> lists;
+  if (has_lists) {
+    lists.emplace();
+    uint32_t nlist = 0, dim = 0;
+    uint64_t nids = 0;
+    r.Get(&nlist);
+    r.Get(&dim);
+    r.GetArray(std::size_t(nlist) * dim, &lists->centroids);
+    r.GetArray(std::size_t(nlist) * dim, &lists->raw_centroids);
+    r.GetArray(nlist, &lists->sizes);
+    r.Get(&nids);
+    r.GetArray(nids, &lists->ids);
+    if (r.ok() && static_cast<int>(dim) != kVfhBins) {
+      return InvalidArgumentError("prepared-models snapshot has " +
+                                  std::to_string(dim) + "-bin lists, not " +
+                                  std::to_string(kVfhBins));
+    }
+  }
+  uint32_t ncal = 0;
+  r.Get(&ncal);
+  std::vector<PreparedCalibration> cals;
+  for (uint32_t i = 0; i < ncal && r.ok(); ++i) {
+    PreparedCalibration p;
+    r.Get(&p.metric);
+    r.Get(&p.stages);
+    r.Get(&p.k);
+    for (double* v :
+         {&p.cal.s_vfh, &p.cal.s_geo, &p.cal.s_col, &p.cal.w_geo, &p.cal.w_col,
+          &p.cal.t_vfh, &p.cal.t_geo, &p.cal.t_col, &p.cal.t_score}) {
+      r.Get(v);
+      if (std::isnan(*v))
+        return DataLossError("prepared-models snapshot holds NaN");
+    }
+    if (p.metric < 0 || p.metric >= static_cast<int>(kAllMetrics.size()) ||
+        p.stages < 0 ||
+        p.stages > static_cast<int>(Stages::kVfhGeometryColor) || p.k < 1) {
+      return DataLossError(
+          "prepared-models snapshot has a calibration for "
+          "unknown options");
+    }
+    cals.push_back(p);
+  }
+  if (!r.ok()) return DataLossError("prepared-models snapshot truncated");
+  if (!r.at_end()) {
+    return DataLossError("prepared-models snapshot has trailing bytes");
+  }
+
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  if (views != im.views.size()) {
+    return InvalidArgumentError("prepared-models snapshot of " +
+                                std::to_string(views) + " views, not " +
+                                std::to_string(im.views.size()));
+  }
+  // The lists last checked (ImportLists validates before it changes
+  // anything), so a refused snapshot leaves the calibrations alone too.
+  if (lists) MUGSHOT_RETURN_IF_ERROR(im.index.ImportLists(*lists));
+  std::lock_guard cl(im.cache_mu);
+  for (PreparedCalibration& p : cals) {
+    p.cal.generation = im.generation;
+    im.cache[std::make_tuple(p.metric, p.stages, p.k)] = p.cal;
+  }
+  return OkStatus();
 }
 
 std::size_t ModelSet::size() const {

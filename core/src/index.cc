@@ -878,6 +878,143 @@ StatusOr<std::vector<float>> VfhIndex::Descriptor(int64_t id) const {
   return std::vector<float>(v, v + im.dim);
 }
 
+bool VfhIndex::NeedsLists() const {
+  if (impl_->options.approximate != Options::Approximate::kClusters) {
+    return false;
+  }
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  // clusters[0] may be built by another reader under tree_mu (the fallback
+  // in SearchImpl), so it is read under tree_mu too.
+  std::lock_guard tl(impl_->tree_mu);
+  return impl_->live() > impl_->options.exact_search_max && !impl_->clusters[0];
+}
+
+Status VfhIndex::Prepare() const {
+  // Built under the exclusive lock, because the build also reorders the
+  // rows (Impl::Reorder); concurrent searches wait for it instead of each
+  // building.
+  if (!NeedsLists()) return OkStatus();
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  std::lock_guard tl(im.tree_mu);
+  if (im.live() > im.options.exact_search_max && !im.clusters[0]) {
+    try {
+      auto c = BuildClusters(im.sqrt_values.data(), im.dim, im.dead);
+      im.Reorder(c.get());
+      c->ComputeRawCentroids(im.values.data());
+      im.clusters[0] = std::move(c);
+    } catch (const std::exception& e) {
+      im.DropTrees();
+      im.DropClusters();
+      return InternalError(std::string("building the clusters failed: ") +
+                           e.what());
+    }
+  }
+  return OkStatus();
+}
+
+std::optional<VfhIndex::Lists> VfhIndex::ExportLists() const {
+  { std::lock_guard gate(impl_->turnstile); }
+  std::shared_lock lock(impl_->mu);
+  const Impl& im = *impl_;
+  std::lock_guard tl(im.tree_mu);
+  const Clusters* c = im.clusters[0].get();
+  if (c == nullptr) return std::nullopt;
+  Lists out;
+  out.centroids.assign(c->centroids.data(),
+                       c->centroids.data() + c->centroids.size());
+  out.raw_centroids.assign(c->raw_centroids.data(),
+                           c->raw_centroids.data() + c->raw_centroids.size());
+  out.sizes.reserve(c->rows.size());
+  out.ids.reserve(im.live());
+  for (const auto& list : c->rows) {
+    uint32_t n = 0;
+    for (uint32_t r : list) {
+      if (im.dead[r]) continue;  // removed since: a build would not list it
+      out.ids.push_back(im.ids[r]);
+      ++n;
+    }
+    out.sizes.push_back(n);
+  }
+  return out;
+}
+
+Status VfhIndex::ImportLists(const Lists& lists) {
+  const int dim = impl_->dim;
+  const std::size_t nlist = lists.sizes.size();
+  for (const std::vector<float>* c : {&lists.centroids, &lists.raw_centroids}) {
+    if (nlist == 0 || c->size() != nlist * std::size_t(dim)) {
+      return InvalidArgumentError(
+          "lists: " + std::to_string(c->size()) + " centroid values for " +
+          std::to_string(nlist) + " lists of " + std::to_string(dim));
+    }
+    for (float v : *c) {
+      if (!std::isfinite(v)) {
+        return InvalidArgumentError("lists: a centroid is not finite");
+      }
+    }
+  }
+  const uint64_t listed =
+      std::accumulate(lists.sizes.begin(), lists.sizes.end(), uint64_t{0});
+  if (listed != lists.ids.size()) {
+    return InvalidArgumentError("lists: sizes add up to " +
+                                std::to_string(listed) + ", not the " +
+                                std::to_string(lists.ids.size()) + " ids");
+  }
+  std::unique_lock gate(impl_->turnstile);
+  std::unique_lock lock(impl_->mu);
+  gate.unlock();
+  Impl& im = *impl_;
+  if (lists.ids.size() != im.live()) {
+    return InvalidArgumentError("lists: " + std::to_string(lists.ids.size()) +
+                                " ids for " + std::to_string(im.live()) +
+                                " stored views");
+  }
+  auto c = std::make_unique<Clusters>();
+  c->dim = dim;
+  c->centroids = Eigen::Map<const RowMatrixXf>(lists.centroids.data(),
+                                               Eigen::Index(nlist), dim);
+  c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+  c->raw_centroids = Eigen::Map<const RowMatrixXf>(lists.raw_centroids.data(),
+                                                   Eigen::Index(nlist), dim);
+  c->raw_half_norm2 = 0.5f * c->raw_centroids.rowwise().squaredNorm();
+  c->rows.assign(nlist, {});
+  std::vector<char> seen(im.ids.size(), 0);
+  std::size_t next = 0;
+  for (std::size_t j = 0; j < nlist; ++j) {
+    c->rows[j].reserve(lists.sizes[j]);
+    for (uint32_t i = 0; i < lists.sizes[j]; ++i, ++next) {
+      const int64_t id = lists.ids[next];
+      auto it = im.row_of.find(id);
+      if (it == im.row_of.end()) {
+        return InvalidArgumentError("lists: view " + std::to_string(id) +
+                                    " is not stored");
+      }
+      if (seen[it->second]) {
+        return InvalidArgumentError("lists: view " + std::to_string(id) +
+                                    " is listed twice");
+      }
+      seen[it->second] = 1;
+      c->rows[j].push_back(static_cast<uint32_t>(it->second));
+    }
+  }
+  std::lock_guard tl(im.tree_mu);
+  try {
+    im.DropClusters();
+    im.Reorder(c.get());
+    im.clusters[0] = std::move(c);
+  } catch (const std::exception& e) {
+    im.DropTrees();
+    im.DropClusters();
+    return InternalError(std::string("importing the lists failed: ") +
+                         e.what());
+  }
+  return OkStatus();
+}
+
 StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
     const std::vector<float>& query, std::size_t k, Metric metric,
     const Filter* accept) const {
@@ -886,38 +1023,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
   // The first clustered search of the sqrt space builds its lists under the
   // exclusive lock, because it also reorders the rows (Impl::Reorder);
   // concurrent searches wait for it instead of each building.
-  if (impl_->options.approximate == Options::Approximate::kClusters) {
-    bool build = false;
-    {
-      { std::lock_guard gate(impl_->turnstile); }
-      std::shared_lock lock(impl_->mu);
-      // clusters[0] may be built by another reader under tree_mu (the
-      // fallback below), so it is read under tree_mu too.
-      std::lock_guard tl(impl_->tree_mu);
-      build = impl_->live() > impl_->options.exact_search_max &&
-              !impl_->clusters[0];
-    }
-    if (build) {
-      std::unique_lock gate(impl_->turnstile);
-      std::unique_lock lock(impl_->mu);
-      gate.unlock();
-      Impl& im = *impl_;
-      std::lock_guard tl(im.tree_mu);
-      if (im.live() > im.options.exact_search_max && !im.clusters[0]) {
-        try {
-          auto c = BuildClusters(im.sqrt_values.data(), im.dim, im.dead);
-          im.Reorder(c.get());
-          c->ComputeRawCentroids(im.values.data());
-          im.clusters[0] = std::move(c);
-        } catch (const std::exception& e) {
-          im.DropTrees();
-          im.DropClusters();
-          return InternalError(std::string("building the clusters failed: ") +
-                               e.what());
-        }
-      }
-    }
-  }
+  MUGSHOT_RETURN_IF_ERROR(Prepare());
   const Impl& im = *impl_;
   const std::size_t n = static_cast<std::size_t>(im.dim);
 

@@ -95,6 +95,24 @@ INSERT INTO changes(kind, view_id, object, created_ms)
   SELECT 'add_view', v.id, o.name, v.created_ms
   FROM views v JOIN objects o ON o.id = v.object_id ORDER BY v.id;
 )sql",
+    // v3: data derived from the views and costly to recompute at startup
+    // (mugshotd's prepared-models snapshot: the index's lists and the
+    // classifier's calibration). A cache, never the source of truth: the
+    // triggers empty it whenever a view is inserted, changed or deleted
+    // (cascades from objects included), whoever writes the file.
+    R"sql(
+CREATE TABLE derived (
+  name TEXT PRIMARY KEY,
+  key  TEXT NOT NULL,
+  data BLOB NOT NULL
+);
+CREATE TRIGGER views_insert_derived AFTER INSERT ON views
+  BEGIN DELETE FROM derived; END;
+CREATE TRIGGER views_update_derived AFTER UPDATE ON views
+  BEGIN DELETE FROM derived; END;
+CREATE TRIGGER views_delete_derived AFTER DELETE ON views
+  BEGIN DELETE FROM derived; END;
+)sql",
 };
 constexpr int kSchemaVersion =
     static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
@@ -629,6 +647,37 @@ Status Database::PutSetting(const std::string& key, const std::string& value) {
   st.Text(2, value);
   const int rc = st.Step();
   if (rc != SQLITE_DONE) return impl_->Error(rc, "put setting");
+  return OkStatus();
+}
+
+StatusOr<std::optional<DerivedEntry>> Database::GetDerived(
+    const std::string& name) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  MUGSHOT_ASSIGN_OR_RETURN(
+      Stmt st, impl_->Prepare("SELECT key, data FROM derived WHERE name = ?1"));
+  st.Text(1, name);
+  const int rc = st.Step();
+  if (rc == SQLITE_ROW) {
+    return std::optional<DerivedEntry>(
+        DerivedEntry{ColumnText(st.get(), 0), ColumnBlob(st.get(), 1)});
+  }
+  if (rc == SQLITE_DONE) return std::optional<DerivedEntry>();
+  return impl_->Error(rc, "get derived");
+}
+
+Status Database::PutDerived(const std::string& name, const std::string& key,
+                            const std::string& data) {
+  if (name.empty()) return InvalidArgumentError("derived entry name is empty");
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  MUGSHOT_ASSIGN_OR_RETURN(
+      Stmt st, impl_->Prepare("INSERT INTO derived(name, key, data) "
+                              "VALUES(?1, ?2, ?3) ON CONFLICT(name) DO UPDATE "
+                              "SET key = excluded.key, data = excluded.data"));
+  st.Text(1, name);
+  st.Text(2, key);
+  st.Blob(3, data);
+  const int rc = st.Step();
+  if (rc != SQLITE_DONE) return impl_->Error(rc, "put derived");
   return OkStatus();
 }
 

@@ -13,7 +13,9 @@
 //                directly with SQLite, mugshotd is spawned on it, and the
 //                time until grpc.health answers SERVING is measured, plus
 //                VmRSS then and the RSS per view relative to an empty
-//                database, and the first Classify (lazy index build).
+//                database, and the first Classify (lazy index build);
+//                then a restart on the same views (restart.*), which reads
+//                back the prepared-models snapshot the first start stored.
 // Prints "[figure] ..." lines and writes a JSON summary with --out.
 #include <fcntl.h>
 #include <signal.h>
@@ -587,6 +589,13 @@ int main(int argc, char** argv) {
                     true, &report, &rss_cold)) {
         report.Add("cold.rss_bytes_per_view",
                    1024.0 * (rss_cold - rss_empty) / cold_views);
+        // The same views again: the first start stored its prepared-models
+        // snapshot, which this one reads back instead of recomputing.
+        long rss_restart = 0;
+        if (!ColdStart(spawn_path, cold_db, workdir + "/cold.log", in,
+                       "restart", true, &report, &rss_restart)) {
+          rc = 1;
+        }
       } else {
         rc = 1;
       }

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <random>
@@ -493,6 +494,123 @@ TEST(ClassifierTest, ParallelCalibrationEqualsSerial) {
       EXPECT_EQ(parallel[q].candidates[c].score, serial[q].candidates[c].score);
     }
   }
+}
+
+void ExpectSameRecognition(const Recognition& got, const Recognition& want) {
+  EXPECT_EQ(got.label, want.label);
+  EXPECT_EQ(got.best_label, want.best_label);
+  EXPECT_EQ(got.confidence, want.confidence);
+  EXPECT_EQ(got.unknown_reason, want.unknown_reason);
+  ASSERT_EQ(got.candidates.size(), want.candidates.size());
+  for (std::size_t c = 0; c < want.candidates.size(); ++c) {
+    EXPECT_EQ(got.candidates[c].view_id, want.candidates[c].view_id) << c;
+    EXPECT_EQ(got.candidates[c].score, want.candidates[c].score) << c;
+  }
+}
+
+// A restart takes back what Prepare computed (SavePrepared, then
+// LoadPrepared into a set of the same views): the same index lists and
+// calibrations, so every Classify answers as the saved set does, with no
+// Prepare pass. 4200 views: above the index's exact_search_max (4096), so
+// the lists are part of the snapshot.
+TEST(ClassifierTest, PreparedSnapshotRestoresTheSameResults) {
+  auto fill = [](ModelSet* set) {
+    Generator gen(31);
+    Fill(set, &gen, 840);
+  };
+  ModelSet original;
+  fill(&original);
+  const ClassifyOptions opt;  // the defaults, which mugshotd prepares
+  ClassifyOptions kl;
+  kl.metric = Metric::kKL;
+  kl.stages = Stages::kVfhGeometry;
+  EXPECT_FALSE(original.IsPrepared(opt));
+  ASSERT_TRUE(original.Prepare(opt).ok());
+  ASSERT_TRUE(original.Prepare(kl).ok());
+  EXPECT_TRUE(original.IsPrepared(opt));
+  const std::string bytes = original.SavePrepared();
+
+  ModelSet restored;
+  fill(&restored);
+  EXPECT_FALSE(restored.IsPrepared(opt));
+  ASSERT_TRUE(restored.LoadPrepared(bytes).ok());
+  EXPECT_TRUE(restored.IsPrepared(opt));
+  EXPECT_TRUE(restored.IsPrepared(kl));
+  EXPECT_EQ(restored.SavePrepared(), bytes);
+  Generator queries(77);
+  for (int i = 0; i < 20; ++i) {
+    const ViewDescriptor q = queries.View(Specs()[i % Specs().size()]);
+    for (const ClassifyOptions& o : {opt, kl}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "query " << i << " metric " << MetricName(o.metric));
+      auto want = original.Classify(q, o);
+      auto got = restored.Classify(q, o);
+      ASSERT_TRUE(want.ok() && got.ok());
+      ExpectSameRecognition(*got, *want);
+    }
+  }
+  // A change makes the taken-back calibration stale, as a computed one.
+  Generator more(5);
+  ASSERT_TRUE(restored.Add({999999, "mug_small", more.View(Specs()[0])}).ok());
+  EXPECT_FALSE(restored.IsPrepared(opt));
+}
+
+// Bytes that are not a snapshot of these views: the specific error, and the
+// set stays unprepared (Prepare then recomputes). Below exact_search_max, so
+// the snapshot holds calibrations only (the other layout).
+TEST(ClassifierTest, PreparedSnapshotThatDoesNotFitIsRefusedAndChangesNothing) {
+  auto fill = [](ModelSet* set, int per_object) {
+    Generator gen(32);
+    Fill(set, &gen, per_object);
+  };
+  ModelSet original;
+  fill(&original, 30);
+  const ClassifyOptions opt;
+  ASSERT_TRUE(original.Prepare(opt).ok());
+  const std::string bytes = original.SavePrepared();
+
+  ModelSet target;
+  fill(&target, 30);
+  auto expect_refused = [&](const std::string& b, StatusCode code,
+                            const std::string& what) {
+    SCOPED_TRACE(what);
+    Status s = target.LoadPrepared(b);
+    EXPECT_EQ(s.code(), code) << s;
+    EXPECT_FALSE(s.message().empty());
+    EXPECT_FALSE(target.IsPrepared(opt));
+  };
+  for (std::size_t n = 0; n < bytes.size(); ++n) {
+    expect_refused(bytes.substr(0, n), StatusCode::kDataLoss,
+                   "truncated to " + std::to_string(n));
+  }
+  expect_refused(bytes + '\0', StatusCode::kDataLoss, "a trailing byte");
+  {
+    std::string b = bytes;
+    b[0] ^= 0x20;
+    expect_refused(b, StatusCode::kDataLoss, "bad magic");
+  }
+  {
+    std::string b = bytes;
+    b[12] ^= 0x01;  // the first byte of the code hash (after magic, format,
+                    // its length)
+    expect_refused(b, StatusCode::kFailedPrecondition, "other code");
+  }
+  {
+    std::string b = bytes;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::memcpy(&b[b.size() - sizeof(double)], &nan, sizeof(double));
+    expect_refused(b, StatusCode::kDataLoss, "a NaN threshold");
+  }
+  {
+    ModelSet fewer;
+    fill(&fewer, 29);
+    Status s = fewer.LoadPrepared(bytes);
+    EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s;
+    EXPECT_FALSE(fewer.IsPrepared(opt));
+  }
+  // The intact bytes still fit.
+  ASSERT_TRUE(target.LoadPrepared(bytes).ok());
+  EXPECT_TRUE(target.IsPrepared(opt));
 }
 
 }  // namespace

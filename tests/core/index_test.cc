@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <random>
 #include <set>
 #include <thread>
@@ -14,7 +15,6 @@
 
 #include "mugshot/core/descriptor.h"
 #include "mugshot/core/metrics.h"
-
 #include "random_histograms.h"
 
 namespace mugshot {
@@ -215,6 +215,132 @@ TEST(VfhIndexTest, ClusteredPathProbingEverythingIsExact) {
     alive[i] = false;
   }
   check("removed");
+}
+
+// The lists a restart takes back (ExportLists -> ImportLists into an index
+// of the same descriptors) give exactly the searches of the index that
+// exported them, default probing included, where a fresh build after more
+// adds and removes would not; a snapshot that does not fit is refused and
+// changes nothing.
+TEST(VfhIndexTest, ImportedListsSearchExactlyLikeTheExportingIndex) {
+  VfhIndex::Options opt;
+  opt.exact_search_max = 50;
+  opt.cluster_probes = 2;  // approximate: the lists decide the answers
+  std::mt19937 rng(4242);
+  std::vector<Hist> centers;
+  for (int c = 0; c < 12; ++c) centers.push_back(RandomHistogram(rng));
+  std::vector<Hist> data;
+  std::vector<int64_t> ids;
+  for (int i = 0; i < 900; ++i) {
+    data.push_back(Perturb(centers[i % 12], rng, 0.3f));
+    ids.push_back(1000 + 7 * i);
+  }
+  VfhIndex original(kVfhBins, opt);
+  EXPECT_FALSE(original.ExportLists().has_value());  // nothing built yet
+  for (int i = 0; i < 700; ++i) ASSERT_TRUE(original.Add(ids[i], data[i]).ok());
+  EXPECT_TRUE(original.NeedsLists());
+  ASSERT_TRUE(original.Prepare().ok());
+  EXPECT_FALSE(original.NeedsLists());
+  // Rows added and removed after the build: the lists are no longer what a
+  // build over the final rows would give.
+  for (int i = 700; i < 900; ++i) {
+    ASSERT_TRUE(original.Add(ids[i], data[i]).ok());
+  }
+  for (int i = 0; i < 900; i += 9) ASSERT_TRUE(original.Remove(ids[i]).ok());
+  auto lists = original.ExportLists();
+  ASSERT_TRUE(lists.has_value());
+  EXPECT_EQ(lists->ids.size(), original.size());
+  EXPECT_EQ(lists->centroids.size(), lists->sizes.size() * kVfhBins);
+
+  // The restarted index: the surviving views, in id order.
+  auto restarted = [&]() {
+    auto index = std::make_unique<VfhIndex>(kVfhBins, opt);
+    for (int i = 0; i < 900; ++i) {
+      if (i % 9 != 0) EXPECT_TRUE(index->Add(ids[i], data[i]).ok());
+    }
+    return index;
+  };
+  auto imported = restarted();
+  ASSERT_TRUE(imported->ImportLists(*lists).ok());
+  EXPECT_FALSE(imported->NeedsLists());
+  auto rebuilt = restarted();  // builds its own lists on first search
+  int differs_from_rebuilt = 0;
+  for (int qi = 0; qi < 30; ++qi) {
+    const Hist q = Perturb(data[rng() % data.size()], rng, 0.25f);
+    for (Metric m : kAllMetrics) {
+      SCOPED_TRACE(::testing::Message()
+                   << "metric=" << MetricName(m) << " q=" << qi);
+      auto want = original.Search(q, 10, m);
+      auto got = imported->Search(q, 10, m);
+      auto fresh = rebuilt->Search(q, 10, m);
+      ASSERT_TRUE(want.ok() && got.ok() && fresh.ok());
+      ASSERT_EQ(got->size(), want->size());
+      for (std::size_t i = 0; i < got->size(); ++i) {
+        EXPECT_EQ((*got)[i].id, (*want)[i].id) << "rank " << i;
+        EXPECT_EQ((*got)[i].distance, (*want)[i].distance) << "rank " << i;
+      }
+      bool same = fresh->size() == want->size();
+      for (std::size_t i = 0; same && i < fresh->size(); ++i) {
+        same = (*fresh)[i].id == (*want)[i].id;
+      }
+      differs_from_rebuilt += same ? 0 : 1;
+    }
+  }
+  // Otherwise the comparison above would not show that the lists came over.
+  EXPECT_GT(differs_from_rebuilt, 0);
+  // Exporting again gives the same lists.
+  auto again = imported->ExportLists();
+  ASSERT_TRUE(again.has_value());
+  EXPECT_EQ(again->sizes, lists->sizes);
+  EXPECT_EQ(again->ids, lists->ids);
+  EXPECT_EQ(again->centroids, lists->centroids);
+
+  // Lists that do not fit: each refused with kInvalidArgument, and the
+  // index keeps needing (then building) its own.
+  auto fresh_index = restarted();
+  auto expect_refused = [&](VfhIndex::Lists bad, const char* what) {
+    SCOPED_TRACE(what);
+    EXPECT_EQ(fresh_index->ImportLists(bad).code(),
+              StatusCode::kInvalidArgument);
+    EXPECT_TRUE(fresh_index->NeedsLists());
+  };
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.ids[3] = 999999;  // not stored
+    expect_refused(bad, "unknown id");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.ids[3] = bad.ids[4];  // one listed twice, one missing
+    expect_refused(bad, "duplicate id");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.ids.pop_back();
+    bad.sizes.back() -= 1;  // consistent, but a stored view is missing
+    expect_refused(bad, "missing id");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.sizes[0] += 1;
+    expect_refused(bad, "sizes do not add up");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.centroids.pop_back();
+    expect_refused(bad, "short centroids");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.centroids[5] = std::numeric_limits<float>::quiet_NaN();
+    expect_refused(bad, "NaN centroid");
+  }
+  {
+    VfhIndex::Lists bad = *lists;
+    bad.raw_centroids.resize(kVfhBins);
+    expect_refused(bad, "raw centroids of one list");
+  }
+  expect_refused(VfhIndex::Lists{}, "no lists");
 }
 
 // Search with a filter: only accepted ids, exactly the filtered brute force

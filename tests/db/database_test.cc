@@ -141,9 +141,10 @@ TEST_F(DatabaseTest, OpenCreatesSchemaInWalMode) {
   RawDb raw(path_);
   ASSERT_TRUE(raw.ok());
   EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
-  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 2);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 3);
   EXPECT_EQ(raw.QueryInt("PRAGMA application_id"), 0x4D554753);
-  for (const char* table : {"objects", "views", "settings", "changes"}) {
+  for (const char* table :
+       {"objects", "views", "settings", "changes", "derived"}) {
     EXPECT_EQ(raw.QueryInt(std::string("SELECT COUNT(*) FROM sqlite_schema "
                                        "WHERE type='table' AND name='") +
                            table + "'"),
@@ -190,7 +191,7 @@ TEST_F(DatabaseTest, ReopenIsIdempotentAndKeepsEverything) {
     EXPECT_EQ(db->GetSetting("vfh.radius")->value_or("absent"), "0.03");
   }
   RawDb raw(path_);
-  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 2);
+  EXPECT_EQ(raw.QueryInt("PRAGMA user_version"), 3);
   EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM sqlite_schema"), schema_rows);
 }
 
@@ -893,6 +894,73 @@ TEST_F(DatabaseTest, ApplyChangeReplicatesIdsAndIsIdempotent) {
             StatusCode::kFailedPrecondition);
   EXPECT_EQ(*replica->LatestSeq(), 5);  // rolled back with it
   EXPECT_EQ(*replica->ViewCount(), 1);
+}
+
+// Derived entries (mugshotd's prepared-models snapshot) round-trip as
+// bytes, and every change to the views drops them in its own transaction:
+// AddView, AddViews, UpdateDescriptor, DeleteView, DeleteObject (through
+// the cascade), a replica's ApplyChange, and another program's SQL. A
+// repeated AddView (no new view) and a setting keep them.
+TEST_F(DatabaseTest, DerivedEntriesRoundTripAndGoWithAnyChangeToTheViews) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  const std::string data("snap\0shot\xff", 10);
+  auto put = [&] {
+    ASSERT_TRUE(db->PutDerived("prepared_models", "views=1", data).ok());
+    auto got = db->GetDerived("prepared_models");
+    ASSERT_TRUE(got.ok() && got->has_value());
+    EXPECT_EQ((*got)->key, "views=1");
+    EXPECT_EQ((*got)->data, data);
+  };
+  auto present = [&] {
+    auto got = db->GetDerived("prepared_models");
+    EXPECT_TRUE(got.ok()) << got.status();
+    return got.ok() && got->has_value();
+  };
+  EXPECT_FALSE(present());
+  EXPECT_EQ(db->PutDerived("", "k", data).code(), StatusCode::kInvalidArgument);
+
+  auto first = db->AddView(MakeView("mug", 1));
+  ASSERT_TRUE(first.ok());
+  put();
+  ASSERT_TRUE(db->PutDerived("prepared_models", "views=2", "x").ok());
+  EXPECT_EQ((*db->GetDerived("prepared_models"))->key, "views=2");  // replaced
+  put();
+  ASSERT_FALSE(db->AddView(MakeView("mug", 1))->created);  // a repeat
+  ASSERT_TRUE(db->PutSetting("descriptor_settings", "x").ok());
+  EXPECT_TRUE(present());
+
+  auto second = db->AddView(MakeView("mug", 2));
+  ASSERT_TRUE(second.ok());
+  EXPECT_FALSE(present()) << "AddView";
+  put();
+  ASSERT_TRUE(db->AddViews({MakeView("bowl", 3)}).ok());
+  EXPECT_FALSE(present()) << "AddViews";
+  put();
+  ASSERT_TRUE(
+      db->UpdateDescriptor(first->view_id, MakeView("mug", 4).descriptor).ok());
+  EXPECT_FALSE(present()) << "UpdateDescriptor";
+  put();
+  ASSERT_TRUE(db->DeleteView(second->view_id).ok());
+  EXPECT_FALSE(present()) << "DeleteView";
+  put();
+  ASSERT_EQ(*db->DeleteObject("bowl"), 1);
+  EXPECT_FALSE(present()) << "DeleteObject";
+  put();
+  {
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("UPDATE views SET height_m = 0.2"), SQLITE_OK);
+  }
+  EXPECT_FALSE(present()) << "another program's UPDATE";
+
+  auto replica = Database::Open((dir_ / "replica.db").string());
+  ASSERT_TRUE(replica.ok());
+  ASSERT_TRUE((*replica)->PutDerived("prepared_models", "k", data).ok());
+  auto changes = db->ChangesSince(0, 10);
+  ASSERT_TRUE(changes.ok() && !changes->empty());
+  ASSERT_TRUE((*replica)->ApplyChange(changes->front()).ok());
+  EXPECT_FALSE((*(*replica)->GetDerived("prepared_models")).has_value())
+      << "ApplyChange";
 }
 
 TEST_F(DatabaseTest, MigrationFromV1LogsExistingViews) {

@@ -50,7 +50,7 @@ set_tests_properties(python_client PROPERTIES TIMEOUT 300
 # The client library and CLI against a real mugshotd (spawned per test).
 mugshot_add_test(client_test
   SOURCES client_test.cc
-  LIBS mugshot::client_pcl pcl_io mugshot::wire
+  LIBS mugshot::client_pcl pcl_io mugshot::wire mugshot::db
   LABELS integration)
 # health_codec.h is private to the library; the test checks it directly.
 target_include_directories(client_test PRIVATE ${CMAKE_SOURCE_DIR}/client/src)

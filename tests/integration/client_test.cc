@@ -22,6 +22,7 @@
 // would shadow tests/support/server_process.h for a quoted include.
 #include "../support/server_process.h"
 #include "client_views.h"
+#include "mugshot/db/database.h"
 #include "test_data.h"
 
 namespace mugshot::client {
@@ -234,6 +235,90 @@ TEST_F(ClientTest, BulkUploadDedupAndRestartFindsEveryView) {
   StatusOr<Info> info = client_->GetInfo();
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->view_count, views.size());
+}
+
+// mugshotd stores what it prepared for classification (the calibration,
+// and the index's lists above 4096 views) when it shuts down after the views
+// changed, and a restart on unchanged views reads it back instead of
+// recomputing: the answers stay exactly the same. A snapshot that cannot be
+// read is ignored (recomputed, then replaced), never fatal.
+TEST_F(ClientTest, RestartReadsBackWhatWasPreparedAndAnswersTheSame) {
+  std::vector<ViewUpload> views;
+  for (uint32_t seed = 30; seed < 34; ++seed) {
+    for (Shape s : {Shape::kCylinder, Shape::kBox, Shape::kSphere}) {
+      views.push_back({::mugshot::testing::ShapeName(s), Cluster(s, seed), {}});
+    }
+  }
+  ASSERT_TRUE(client_->AddViews(views).ok());
+  std::vector<CloudInput> queries;
+  for (Shape s : {Shape::kCylinder, Shape::kBox, Shape::kSphere}) {
+    queries.push_back(Cluster(s, 90));
+  }
+  auto answers = [&]() {
+    std::vector<ObjectResult> out;
+    for (const CloudInput& q : queries) {
+      StatusOr<ClassifyResult> r = client_->Classify(q);
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (r.ok() && !r->objects.empty()) out.push_back(r->objects.front());
+    }
+    return out;
+  };
+  auto expect_same = [](const std::vector<ObjectResult>& got,
+                        const std::vector<ObjectResult>& want) {
+    ASSERT_EQ(got.size(), want.size());
+    for (std::size_t i = 0; i < want.size(); ++i) {
+      EXPECT_EQ(got[i].label, want[i].label) << i;
+      EXPECT_EQ(got[i].confidence, want[i].confidence) << i;
+      ASSERT_EQ(got[i].candidates.size(), want[i].candidates.size()) << i;
+      for (std::size_t c = 0; c < want[i].candidates.size(); ++c) {
+        EXPECT_EQ(got[i].candidates[c].view_id, want[i].candidates[c].view_id);
+        EXPECT_EQ(got[i].candidates[c].score, want[i].candidates[c].score);
+      }
+    }
+  };
+  const std::vector<ObjectResult> before = answers();
+  ASSERT_EQ(before.size(), queries.size());
+  EXPECT_EQ(before[0].label, "can");
+
+  // The server log is appended to across restarts: each start is read
+  // from where the previous one ended.
+  std::size_t seen = server_.log().size();
+  auto log_since = [&]() { return server_.log().substr(seen); };
+  client_.reset();
+  ASSERT_EQ(server_.Stop(), 0) << server_.log();
+  std::string log = log_since();
+  // The views changed since the start (there were none): saved at shutdown.
+  EXPECT_NE(log.find("prepared-models snapshot saved"), std::string::npos)
+      << log;
+  seen = server_.log().size();
+  StartServer();
+  log = log_since();
+  EXPECT_NE(log.find("prepared-models snapshot restored"), std::string::npos)
+      << log;
+  expect_same(answers(), before);
+
+  client_.reset();
+  ASSERT_EQ(server_.Stop(), 0) << server_.log();
+  {
+    auto db = db::Database::Open(db_.string());
+    ASSERT_TRUE(db.ok()) << db.status();
+    auto entry = (*db)->GetDerived("prepared_models");
+    ASSERT_TRUE(entry.ok() && entry->has_value());
+    EXPECT_EQ((*entry)->key.rfind("views=12 ", 0), 0u) << (*entry)->key;
+    ASSERT_TRUE(
+        (*db)
+            ->PutDerived("prepared_models", (*entry)->key, "not a snapshot")
+            .ok());
+  }
+  seen = server_.log().size();
+  StartServer();
+  log = log_since();
+  EXPECT_NE(log.find("prepared-models snapshot not used: DATA_LOSS"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("prepared-models snapshot saved"), std::string::npos)
+      << log;
+  expect_same(answers(), before);
 }
 
 TEST_F(ClientTest, BulkUploadReportsABadViewAndKeepsGoing) {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "mugshot/core/descriptor.h"
@@ -108,6 +109,27 @@ class ModelSet {
   // locking as Classify. kInvalidArgument when options.k < 1; OK on an
   // empty set (nothing to do).
   Status Prepare(const ClassifyOptions& options) const;
+
+  // True when Prepare(options) has nothing left to do: the calibration is
+  // cached and the index's lists are built (or not needed).
+  bool IsPrepared(const ClassifyOptions& options) const;
+
+  // What Prepare computed for the current views - the index's lists and
+  // every cached calibration - as bytes, so that a restart can take them
+  // back with LoadPrepared instead of recomputing them (~3 s of a 100k-view
+  // cold start). Nothing prepared gives a valid snapshot that holds nothing.
+  // The bytes fit only these views: the caller stores them keyed by what
+  // identifies the views (mugshotd: the database's change sequence, view
+  // count and descriptor settings). Same locking as Classify.
+  std::string SavePrepared() const;
+  // Takes back a SavePrepared snapshot of the same views; Classify then
+  // gives exactly the results it gave in the set that saved it.
+  // kDataLoss: not a snapshot (truncated, corrupt, another byte order).
+  // kFailedPrecondition: written by a build whose calibration or list code
+  // differs from this one's. kInvalidArgument: it does not fit these views
+  // (other ids or counts). On any error nothing changes (Prepare then
+  // recomputes). Same locking as Add.
+  Status LoadPrepared(std::string_view bytes);
 
   // A hint before a bulk load of about `views` views: storage is sized once
   // instead of doubling while it fills.

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "mugshot/core/metrics.h"
@@ -92,6 +93,36 @@ class VfhIndex {
 
   // The stored descriptor of id (a copy); kNotFound when absent.
   StatusOr<std::vector<float>> Descriptor(int64_t id) const;
+
+  // Builds the clustered search's lists now if a search would build them
+  // (Options::Approximate::kClusters above exact_search_max), so that no
+  // Search pays for it. kInternal when the build fails (out of memory).
+  Status Prepare() const;
+  // True while a search would first build the lists.
+  bool NeedsLists() const;
+
+  // The clustered search's lists (Options::Approximate::kClusters), so that
+  // a restart can take them back instead of running k-means again (seconds
+  // at 100k views; see ModelSet::SavePrepared). centroids: sizes.size() rows
+  // of dim() floats in the sqrt space; raw_centroids: as many, each list's
+  // mean raw descriptor when it was built (L2 picks lists by them); ids:
+  // every live id once, list by list (sizes[j] ids for list j), in their
+  // stored order.
+  struct Lists {
+    std::vector<float> centroids;
+    std::vector<float> raw_centroids;
+    std::vector<uint32_t> sizes;
+    std::vector<int64_t> ids;
+  };
+  // nullopt while the lists are not built (at most exact_search_max views,
+  // or no search above it yet, or kKdTree).
+  std::optional<Lists> ExportLists() const;
+  // Replaces the lists (building none), renumbering the stored rows in
+  // their order as a build would: searches then return exactly what they
+  // returned in the index that exported them, given the same descriptors.
+  // kInvalidArgument, changing nothing, unless the lists hold exactly the
+  // live ids, each once, and dim()-wide finite centroids of both kinds.
+  Status ImportLists(const Lists& lists);
 
   std::size_t size() const;
   int dim() const;

@@ -71,6 +71,17 @@ struct Change {
   std::optional<StoredView> view;
 };
 
+// A cache entry kept beside the views, e.g. mugshotd's prepared-models
+// snapshot: data derived from the views, and the key (chosen by the caller)
+// of what it was derived from. The store drops every entry in the same
+// transaction as any insert, change or delete of a view (SQL triggers, so
+// also for other programs writing the file): an entry that is present was
+// put after the last change to the views.
+struct DerivedEntry {
+  std::string key;
+  std::string data;  // opaque bytes
+};
+
 // Ownership: owns one SQLite connection, closed by the destructor.
 // Thread-safety: all methods are thread-safe (calls are serialised on an
 // internal mutex; one connection, so calls do not run in parallel). Several
@@ -97,6 +108,13 @@ class Database {
 
   StatusOr<std::optional<std::string>> GetSetting(const std::string& key);
   Status PutSetting(const std::string& key, const std::string& value);
+
+  // Derived data (see DerivedEntry): nullopt when absent, which it is after
+  // any change to the views since it was put.
+  StatusOr<std::optional<DerivedEntry>> GetDerived(const std::string& name);
+  // Stores or replaces the named entry. kInvalidArgument for an empty name.
+  Status PutDerived(const std::string& name, const std::string& key,
+                    const std::string& data);
 
   // Creates the object on first use. The view is stored once per
   // (object, content_hash); a repeat returns the existing id, created=false.
