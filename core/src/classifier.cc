@@ -1200,8 +1200,23 @@ Status ModelSet::LoadPrepared(std::string_view bytes) {
          {&p.cal.s_vfh, &p.cal.s_geo, &p.cal.s_col, &p.cal.w_geo, &p.cal.w_col,
           &p.cal.t_vfh, &p.cal.t_geo, &p.cal.t_col, &p.cal.t_score}) {
       r.Get(v);
-      if (std::isnan(*v))
+      if (std::isnan(*v)) {
         return DataLossError("prepared-models snapshot holds NaN");
+      }
+    }
+    // What Calibrate can produce: finite positive scales, weights in [0, 1],
+    // non-negative (possibly infinite) thresholds.
+    const Calibration& c = p.cal;
+    const bool scales = std::isfinite(c.s_vfh) && c.s_vfh > 0.0 &&
+                        std::isfinite(c.s_geo) && c.s_geo > 0.0 &&
+                        std::isfinite(c.s_col) && c.s_col > 0.0;
+    const bool weights =
+        c.w_geo >= 0.0 && c.w_geo <= 1.0 && c.w_col >= 0.0 && c.w_col <= 1.0;
+    const bool thresholds =
+        c.t_vfh >= 0.0 && c.t_geo >= 0.0 && c.t_col >= 0.0 && c.t_score >= 0.0;
+    if (r.ok() && !(scales && weights && thresholds)) {
+      return DataLossError(
+          "prepared-models snapshot has a calibration out of range");
     }
     if (p.metric < 0 || p.metric >= static_cast<int>(kAllMetrics.size()) ||
         p.stages < 0 ||

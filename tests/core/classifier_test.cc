@@ -549,6 +549,24 @@ TEST(ClassifierTest, PreparedSnapshotRestoresTheSameResults) {
       ExpectSameRecognition(*got, *want);
     }
   }
+  // Damaged bytes (fixed seed, one to four flipped bytes anywhere, lists
+  // included): refused with kDataLoss/kInvalidArgument/kFailedPrecondition,
+  // or taken (a flipped centroid still makes valid lists); never a crash,
+  // and the set answers afterwards either way.
+  std::mt19937 flips(2026);
+  for (int round = 0; round < 48; ++round) {
+    std::string b = bytes;
+    const int n = 1 + static_cast<int>(flips() % 4);
+    for (int i = 0; i < n; ++i)
+      b[flips() % b.size()] ^= char(1 + flips() % 255);
+    const Status s = restored.LoadPrepared(b);
+    EXPECT_TRUE(s.ok() || s.code() == StatusCode::kDataLoss ||
+                s.code() == StatusCode::kInvalidArgument ||
+                s.code() == StatusCode::kFailedPrecondition)
+        << s;
+    auto r = restored.Classify(queries.View(Specs()[0]), opt);
+    EXPECT_TRUE(r.ok()) << r.status();
+  }
   // A change makes the taken-back calibration stale, as a computed one.
   Generator more(5);
   ASSERT_TRUE(restored.Add({999999, "mug_small", more.View(Specs()[0])}).ok());
@@ -600,6 +618,12 @@ TEST(ClassifierTest, PreparedSnapshotThatDoesNotFitIsRefusedAndChangesNothing) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     std::memcpy(&b[b.size() - sizeof(double)], &nan, sizeof(double));
     expect_refused(b, StatusCode::kDataLoss, "a NaN threshold");
+  }
+  {
+    std::string b = bytes;
+    const double negative = -1.0;  // the first figure: the VFH scale
+    std::memcpy(&b[b.size() - 9 * sizeof(double)], &negative, sizeof(double));
+    expect_refused(b, StatusCode::kDataLoss, "a negative scale");
   }
   {
     ModelSet fewer;
