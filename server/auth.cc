@@ -180,4 +180,11 @@ Denial CheckAccess(const Authorizer* authorizer,
   return Denial(ctx, ToGrpcStatus(s));
 }
 
+Denial CheckAccess(const AuthorizerSlot* slot, grpc::CallbackServerContext* ctx,
+                   Access access, const char* method) {
+  if (slot == nullptr) return Denial();
+  const std::shared_ptr<const Authorizer> current = slot->Get();
+  return CheckAccess(current.get(), ctx, access, method);
+}
+
 }  // namespace mugshot::server

@@ -22,6 +22,8 @@
 #include <array>
 #include <cstddef>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 #include <type_traits>
@@ -47,7 +49,9 @@ inline constexpr const char* kTokenFileHelp =
     "512 printable ASCII characters without spaces (e.g. `openssl rand -hex\n"
     "32`). `#` starts a comment line; blank lines are ignored; a token may\n"
     "appear once. Clients send `authorization: Bearer <token>`. A file with\n"
-    "no token or with a bad line stops mugshotd (exit 1) naming the line.\n";
+    "no token or with a bad line stops mugshotd (exit 1) naming the line.\n"
+    "SIGHUP re-reads the file (token rotation without a restart); if it no\n"
+    "longer parses, the tokens in force stay and the error is logged.\n";
 
 // An immutable set of tokens with their roles. Only SHA-256 digests of the
 // tokens are kept, and a presented token is compared with every digest in
@@ -131,10 +135,38 @@ class Denial {
   grpc::Status status_;
 };
 
+// The Authorizer in force, replaceable while the server runs: SIGHUP makes
+// mugshotd re-read --auth-token-file and Set the result (a file that does
+// not parse keeps the old tokens). Ownership: shares the Authorizers it
+// hands out, so a call keeps checking against the set it read even when a
+// reload replaces it meanwhile. Thread-safety: Get and Set may be called
+// concurrently from any thread.
+class AuthorizerSlot {
+ public:
+  explicit AuthorizerSlot(std::shared_ptr<const Authorizer> authorizer)
+      : current_(std::move(authorizer)) {}
+  std::shared_ptr<const Authorizer> Get() const {
+    std::lock_guard lock(mu_);
+    return current_;
+  }
+  void Set(std::shared_ptr<const Authorizer> authorizer) {
+    std::lock_guard lock(mu_);
+    current_ = std::move(authorizer);
+  }
+
+ private:
+  mutable std::mutex mu_;
+  std::shared_ptr<const Authorizer> current_;
+};
+
 // A null authorizer (no --auth-token-file) allows everything. A refusal is
 // logged (method, peer, code; never the token).
 Denial CheckAccess(const Authorizer* authorizer,
                    grpc::CallbackServerContext* ctx, Access access,
                    const char* method);
+// The same against the slot's current authorizer; a null slot allows
+// everything.
+Denial CheckAccess(const AuthorizerSlot* slot, grpc::CallbackServerContext* ctx,
+                   Access access, const char* method);
 
 }  // namespace mugshot::server

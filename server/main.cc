@@ -143,6 +143,7 @@ int Run(int argc, char** argv) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGHUP);  // reloads --auth-token-file
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   // Before the database: a bad certificate or token file fails fast, and
@@ -175,7 +176,10 @@ int Run(int argc, char** argv) {
   mugshot::server::ServiceConfig config;
   config.version = MUGSHOT_VERSION;
   config.max_message_bytes = static_cast<uint64_t>(max_message_mb) << 20;
-  config.authorizer = access.authorizer;
+  if (access.authorizer) {
+    config.authorizer =
+        std::make_shared<mugshot::server::AuthorizerSlot>(access.authorizer);
+  }
   config.replica_of = replica_of;
 
   std::size_t reindexed = 0;
@@ -251,7 +255,29 @@ int Run(int argc, char** argv) {
                queue_limit, max_message_mb);
 
   int sig = 0;
-  sigwait(&signals, &sig);
+  for (;;) {
+    sigwait(&signals, &sig);
+    if (sig != SIGHUP) break;
+    // Token rotation without a restart. A file that does not parse keeps
+    // the tokens in force: a typo must not lock every client out.
+    if (!config.authorizer) {
+      spdlog::warn("SIGHUP: no --auth-token-file to reload");
+      continue;
+    }
+    auto reloaded =
+        mugshot::server::Authorizer::FromFile(access_flags.token_file);
+    if (!reloaded.ok()) {
+      spdlog::error("SIGHUP: kept the previous tokens: {}",
+                    reloaded.status().message());
+      continue;
+    }
+    config.authorizer->Set(std::make_shared<const mugshot::server::Authorizer>(
+        std::move(reloaded).value()));
+    spdlog::info("SIGHUP: reloaded {}: {} read, {} write tokens",
+                 access_flags.token_file,
+                 config.authorizer->Get()->read_tokens(),
+                 config.authorizer->Get()->write_tokens());
+  }
   spdlog::info("signal {} received: shutting down", sig);
   replication->BeginShutdown();  // ends the never-ending WatchViews streams
   // Stop accepting; in-flight calls finish (the pool keeps running so that

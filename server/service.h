@@ -36,7 +36,7 @@
 
 namespace mugshot::server {
 
-class Authorizer;      // auth.h
+class AuthorizerSlot;  // auth.h
 class ReplicationHub;  // replication.h
 
 struct ServiceConfig {
@@ -45,8 +45,9 @@ struct ServiceConfig {
   wire::Limits limits;
   PipelineOptions defaults;
   // Bearer-token check at the top of every handler (auth.h); null (no
-  // --auth-token-file) lets every caller in.
-  std::shared_ptr<const Authorizer> authorizer;
+  // --auth-token-file) lets every caller in. A slot, so that SIGHUP can
+  // replace the tokens while calls run.
+  std::shared_ptr<AuthorizerSlot> authorizer;
   // Non-empty: a read replica of this writer HOST:PORT (follower.h); every
   // write RPC is refused with FAILED_PRECONDITION.
   std::string replica_of;

@@ -5,7 +5,9 @@
 // checked for its exact status code and for leaving the database unchanged.
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
+#include <signal.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -16,8 +18,8 @@
 #include <vector>
 
 #include "../support/server_process.h"
-#include "mugshot/client/client.h"
 #include "client_views.h"
+#include "mugshot/client/client.h"
 
 namespace mugshot::client {
 namespace {
@@ -430,6 +432,76 @@ TEST_F(AccessTest, WriteTokenMayWrite) {
   ASSERT_TRUE(deleted.ok()) << deleted.status();
   EXPECT_EQ(*deleted, 1u);
   EXPECT_TRUE(ViewCounts(*writer).empty());
+}
+
+// Token rotation without a restart: SIGHUP re-reads the token file. The
+// new tokens work and the dropped ones are refused from then on; a file
+// that no longer parses keeps the tokens in force (and the server up).
+TEST_F(AccessTest, SighupReloadsTheTokenFileAndKeepsItWhenItIsBad) {
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--auth-token-file", tokens_}));
+  constexpr char kNewWrite[] = "n3w-write-00112233445566778899aabbccdd";
+  // Waits until the server logged `line` once more than `before` times.
+  auto signal_and_wait = [&](const std::string& line) {
+    auto count = [&] {
+      const std::string log = server_.log();
+      std::size_t n = 0;
+      for (auto at = log.find(line); at != std::string::npos;
+           at = log.find(line, at + 1)) {
+        ++n;
+      }
+      return n;
+    };
+    const std::size_t before = count();
+    ASSERT_EQ(kill(server_.pid(), SIGHUP), 0);
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (count() == before && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_GT(count(), before) << server_.log();
+  };
+  auto old_writer = Make(WithToken(kWriteToken));
+  auto reader = Make(WithToken(kReadToken));
+  auto new_writer = Make(WithToken(kNewWrite));
+  ASSERT_TRUE(old_writer->AddView("can", Cluster(Shape::kCylinder, 1)).ok());
+  EXPECT_EQ(new_writer->GetInfo().status().code(),
+            StatusCode::kUnauthenticated);
+
+  // The write token rotated, the read token kept.
+  WriteFile(tokens_, "read " + std::string(kReadToken) + "\nwrite " +
+                         std::string(kNewWrite) + "\n");
+  ASSERT_NO_FATAL_FAILURE(
+      signal_and_wait("SIGHUP: reloaded " + tokens_ + ": 1 read, 1 write"));
+  EXPECT_EQ(old_writer->AddView("box", Cluster(Shape::kBox, 2)).status().code(),
+            StatusCode::kUnauthenticated);
+  ASSERT_TRUE(new_writer->AddView("box", Cluster(Shape::kBox, 2)).ok());
+  EXPECT_EQ(ViewCounts(*reader),
+            (std::map<std::string, uint32_t>{{"box", 1}, {"can", 1}}));
+
+  // A broken file (a bad line) changes nothing.
+  WriteFile(tokens_, "admin " + std::string(kWriteToken) + "\n");
+  ASSERT_NO_FATAL_FAILURE(signal_and_wait("SIGHUP: kept the previous tokens"));
+  EXPECT_TRUE(new_writer->AddView("ball", Cluster(Shape::kSphere, 3)).ok());
+  EXPECT_EQ(old_writer->GetInfo().status().code(),
+            StatusCode::kUnauthenticated);
+  EXPECT_TRUE(reader->GetInfo().ok());
+}
+
+// Without --auth-token-file SIGHUP only logs: nothing to reload, nothing
+// changes, the server stays up.
+TEST_F(AccessTest, SighupWithoutATokenFileChangesNothing) {
+  ASSERT_NO_FATAL_FAILURE(StartServer({}));
+  ASSERT_EQ(kill(server_.pid(), SIGHUP), 0);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (!Contains(server_.log(), "SIGHUP: no --auth-token-file") &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(Contains(server_.log(), "SIGHUP: no --auth-token-file"))
+      << server_.log();
+  auto anyone = Make({});
+  EXPECT_TRUE(anyone->AddView("can", Cluster(Shape::kCylinder, 1)).ok());
 }
 
 TEST_F(AccessTest, TokenIsSentOnAnInjectedChannel) {
