@@ -544,6 +544,50 @@ TEST(SegmentSceneOrganizedTest, SmallObjectAtLowResolutionIsKept) {
       box_pixels, organized->objects[0].indices.size());
 }
 
+// The hosted rule of ChooseCandidate: a table top (a slab on legs the ray
+// caster does not draw, 0.45 m above the floor) seen beside much more floor,
+// with one object whose lowest visible point is 6 cm above the slab (as a
+// sitting teddy's is, seen steeply). Nothing touches either plane, so
+// neither "supports" objects and the floor has far more points; the slab
+// wins because it hosts an object's weight and the floor supports none, and
+// the object is found.
+TEST(SegmentSceneOrganizedTest, TopSurfaceHostingAnObjectBeatsABiggerFloor) {
+  constexpr float kFloorY = 0.75f;  // below the camera
+  const std::vector<PinholeFrame::Box> boxes = {
+      {-0.15f, 0.15f, 0.90f, 1.30f, 0.03f, 0.42f},  // slab, top 0.45 m up
+      {-0.04f, 0.04f, 1.00f, 1.08f, 0.10f, 0.51f},  // 6 cm above the slab
+  };
+  const PinholeFrame frame(320, 240, kFloorY, boxes);
+  long floor_pixels = 0, object_pixels = 0;
+  for (size_t i = 0; i < frame.cloud.size(); ++i) {
+    if (!std::isfinite(frame.cloud[i].z)) continue;
+    floor_pixels += frame.box_of[i] < 0 ? 1 : 0;
+    object_pixels += frame.box_of[i] == 1 ? 1 : 0;
+  }
+  ASSERT_GT(object_pixels, SegmentationOptions{}.min_cluster_points);
+  auto result = SegmentScene(frame.cloud, SegmentationOptions{});
+  ASSERT_TRUE(result.ok()) << result.status();
+  const Eigen::Vector4f plane = result->plane.coefficients;
+  EXPECT_GT(plane.head<3>().dot(Eigen::Vector3f(0, -1, 0)), 0.999f);
+  // Within the inlier band: the slab's front face rows near its top
+  // count as inliers too.
+  EXPECT_NEAR(plane[3], kFloorY - 0.45f,
+              SegmentationOptions{}.plane_distance_threshold_m)
+      << "the slab's top";
+  ASSERT_EQ(result->objects.size(), 1u);
+  int on_object = 0;
+  for (int i : result->objects[0].indices) {
+    on_object += frame.box_of[i] == 1 ? 1 : 0;
+  }
+  EXPECT_EQ(on_object, static_cast<int>(result->objects[0].indices.size()));
+  EXPECT_GE(on_object, 0.9 * object_pixels);
+  std::printf(
+      "[figure] slab over floor: floor %ld pixels, object %ld pixels, "
+      "cluster %zu points, slab inliers %d\n",
+      floor_pixels, object_pixels, result->objects[0].indices.size(),
+      result->plane.inlier_count);
+}
+
 TEST(SegmentSceneOrganizedTest, PlaneWithoutObjectsAndAllNaN) {
   const PinholeFrame empty_table(320, 240, 0.30f, {});
   auto result = SegmentScene(empty_table.cloud, SegmentationOptions{});

@@ -21,8 +21,11 @@ namespace mugshot::testing {
 // (beyond 3 m) are NaN. box_of[i] is the box pixel i shows (-1: none) and
 // box_height[i] the height of that point above the table.
 struct PinholeFrame {
+  // base: how far above the table the box's bottom floats (0: it stands on
+  // it), e.g. a table top on legs the ray caster does not draw.
   struct Box {
     float x0, x1, z0, z1, height;
+    float base = 0.0f;
   };
   Cloud cloud;
   std::vector<int> box_of;
@@ -44,8 +47,8 @@ struct PinholeFrame {
         if (ray.y() > 0) best = table_y / ray.y();  // the table plane
         for (size_t b = 0; b < boxes.size(); ++b) {
           const Box& bx = boxes[b];
-          const Eigen::Vector3f lo(bx.x0, table_y - bx.height, bx.z0);
-          const Eigen::Vector3f hi(bx.x1, table_y, bx.z1);
+          const Eigen::Vector3f lo(bx.x0, table_y - bx.base - bx.height, bx.z0);
+          const Eigen::Vector3f hi(bx.x1, table_y - bx.base, bx.z1);
           float t = 0.0f;
           if (RayHitsBox(Eigen::Vector3f::Zero(), ray, lo, hi, &t) &&
               t < best) {
