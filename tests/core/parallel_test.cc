@@ -20,6 +20,7 @@
 
 #include "mugshot/core/pipeline.h"
 #include "pinhole_frame.h"
+#include "scene_results.h"
 
 namespace mugshot::internal {
 namespace {
@@ -234,15 +235,7 @@ TEST(ParallelForTest, RecognizeSceneOnSeveralThreadsEqualsOne) {
     opt.threads = threads;
     auto par = RecognizeScene(frame.cloud, set, opt);
     ASSERT_TRUE(par.ok()) << par.status();
-    ASSERT_EQ(par->objects.size(), 4u);
-    for (std::size_t i = 0; i < 4; ++i) {
-      const ObjectResult& a = serial->objects[i];
-      const ObjectResult& b = par->objects[i];
-      EXPECT_EQ(a.indices, b.indices) << threads << " " << i;
-      EXPECT_EQ(a.descriptor.vfh, b.descriptor.vfh) << threads << " " << i;
-      EXPECT_EQ(a.recognition.label, b.recognition.label) << i;
-      EXPECT_EQ(a.recognition.confidence, b.recognition.confidence) << i;
-    }
+    testing::ExpectSameSceneResult(*serial, *par, threads);
   }
   // Each box is recognised as itself, so the slots were not shuffled.
   std::set<std::string> labels;

@@ -20,6 +20,7 @@
 #include "mugshot/core/descriptors.h"
 #include "mugshot/core/metrics.h"
 #include "mugshot/core/pipeline.h"
+#include "scene_results.h"
 #include "test_data.h"
 
 namespace mugshot {
@@ -340,16 +341,7 @@ TEST(SceneRecognitionTest, ThreadsDoNotChangeTheResult) {
     opt.threads = threads;
     auto par = RecognizeScene(scene, set, opt);
     ASSERT_TRUE(par.ok()) << par.status();
-    ASSERT_EQ(par->objects.size(), serial->objects.size()) << threads;
-    for (std::size_t i = 0; i < par->objects.size(); ++i) {
-      const ObjectResult& a = serial->objects[i];
-      const ObjectResult& b = par->objects[i];
-      EXPECT_EQ(a.indices, b.indices) << threads << " object " << i;
-      EXPECT_EQ(a.descriptor.vfh, b.descriptor.vfh) << threads << " " << i;
-      EXPECT_EQ(a.recognition.label, b.recognition.label) << i;
-      EXPECT_EQ(a.recognition.confidence, b.recognition.confidence) << i;
-      EXPECT_EQ(a.plane_box.extents, b.plane_box.extents) << i;
-    }
+    ::mugshot::testing::ExpectSameSceneResult(*serial, *par, threads);
     EXPECT_GE(par->timings.total_ms,
               par->timings.descriptors_ms + par->timings.matching_ms);
   }
