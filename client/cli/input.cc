@@ -265,10 +265,15 @@ Status CheckPcdHeader(const std::string& path) {
       return InvalidArgumentError("PCD file is shorter than its header says");
     }
   } else if (data == "binary_compressed") {
-    if (n != 0) {
-      if (have < 8 || head.size() < body + 8) {
-        return InvalidArgumentError("PCD file: compressed body truncated");
-      }
+    // PCL allocates the body's declared raw size before it compares it with
+    // the header's points, so the sizes are checked whenever a body is
+    // there, even for a header of no points (HEIGHT 0 with a 4 GB "raw"
+    // size was a fuzzer's out-of-memory).
+    const bool sized = have >= 8 && head.size() >= body + 8;
+    if (!sized && n != 0) {
+      return InvalidArgumentError("PCD file: compressed body truncated");
+    }
+    if (sized) {
       uint32_t compressed = 0, raw = 0;
       std::memcpy(&compressed, head.data() + body, 4);
       std::memcpy(&raw, head.data() + body + 4, 4);
