@@ -466,6 +466,20 @@ class PlaneFrame {
 struct Support {
   long supported = 0;  // clusters reaching down to the plane
   long hosted = 0;     // every cluster above it and inside its extent
+
+  // Counts a cluster of `weight` full-res points whose lowest point is
+  // min_height above the plane; clusters outside the size limits are not
+  // objects and count for nothing.
+  void Add(long weight, float min_height, const SegmentationOptions& options) {
+    if (weight < options.min_cluster_points ||
+        weight > options.max_cluster_points) {
+      return;
+    }
+    hosted += weight;
+    if (min_height <= options.min_object_height_m + kContactSlackM) {
+      supported += weight;
+    }
+  }
 };
 
 struct Candidate {
@@ -508,6 +522,27 @@ struct Patches {
   std::vector<Eigen::Vector2f> largest;
   std::vector<Eigen::Vector2f> joined;  // empty when nothing joins
 };
+
+// The tail of both LargestPatch versions: point i (of n, in patch[i], at
+// plane coordinates point(i)) goes to `largest` when its patch is
+// `heaviest`, and to `joined` when its patch is kept and more than one is.
+template <typename PointFn>
+Patches CollectPatches(std::size_t n, const std::vector<int>& patch,
+                       const std::vector<char>& keep, std::size_t heaviest,
+                       PointFn&& point) {
+  Patches out;
+  const bool joins =
+      std::count(keep.begin(), keep.end(), static_cast<char>(1)) > 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const bool largest = static_cast<std::size_t>(patch[i]) == heaviest;
+    const bool joined = joins && keep[patch[i]];
+    if (!largest && !joined) continue;
+    const Eigen::Vector2f q = point(i);
+    if (largest) out.largest.push_back(q);
+    if (joined) out.joined.push_back(q);
+  }
+  return out;
+}
 
 Eigen::Vector4f Orient(const Eigen::VectorXf& c) {
   Eigen::Vector4f plane(c[0], c[1], c[2], c[3]);
@@ -624,16 +659,8 @@ Patches LargestPatch(const std::vector<Eigen::Vector2f>& projected,
   const std::vector<char> keep = ChooseTablePatches(points, &weights);
   const size_t heaviest = static_cast<size_t>(
       std::max_element(weights.begin(), weights.end()) - weights.begin());
-  Patches out;
-  const bool joins =
-      std::count(keep.begin(), keep.end(), static_cast<char>(1)) > 1;
-  for (size_t i = 0; i < projected.size(); ++i) {
-    if (static_cast<size_t>(patch[i]) == heaviest) {
-      out.largest.push_back(projected[i]);
-    }
-    if (joins && keep[patch[i]]) out.joined.push_back(projected[i]);
-  }
-  return out;
+  return CollectPatches(projected.size(), patch, keep, heaviest,
+                        [&](size_t i) { return projected[i]; });
 }
 
 // Fits up to kMaxPlaneCandidates planes, each on what the previous ones left.
@@ -870,16 +897,10 @@ Support SupportedWeight(const Grid& grid, const std::vector<Candidate>& cands,
     if (j == which) continue;
     for (int v : cands[j].inliers) excluded[v] = 1;
   }
-  const float contact = options.min_object_height_m + kContactSlackM;
   Support out;
   for (const auto& c :
        ClusterVoxels(grid, *cands[which].frame, options, &excluded)) {
-    if (c.weight < options.min_cluster_points ||
-        c.weight > options.max_cluster_points) {
-      continue;
-    }
-    out.hosted += c.weight;
-    if (c.min_height <= contact) out.supported += c.weight;
+    out.Add(c.weight, c.min_height, options);
   }
   return out;
 }
@@ -1367,15 +1388,9 @@ Patches LargestPatchOrganized(const Cloud& scene, const Samples& s,
   for (size_t i = 1; i < points.size(); ++i) {
     if (points[i].size() > points[heaviest].size()) heaviest = i;
   }
-  Patches out;
-  const bool joins =
-      std::count(keep.begin(), keep.end(), static_cast<char>(1)) > 1;
-  for (size_t i = 0; i < inliers.size(); ++i) {
-    const Eigen::Vector2f q = frame.Project(s.pt[inliers[i]]);
-    if (static_cast<size_t>(patch[i]) == heaviest) out.largest.push_back(q);
-    if (joins && keep[patch[i]]) out.joined.push_back(q);
-  }
-  return out;
+  return CollectPatches(inliers.size(), patch, keep, heaviest, [&](size_t i) {
+    return frame.Project(s.pt[inliers[i]]);
+  });
 }
 
 // FitCandidates on the samples: inliers are sample cells, weights are
@@ -1689,16 +1704,10 @@ Support SupportedWeightOrganized(const Samples& s,
   const auto clusters = ClusterGrid(
       s.w, s.h, cells, [&](int i) { return s.pt[i]; }, frame, support_options,
       &label);
-  const float contact = options.min_object_height_m + kContactSlackM;
   Support out;
   for (const PixelCluster& c : clusters) {
-    const long weight = std::lround(static_cast<double>(c.points) * s.scale);
-    if (weight < options.min_cluster_points ||
-        weight > options.max_cluster_points) {
-      continue;
-    }
-    out.hosted += weight;
-    if (c.min_height <= contact) out.supported += weight;
+    out.Add(std::lround(static_cast<double>(c.points) * s.scale), c.min_height,
+            options);
   }
   return out;
 }
