@@ -38,7 +38,8 @@ Follower::Follower(db::Database* db, ModelSet* models, std::mutex* write_mu,
     : db_(db),
       models_(models),
       write_mu_(write_mu),
-      options_(std::move(options)) {}
+      options_(std::move(options)),
+      token_(options_.token) {}
 
 Follower::~Follower() { Stop(); }
 
@@ -122,8 +123,20 @@ void Follower::Run() {
 
 Status Follower::FollowOnce(v1::Mugshot::Stub& stub, bool* made_contact) {
   grpc::ClientContext ctx;
-  if (!options_.token.empty()) {
-    ctx.AddMetadata("authorization", "Bearer " + options_.token);
+  if (!options_.token_file.empty()) {
+    auto token = ReadReplicaToken(options_.token_file);
+    if (token.ok()) {
+      if (*token != token_) {
+        spdlog::info("replica: using the new token in {}", options_.token_file);
+      }
+      token_ = std::move(token).value();
+    } else {
+      spdlog::warn("replica: kept the previous token: {}",
+                   token.status().message());
+    }
+  }
+  if (!token_.empty()) {
+    ctx.AddMetadata("authorization", "Bearer " + token_);
   }
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -316,6 +329,23 @@ StatusOr<std::shared_ptr<grpc::ChannelCredentials>> ReplicaCredentials(
 
 }  // namespace
 
+StatusOr<std::string> ReadReplicaToken(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  while (in && std::getline(in, line)) {
+    while (!line.empty() &&
+           std::isspace(static_cast<unsigned char>(line.back()))) {
+      line.pop_back();
+    }
+    if (!line.empty()) break;
+  }
+  if (line.empty()) {
+    return InvalidArgumentError("--replica-token-file " + path +
+                                " is unreadable or holds no token");
+  }
+  return line;
+}
+
 StatusOr<std::unique_ptr<Replication>> SetUpReplication(
     db::Database* db, ModelSet* models, MugshotService* service,
     const std::string& descriptor_settings, uint64_t max_message_bytes,
@@ -340,20 +370,9 @@ StatusOr<std::unique_ptr<Replication>> SetUpReplication(
     options.descriptor_settings = descriptor_settings;
     options.max_message_bytes = max_message_bytes;
     if (!replica_token_file.empty()) {
-      std::ifstream in(replica_token_file);
-      std::string line;
-      while (in && std::getline(in, line)) {
-        while (!line.empty() &&
-               std::isspace(static_cast<unsigned char>(line.back())))
-          line.pop_back();
-        if (!line.empty()) break;
-      }
-      if (line.empty()) {
-        return InvalidArgumentError("--replica-token-file " +
-                                    replica_token_file +
-                                    " is unreadable or holds no token");
-      }
-      options.token = line;
+      MUGSHOT_ASSIGN_OR_RETURN(options.token,
+                               ReadReplicaToken(replica_token_file));
+      options.token_file = replica_token_file;
     }
     if (replica_tls.enabled()) {
       MUGSHOT_ASSIGN_OR_RETURN(options.credentials,

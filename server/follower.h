@@ -53,6 +53,11 @@ class Follower {
     uint64_t max_message_bytes = 64ull << 20;
     // Sent as `authorization: Bearer <token>` when non-empty.
     std::string token;
+    // When non-empty, re-read (ReadReplicaToken) before every connection
+    // attempt, so a token rotated on the writer is picked up by updating
+    // this file, without restarting the replica; an unreadable or empty
+    // file keeps the token last read (logged).
+    std::string token_file;
     std::chrono::milliseconds max_backoff{5000};
     std::chrono::milliseconds stall_timeout{10000};
     // Called after each applied change (e.g. ReplicationHub::Notify, so a
@@ -88,6 +93,9 @@ class Follower {
   ModelSet* const models_;
   std::mutex* const write_mu_;
   const Options options_;
+  // The bearer token in use (options_.token, then what options_.token_file
+  // says); read and written by the following thread only (FollowOnce).
+  std::string token_;
 
   mutable std::mutex mu_;
   std::condition_variable cv_;
@@ -131,6 +139,11 @@ struct ReplicaTls {
   std::string ca, cert, key;
   bool enabled() const { return !ca.empty() || !cert.empty(); }
 };
+
+// The replica's bearer token: the first non-empty line of `path`, trailing
+// blanks trimmed. kInvalidArgument for an unreadable file or one without a
+// token.
+StatusOr<std::string> ReadReplicaToken(const std::string& path);
 
 // Reads the writer's database id (creating it) or, on a replica, the token
 // file and TLS files; creates the hub and follower and registers them with

@@ -118,7 +118,8 @@ int Run(int argc, char** argv) {
                  "FAILED_PRECONDITION (docs/DEPLOY.md, Read replicas)");
   app.add_option("--replica-token-file", replica_token_file,
                  "file whose first line is the bearer token (role read) the "
-                 "replica sends to a writer that runs --auth-token-file");
+                 "replica sends to a writer that runs --auth-token-file; "
+                 "re-read at every reconnect (token rotation)");
   mugshot::server::ReplicaTls replica_tls;
   app.add_option("--replica-tls-ca", replica_tls.ca,
                  "PEM CA that verifies a writer running TLS (turns on TLS "

@@ -487,6 +487,53 @@ TEST_F(AccessTest, SighupReloadsTheTokenFileAndKeepsItWhenItIsBad) {
   EXPECT_TRUE(reader->GetInfo().ok());
 }
 
+// A replica re-reads --replica-token-file whenever it (re)connects: after
+// the writer's read token was rotated (the writer here restarted on the
+// same port with the new file, which also breaks the replica's stream), the
+// replica follows again with the new token from its updated file.
+TEST_F(AccessTest, ReplicaPicksUpARotatedTokenFromItsFileOnReconnect) {
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--auth-token-file", tokens_}));
+  const int port = server_.port();
+  const std::string replica_token = (tmp_.path() / "replica.token").string();
+  WriteFile(replica_token, std::string(kReadToken) + "\n");
+  ServerProcess replica;
+  ASSERT_TRUE(replica.Start(tmp_.path() / "replica.db",
+                            {"--replica-of", server_.address(),
+                             "--replica-token-file", replica_token}))
+      << replica.log();
+  ClientOptions plain;
+  plain.timeout = std::chrono::milliseconds(20'000);
+  auto reader = Client::Create(replica.address(), plain);
+  auto wait_for = [&](const std::string& object) {
+    std::map<std::string, uint32_t> seen;
+    for (int i = 0; i < 300 && seen[object] != 1; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      seen = ViewCounts(*reader);
+    }
+    return seen[object] == 1;
+  };
+  ASSERT_TRUE(Make(WithToken(kWriteToken))
+                  ->AddView("can", Cluster(Shape::kCylinder, 1))
+                  .ok());
+  ASSERT_TRUE(wait_for("can")) << replica.log();
+
+  constexpr char kNewRead[] = "n3w-read-00112233445566778899aabbccdd";
+  WriteFile(tokens_, "read " + std::string(kNewRead) + "\nwrite " +
+                         std::string(kWriteToken) + "\n");
+  WriteFile(replica_token, std::string(kNewRead) + "\n");
+  ASSERT_EQ(server_.Stop(), 0) << server_.log();
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--auth-token-file", tokens_, "--listen",
+                                       "127.0.0.1:" + std::to_string(port)}));
+  ASSERT_EQ(server_.port(), port);
+  ASSERT_TRUE(Make(WithToken(kWriteToken))
+                  ->AddView("box", Cluster(Shape::kBox, 2))
+                  .ok());
+  EXPECT_TRUE(wait_for("box")) << replica.log();
+  EXPECT_TRUE(Contains(replica.log(), "replica: using the new token in"))
+      << replica.log();
+  EXPECT_EQ(replica.Stop(), 0) << replica.log();
+}
+
 // Without --auth-token-file SIGHUP only logs: nothing to reload, nothing
 // changes, the server stays up.
 TEST_F(AccessTest, SighupWithoutATokenFileChangesNothing) {
