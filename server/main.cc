@@ -272,12 +272,12 @@ int Run(int argc, char** argv) {
                     reloaded.status().message());
       continue;
     }
-    config.authorizer->Set(std::make_shared<const mugshot::server::Authorizer>(
-        std::move(reloaded).value()));
+    auto tokens = std::make_shared<const mugshot::server::Authorizer>(
+        std::move(reloaded).value());
     spdlog::info("SIGHUP: reloaded {}: {} read, {} write tokens",
-                 access_flags.token_file,
-                 config.authorizer->Get()->read_tokens(),
-                 config.authorizer->Get()->write_tokens());
+                 access_flags.token_file, tokens->read_tokens(),
+                 tokens->write_tokens());
+    config.authorizer->Set(std::move(tokens));
   }
   spdlog::info("signal {} received: shutting down", sig);
   replication->BeginShutdown();  // ends the never-ending WatchViews streams

@@ -133,35 +133,34 @@ StatusOr<std::string> PreparedKey(db::Database& db,
          " descriptors=" + options.Fingerprint();
 }
 
-bool RestorePrepared(db::Database& db, ModelSet& models,
+void RestorePrepared(db::Database& db, ModelSet& models,
                      const std::string& key) {
   const auto t0 = std::chrono::steady_clock::now();
   auto entry = db.GetDerived(kPreparedEntry);
   if (!entry.ok()) {
     spdlog::warn("prepared-models snapshot not read: {}",
                  entry.status().ToString());
-    return false;
+    return;
   }
-  if (!entry->has_value()) return false;
+  if (!entry->has_value()) return;
   if ((*entry)->key != key) {
     spdlog::info(
         "prepared-models snapshot is stale ({}, the views: {}); "
         "recomputing",
         (*entry)->key, key);
-    return false;
+    return;
   }
   Status s = models.LoadPrepared((*entry)->data);
   if (!s.ok()) {
     spdlog::warn("prepared-models snapshot not used: {}; recomputing",
                  s.ToString());
-    return false;
+    return;
   }
   const double ms = std::chrono::duration<double, std::milli>(
                         std::chrono::steady_clock::now() - t0)
                         .count();
   spdlog::info("prepared-models snapshot restored in {:.0f} ms ({} bytes)", ms,
                (*entry)->data.size());
-  return true;
 }
 
 Status SavePrepared(db::Database& db, const ModelSet& models,

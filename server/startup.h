@@ -48,9 +48,10 @@ StatusOr<std::string> PreparedKey(db::Database& db,
                                   const DescriptorOptions& options);
 
 // Takes back the stored snapshot (ModelSet::LoadPrepared) when its key is
-// `key`. Returns whether it did; a missing, stale or unreadable snapshot is
-// logged and ignored (Prepare then recomputes): it is only a cache.
-bool RestorePrepared(db::Database& db, ModelSet& models,
+// `key`. A missing, stale or unreadable snapshot is logged and ignored
+// (Prepare then recomputes): it is only a cache. ModelSet::IsPrepared tells
+// afterwards whether anything is left to compute.
+void RestorePrepared(db::Database& db, ModelSet& models,
                      const std::string& key);
 
 // Stores the models' snapshot under `key`. A failure (a read-only file, a

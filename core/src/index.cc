@@ -536,6 +536,26 @@ struct VfhIndex::Impl {
     log_values.reset();
   }
 
+  // Makes c the sqrt space's lists: renumbers the rows in its order
+  // (Reorder), computes its raw-space means unless they came with it, and
+  // installs it as clusters[0]. Call with mu held exclusively and tree_mu
+  // held. An exception (out of memory) drops every tree and list, leaving
+  // an index that rebuilds them lazily, and comes back as INTERNAL.
+  Status InstallClusters(std::unique_ptr<Clusters> c,
+                         bool raw_centroids_known) {
+    try {
+      Reorder(c.get());
+      if (!raw_centroids_known) c->ComputeRawCentroids(values.data());
+      clusters[0] = std::move(c);
+    } catch (const std::exception& e) {
+      DropTrees();
+      DropClusters();
+      return InternalError(std::string("installing the clusters failed: ") +
+                           e.what());
+    }
+    return OkStatus();
+  }
+
   std::vector<Neighbor> SearchClusters(const Clusters& cl,
                                        const std::vector<float>& query,
                                        const std::vector<int>& q_nonzero,
@@ -901,17 +921,14 @@ Status VfhIndex::Prepare() const {
   Impl& im = *impl_;
   std::lock_guard tl(im.tree_mu);
   if (im.live() > im.options.exact_search_max && !im.clusters[0]) {
+    std::unique_ptr<Clusters> c;
     try {
-      auto c = BuildClusters(im.sqrt_values.data(), im.dim, im.dead);
-      im.Reorder(c.get());
-      c->ComputeRawCentroids(im.values.data());
-      im.clusters[0] = std::move(c);
+      c = BuildClusters(im.sqrt_values.data(), im.dim, im.dead);
     } catch (const std::exception& e) {
-      im.DropTrees();
-      im.DropClusters();
       return InternalError(std::string("building the clusters failed: ") +
                            e.what());
     }
+    return im.InstallClusters(std::move(c), /*raw_centroids_known=*/false);
   }
   return OkStatus();
 }
@@ -1002,17 +1019,8 @@ Status VfhIndex::ImportLists(const Lists& lists) {
     }
   }
   std::lock_guard tl(im.tree_mu);
-  try {
-    im.DropClusters();
-    im.Reorder(c.get());
-    im.clusters[0] = std::move(c);
-  } catch (const std::exception& e) {
-    im.DropTrees();
-    im.DropClusters();
-    return InternalError(std::string("importing the lists failed: ") +
-                         e.what());
-  }
-  return OkStatus();
+  im.DropClusters();
+  return im.InstallClusters(std::move(c), /*raw_centroids_known=*/true);
 }
 
 StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
