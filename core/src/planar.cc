@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
 
 namespace mugshot {
@@ -15,35 +16,87 @@ double Cross(const Vec2& o, const Vec2& a, const Vec2& b) {
   return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
 }
 
+// A type, not a function: std::sort inlines a functor's call, not a
+// function pointer's.
+struct LessXY {
+  bool operator()(const Vec2& a, const Vec2& b) const {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  }
+};
+
+// Sorts the points by x, then y, as the monotone chain wants them, after
+// dropping points that cannot be hull vertices, exactly. Cut the box of the
+// points into C columns of width wx (and C rows of height wy). Let v be a
+// vertex with outward normal n, n . q < n . v for every other point q. If
+// |n_y| >= |n_x| and n_y > 0, a point q of v's column (|q.x - v.x| < wx)
+// with q.y >= v.y + wx would give n . (q - v) > -|n_x| wx + n_y wx >= 0, so
+// v lies within wx below its column's highest point (the other three cases
+// likewise). Keeping the points within that band of their column's or row's
+// extremes therefore keeps every vertex, and the hull is unchanged. The
+// column index is monotone in x, so a counting sort by column followed by
+// small sorts within each column sorts the survivors. Hulls of a frame's
+// clusters (~50 hulls of 10^2-10^4 points, about 10^5 in all) were ~17 % of
+// a Classify's CPU, most of it in the full sort.
+void SortForChain(std::vector<Vec2>* pts) {
+  const std::size_t n = pts->size();
+  auto plain = [pts] { std::sort(pts->begin(), pts->end(), LessXY()); };
+  if (n < 256) return plain();
+  Vec2 lo = (*pts)[0], hi = (*pts)[0];
+  for (const Vec2& p : *pts) {
+    if (!p.allFinite()) return plain();  // no bucket for it
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const int c = static_cast<int>(
+      std::clamp(std::sqrt(static_cast<double>(n)), 16.0, 1024.0));
+  const double wx = (hi.x() - lo.x()) / c, wy = (hi.y() - lo.y()) / c;
+  if (!(wx > 0.0) || !(wy > 0.0) || !std::isfinite(wx) || !std::isfinite(wy)) {
+    return plain();  // collinear along an axis
+  }
+  const double ix = 1.0 / wx, iy = 1.0 / wy;
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> col_lo(c, inf), col_hi(c, -inf), row_lo(c, inf),
+      row_hi(c, -inf);
+  std::vector<uint16_t> col(n), row(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec2& p = (*pts)[k];
+    const int i = std::clamp(static_cast<int>((p.x() - lo.x()) * ix), 0, c - 1);
+    const int j = std::clamp(static_cast<int>((p.y() - lo.y()) * iy), 0, c - 1);
+    col[k] = static_cast<uint16_t>(i);
+    row[k] = static_cast<uint16_t>(j);
+    col_lo[i] = std::min(col_lo[i], p.y());
+    col_hi[i] = std::max(col_hi[i], p.y());
+    row_lo[j] = std::min(row_lo[j], p.x());
+    row_hi[j] = std::max(row_hi[j], p.x());
+  }
+  // Twice the proof's band: the buckets are computed in rounded arithmetic.
+  const double bx = 2.0 * wx, by = 2.0 * wy;
+  std::vector<uint32_t> start(c + 1, 0);
+  std::vector<char> keep(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec2& p = (*pts)[k];
+    const int i = col[k], j = row[k];
+    keep[k] = !(p.y() < col_hi[i] - bx && p.y() > col_lo[i] + bx &&
+                p.x() < row_hi[j] - by && p.x() > row_lo[j] + by);
+    start[i + 1] += keep[k];
+  }
+  for (int i = 0; i < c; ++i) start[i + 1] += start[i];
+  std::vector<Vec2> sorted(start[c]);
+  std::vector<uint32_t> next(start.begin(), start.end() - 1);
+  for (std::size_t k = 0; k < n; ++k) {
+    if (keep[k]) sorted[next[col[k]]++] = (*pts)[k];
+  }
+  for (int i = 0; i < c; ++i) {
+    std::sort(sorted.begin() + start[i], sorted.begin() + start[i + 1],
+              LessXY());
+  }
+  *pts = std::move(sorted);
+}
+
 }  // namespace
 
 std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
-  // Akl-Toussaint: points strictly inside the quadrilateral of the four
-  // axis-extreme points cannot be hull vertices. Dropping them first leaves
-  // the same hull but sorts a few percent of the points: the sort was ~10 %
-  // of a frame's instructions (cluster and plane hulls of 10^4-10^5 points).
-  if (pts.size() > 64) {
-    std::size_t e[4] = {0, 0, 0, 0};  // min x, min y, max x, max y
-    for (std::size_t i = 1; i < pts.size(); ++i) {
-      if (pts[i].x() < pts[e[0]].x()) e[0] = i;
-      if (pts[i].y() < pts[e[1]].y()) e[1] = i;
-      if (pts[i].x() > pts[e[2]].x()) e[2] = i;
-      if (pts[i].y() > pts[e[3]].y()) e[3] = i;
-    }
-    const Vec2 quad[4] = {pts[e[0]], pts[e[1]], pts[e[2]], pts[e[3]]};
-    auto strictly_inside = [&](const Vec2& p) {
-      for (int j = 0; j < 4; ++j) {
-        // Counter-clockwise quad; a zero-length edge keeps every point.
-        if (!(Cross(quad[j], quad[(j + 1) % 4], p) > 0.0)) return false;
-      }
-      return true;
-    };
-    pts.erase(std::remove_if(pts.begin(), pts.end(), strictly_inside),
-              pts.end());
-  }
-  std::sort(pts.begin(), pts.end(), [](const Vec2& a, const Vec2& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
+  SortForChain(&pts);
   pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
   if (pts.size() < 3) return pts;
   std::vector<Vec2> hull(2 * pts.size());
