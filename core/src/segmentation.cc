@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <exception>
 #include <limits>
 #include <memory>
@@ -1237,6 +1238,11 @@ void BuildSamples(const Cloud& scene, float max_range, Samples* s) {
 // random triples. Iterations stop as PCL's RandomSampleConsensus stops
 // (enough for kRansacConfidence given the best inlier share so far), at
 // most max_iterations.
+// Four lanes of GCC/Clang vector extensions (SSE2 on baseline x86-64).
+using RansacV4f = float __attribute__((vector_size(16)));
+using RansacV4i = int32_t __attribute__((vector_size(16)));
+using RansacV4d = double __attribute__((vector_size(32)));
+
 bool Ransac(const std::vector<Eigen::Vector3f>& pts,
             const std::vector<float>& weight, float thr, int max_iterations,
             std::mt19937* rng, Eigen::Vector4f* out) {
@@ -1252,6 +1258,32 @@ bool Ransac(const std::vector<Eigen::Vector3f>& pts,
     }
     rest[b] = rest[b + 1] + sum;
   }
+  // The points one array per axis, padded to whole blocks with NaN (never
+  // within thr), so that a hypothesis is scored four points at a time: the
+  // scalar loop was ~40 % of the plane search. Each lane computes what the
+  // scalar test did, |n.x * x + (n.y * y + n.z * z) + d| <= thr in float
+  // (Eigen's order for a 3-vector dot), and the weights of the inliers are
+  // summed in double, where a sum of up to kRansacSamplePixels float z^2
+  // (z above 2 cm) is exact in any order: scores, and so the chosen plane,
+  // are the scalar loop's.
+  static_assert(kRansacBlock % 4 == 0);
+  const std::size_t padded = static_cast<std::size_t>(blocks) * kRansacBlock;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<float> xs(padded, nan), ys(padded, nan), zs(padded, nan),
+      ws(padded, 0.0f);
+  for (int k = 0; k < n; ++k) {
+    xs[k] = pts[k].x();
+    ys[k] = pts[k].y();
+    zs[k] = pts[k].z();
+    ws[k] = weight[k];
+  }
+  auto load = [](const float* p) {
+    RansacV4f v;
+    std::memcpy(&v, p, sizeof(v));
+    return v;
+  };
+  const RansacV4i abs_mask = RansacV4i{} + 0x7fffffff;
+  const RansacV4f th = RansacV4f{} + thr;
   std::uniform_int_distribution<int> pick(0, n - 1);
   double best_score = -1;
   double needed = max_iterations;
@@ -1269,17 +1301,27 @@ bool Ransac(const std::vector<Eigen::Vector3f>& pts,
     ++iterations;
     nrm /= len;
     const float d = -nrm.dot(pts[i0]);
+    const RansacV4f vx = RansacV4f{} + nrm.x(), vy = RansacV4f{} + nrm.y(),
+                    vz = RansacV4f{} + nrm.z(), vd = RansacV4f{} + d;
     double score = 0;
     int count = 0;
     bool abandoned = false;
     for (int b = 0; b < blocks && !abandoned; ++b) {
-      const int end = std::min(n, (b + 1) * kRansacBlock);
-      for (int k = b * kRansacBlock; k < end; ++k) {
-        if (std::abs(nrm.dot(pts[k]) + d) <= thr) {
-          score += weight[k];
-          ++count;
-        }
+      RansacV4d sum{};
+      RansacV4i inside{};
+      for (std::size_t k = static_cast<std::size_t>(b) * kRansacBlock,
+                       end = k + kRansacBlock;
+           k < end; k += 4) {
+        const RansacV4f dist =
+            vx * load(&xs[k]) + (vy * load(&ys[k]) + vz * load(&zs[k])) + vd;
+        const RansacV4f a = (RansacV4f)((RansacV4i)dist & abs_mask);
+        const RansacV4i in = a <= th;  // -1 where inside, NaN never is
+        const RansacV4f w = (RansacV4f)((RansacV4i)load(&ws[k]) & in);
+        sum += __builtin_convertvector(w, RansacV4d);
+        inside -= in;
       }
+      score += (sum[0] + sum[1]) + (sum[2] + sum[3]);
+      count += inside[0] + inside[1] + inside[2] + inside[3];
       abandoned = score + rest[b + 1] <= best_score;
     }
     if (abandoned || score <= best_score) continue;

@@ -636,6 +636,45 @@ TEST(WireOrganized, PointsFromFrameIntoFillsAStridedLayout) {
             StatusCode::kInvalidArgument);
 }
 
+// The back-projection is bit-identical to the per-pixel pinhole formula,
+// (u - cx) * z / fx in float, NaN where the depth is 0, at widths that
+// leave a partial block of pixels at the end of each row.
+TEST(WireOrganized, PointsFromFrameIsThePinholeFormulaBitForBit) {
+  std::mt19937 rng(1217);
+  std::uniform_int_distribution<int> depth_mm(0, 4000);
+  for (const uint32_t width : {1u, 7u, 8u, 9u, 13u, 640u}) {
+    DepthImage d;
+    d.width = width;
+    d.height = 5;
+    for (uint32_t i = 0; i < width * d.height; ++i) {
+      const int z = depth_mm(rng);
+      d.data.push_back(static_cast<uint16_t>(z < 600 ? 0 : z));
+    }
+    const Intrinsics k{525.3f, 519.7f, 0.5f * width - 0.3f, 2.2f};
+    const float unit = 0.001f;
+    auto pts = PointsFromFrame(d, ColorImage{}, k, unit);
+    ASSERT_TRUE(pts.ok()) << pts.status();
+    for (uint32_t v = 0; v < d.height; ++v) {
+      for (uint32_t u = 0; u < width; ++u) {
+        const std::size_t i = std::size_t{v} * width + u;
+        const float* got = &pts->xyz[3 * i];
+        if (d.data[i] == 0) {
+          EXPECT_TRUE(std::isnan(got[0]) && std::isnan(got[1]) &&
+                      std::isnan(got[2]))
+              << width << " " << i;
+          continue;
+        }
+        const float z = d.data[i] * unit;
+        const float want[3] = {(static_cast<float>(u) - k.cx) * z / k.fx,
+                               (static_cast<float>(v) - k.cy) * z / k.fy, z};
+        EXPECT_EQ(std::memcmp(got, want, sizeof(want)), 0)
+            << "width " << width << " pixel " << i << ": " << got[0] << " "
+            << got[1] << " " << got[2];
+      }
+    }
+  }
+}
+
 // --- hostile input
 // ----------------------------------------------------------------------
 
