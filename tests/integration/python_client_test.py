@@ -3,7 +3,9 @@
 
 Generates Python stubs for mugshot.proto and health.proto into a temp dir
 with grpc_tools.protoc, starts the real mugshotd on a free port, and calls
-every RPC plus grpc.health.v1.Health/Check. The encoded payloads come from
+every RPC plus grpc.health.v1.Health/Check; then a second mugshotd with TLS
+(certificates made by the openssl CLI) and bearer tokens, called through a
+secure channel with per-call metadata. The encoded payloads come from
 the C++ helper mugshot_server_fixtures (Debian's Python has no zstd module,
 and the test should not copy the codec's layout).
 
@@ -214,6 +216,144 @@ class PythonClientTest(unittest.TestCase):
         self.assertNotIn("box_c", self.names())
         info = self.stub.GetInfo(pb.GetInfoRequest(), timeout=30)
         self.assertEqual((info.object_count, info.view_count), (2, 2))
+
+
+OPENSSL = "/usr/bin/openssl"
+READ_TOKEN = "py-read-token-0123456789abcdef"
+WRITE_TOKEN = "py-write-token-fedcba9876543210"
+
+
+def make_pki(d):
+    """A CA and a server certificate for IP:127.0.0.1 (EC P-256), as a
+    robot's deployment would have them; returns (ca.pem, server.pem,
+    server.key)."""
+    def run(*argv):
+        subprocess.run([OPENSSL] + list(argv), check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = lambda name: os.path.join(d, name)
+    with open(p("server.ext"), "w") as f:
+        f.write("subjectAltName=IP:127.0.0.1,DNS:localhost\n"
+                "basicConstraints=CA:FALSE\n"
+                "keyUsage=digitalSignature,keyEncipherment\n"
+                "extendedKeyUsage=serverAuth\n")
+    run("req", "-x509", "-newkey", "ec", "-pkeyopt",
+        "ec_paramgen_curve:prime256v1", "-nodes", "-keyout", p("ca.key"),
+        "-out", p("ca.pem"), "-days", "2", "-subj", "/CN=mugshot py test ca",
+        "-addext", "basicConstraints=critical,CA:TRUE",
+        "-addext", "keyUsage=critical,keyCertSign,cRLSign")
+    run("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+        "-nodes", "-keyout", p("server.key"), "-out", p("server.csr"),
+        "-subj", "/CN=localhost")
+    run("x509", "-req", "-in", p("server.csr"), "-CA", p("ca.pem"),
+        "-CAkey", p("ca.key"), "-set_serial", "2", "-days", "2",
+        "-extfile", p("server.ext"), "-out", p("server.pem"))
+    return p("ca.pem"), p("server.pem"), p("server.key")
+
+
+@unittest.skipUnless(os.access(OPENSSL, os.X_OK),
+                     OPENSSL + " is needed (apt install openssl)")
+class PythonTlsTokenTest(unittest.TestCase):
+    """A Python robot talking to mugshotd over TLS with bearer tokens, as
+    docs/DEPLOY.md sets it up: the CA verifies the server, the token's role
+    decides what a call may do."""
+
+    @classmethod
+    def setUpClass(cls):
+        import grpc
+        cls.grpc = grpc
+        cls.tmp = tempfile.mkdtemp(prefix="mugshot-pytls-")
+        stubs = os.path.join(cls.tmp, "stubs")
+        os.mkdir(stubs)
+        generate_stubs(stubs)
+        cls.pb = importlib.import_module("mugshot_pb2")
+        cls.pb_grpc = importlib.import_module("mugshot_pb2_grpc")
+        cls.hpb = importlib.import_module("health_pb2")
+        cls.hpb_grpc = importlib.import_module("health_pb2_grpc")
+        fixtures = os.path.join(cls.tmp, "fixtures")
+        os.mkdir(fixtures)
+        subprocess.run([ARGS.fixtures, fixtures], check=True)
+        with open(os.path.join(fixtures, "fixtures.json")) as f:
+            cls.meta = json.load(f)
+        with open(os.path.join(fixtures, "box_a.cluster"), "rb") as f:
+            cls.box_a = f.read()
+        cls.ca, cert, key = make_pki(cls.tmp)
+        tokens = os.path.join(cls.tmp, "tokens")
+        with open(tokens, "w") as f:
+            f.write("read %s\nwrite %s\n" % (READ_TOKEN, WRITE_TOKEN))
+        cls.server = Server(os.path.join(cls.tmp, "t.db"),
+                            ["--tls-cert", cert, "--tls-key", key,
+                             "--auth-token-file", tokens])
+        with open(cls.ca, "rb") as f:
+            creds = grpc.ssl_channel_credentials(root_certificates=f.read())
+        cls.channel = grpc.secure_channel(cls.server.address, creds)
+        cls.stub = cls.pb_grpc.MugshotStub(cls.channel)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.channel.close()
+        code = cls.server.stop()
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+        if code != 0:
+            raise AssertionError("mugshotd exited with %d" % code)
+
+    def cluster(self):
+        m = self.meta["box_a"]
+        c = self.pb.Cloud(cluster=self.pb.PackedCluster(
+            point_count=m["point_count"], quantum_m=m["quantum_m"],
+            data=self.box_a))
+        c.cluster.plane.extend(self.meta["plane"])
+        return c
+
+    @staticmethod
+    def bearer(token):
+        return (("authorization", "Bearer " + token),)
+
+    def test_1_health_is_open_and_calls_need_a_token(self):
+        health = self.hpb_grpc.HealthStub(self.channel)
+        resp = health.Check(self.hpb.HealthCheckRequest(), timeout=30)
+        self.assertEqual(resp.status, self.hpb.HealthCheckResponse.SERVING)
+        with self.assertRaises(self.grpc.RpcError) as e:
+            self.stub.ListObjects(self.pb.ListObjectsRequest(), timeout=30)
+        self.assertEqual(e.exception.code(),
+                         self.grpc.StatusCode.UNAUTHENTICATED)
+        with self.assertRaises(self.grpc.RpcError) as e:
+            self.stub.ListObjects(self.pb.ListObjectsRequest(), timeout=30,
+                                  metadata=self.bearer("not-a-token-" * 2))
+        self.assertEqual(e.exception.code(),
+                         self.grpc.StatusCode.UNAUTHENTICATED)
+
+    def test_2_roles(self):
+        req = self.pb.AddViewRequest(object="box_a", cloud=self.cluster())
+        with self.assertRaises(self.grpc.RpcError) as e:
+            self.stub.AddView(req, timeout=60,
+                              metadata=self.bearer(READ_TOKEN))
+        self.assertEqual(e.exception.code(),
+                         self.grpc.StatusCode.PERMISSION_DENIED)
+        listed = self.stub.ListObjects(self.pb.ListObjectsRequest(),
+                                       timeout=30,
+                                       metadata=self.bearer(READ_TOKEN))
+        self.assertEqual(len(listed.objects), 0)  # the refused view is not in
+
+        r = self.stub.AddView(req, timeout=60,
+                              metadata=self.bearer(WRITE_TOKEN))
+        self.assertTrue(r.created)
+        c = self.stub.Classify(self.pb.ClassifyRequest(
+            cloud=self.cluster(),
+            options=self.pb.ClassifyOptions(disable_unknown=True)),
+            timeout=60, metadata=self.bearer(READ_TOKEN))
+        self.assertEqual([o.label for o in c.objects], ["box_a"])
+
+    def test_3_plaintext_client_is_refused(self):
+        plain = self.grpc.insecure_channel(self.server.address)
+        try:
+            stub = self.pb_grpc.MugshotStub(plain)
+            with self.assertRaises(self.grpc.RpcError) as e:
+                stub.ListObjects(self.pb.ListObjectsRequest(), timeout=10,
+                                 metadata=self.bearer(READ_TOKEN))
+            self.assertEqual(e.exception.code(),
+                             self.grpc.StatusCode.UNAVAILABLE)
+        finally:
+            plain.close()
 
 
 def main():
