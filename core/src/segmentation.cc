@@ -1234,15 +1234,16 @@ void BuildSamples(const Cloud& scene, float max_range, Samples* s) {
   }
 }
 
-// Plane through the largest weight of points within thr, hypotheses from
-// random triples. Iterations stop as PCL's RandomSampleConsensus stops
-// (enough for kRansacConfidence given the best inlier share so far), at
-// most max_iterations.
-// Four lanes of GCC/Clang vector extensions (SSE2 on baseline x86-64).
+// Four lanes of GCC/Clang vector extensions (SSE2 on baseline x86-64),
+// for Ransac's scoring loop.
 using RansacV4f = float __attribute__((vector_size(16)));
 using RansacV4i = int32_t __attribute__((vector_size(16)));
 using RansacV4d = double __attribute__((vector_size(32)));
 
+// Plane through the largest weight of points within thr, hypotheses from
+// random triples. Iterations stop as PCL's RandomSampleConsensus stops
+// (enough for kRansacConfidence given the best inlier share so far), at
+// most max_iterations.
 bool Ransac(const std::vector<Eigen::Vector3f>& pts,
             const std::vector<float>& weight, float thr, int max_iterations,
             std::mt19937* rng, Eigen::Vector4f* out) {

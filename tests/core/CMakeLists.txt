@@ -11,7 +11,7 @@ mugshot_add_test(scene_refine_test SOURCES scene_refine_test.cc
   LIBS mugshot::core)
 target_include_directories(scene_refine_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
-# The convex hull and minimum-area rectangle (core/src/planar.h, internal).
+# The convex hull (core/src/planar.h, internal).
 mugshot_add_test(planar_test SOURCES planar_test.cc LIBS mugshot::core)
 target_include_directories(planar_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
 # The fork-join loop of the bulk passes (core/src/parallel.h, internal).

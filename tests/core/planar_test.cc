@@ -1,6 +1,7 @@
-// Tests of the planar helpers (internal header core/src/planar.h). The hull
-// drops interior points before sorting (DropInteriorPoints); it must return
-// exactly what a plain monotone chain over every point returns.
+// Tests of the convex hull (internal header core/src/planar.h). The hull
+// drops points that cannot be vertices before sorting (SortForChain in
+// planar.cc); it must return exactly what a plain monotone chain over every
+// point returns.
 #include "planar.h"
 
 #include <gtest/gtest.h>

@@ -58,12 +58,16 @@ class Server:
         return self.proc.wait(timeout=60)
 
 
-class PythonClientTest(unittest.TestCase):
+class ServerCase:
+    """What both test classes share: stubs generated into a temp dir, the
+    C++ fixtures, one mugshotd (started by the subclass through start())
+    and a channel to it, stopped and checked at the end."""
+
     @classmethod
-    def setUpClass(cls):
+    def prepare(cls, prefix):
         import grpc
         cls.grpc = grpc
-        cls.tmp = tempfile.mkdtemp(prefix="mugshot-pytest-")
+        cls.tmp = tempfile.mkdtemp(prefix=prefix)
         stubs = os.path.join(cls.tmp, "stubs")
         os.mkdir(stubs)
         generate_stubs(stubs)
@@ -82,8 +86,13 @@ class PythonClientTest(unittest.TestCase):
                 cls.blobs[name] = f.read()
         with open(os.path.join(fixtures, "scene.depth"), "rb") as f:
             cls.scene_depth = f.read()
-        cls.server = Server(os.path.join(cls.tmp, "t.db"))
-        cls.channel = grpc.insecure_channel(cls.server.address)
+
+    @classmethod
+    def start(cls, extra, credentials=None):
+        cls.server = Server(os.path.join(cls.tmp, "t.db"), extra)
+        cls.channel = (cls.grpc.secure_channel(cls.server.address, credentials)
+                       if credentials else
+                       cls.grpc.insecure_channel(cls.server.address))
         cls.stub = cls.pb_grpc.MugshotStub(cls.channel)
         cls.health = cls.hpb_grpc.HealthStub(cls.channel)
 
@@ -95,7 +104,6 @@ class PythonClientTest(unittest.TestCase):
         if code != 0:
             raise AssertionError("mugshotd exited with %d" % code)
 
-    # -- helpers
     def cluster(self, name, with_plane=True):
         pb = self.pb
         m = self.meta[name]
@@ -106,6 +114,14 @@ class PythonClientTest(unittest.TestCase):
             c.cluster.plane.extend(self.meta["plane"])
         return c
 
+
+class PythonClientTest(ServerCase, unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.prepare("mugshot-pytest-")
+        cls.start([])
+
+    # -- helpers
     def scene(self):
         pb = self.pb
         s = self.meta["scene"]
@@ -252,65 +268,29 @@ def make_pki(d):
 
 @unittest.skipUnless(os.access(OPENSSL, os.X_OK),
                      OPENSSL + " is needed (apt install openssl)")
-class PythonTlsTokenTest(unittest.TestCase):
+class PythonTlsTokenTest(ServerCase, unittest.TestCase):
     """A Python robot talking to mugshotd over TLS with bearer tokens, as
     docs/DEPLOY.md sets it up: the CA verifies the server, the token's role
     decides what a call may do."""
 
     @classmethod
     def setUpClass(cls):
-        import grpc
-        cls.grpc = grpc
-        cls.tmp = tempfile.mkdtemp(prefix="mugshot-pytls-")
-        stubs = os.path.join(cls.tmp, "stubs")
-        os.mkdir(stubs)
-        generate_stubs(stubs)
-        cls.pb = importlib.import_module("mugshot_pb2")
-        cls.pb_grpc = importlib.import_module("mugshot_pb2_grpc")
-        cls.hpb = importlib.import_module("health_pb2")
-        cls.hpb_grpc = importlib.import_module("health_pb2_grpc")
-        fixtures = os.path.join(cls.tmp, "fixtures")
-        os.mkdir(fixtures)
-        subprocess.run([ARGS.fixtures, fixtures], check=True)
-        with open(os.path.join(fixtures, "fixtures.json")) as f:
-            cls.meta = json.load(f)
-        with open(os.path.join(fixtures, "box_a.cluster"), "rb") as f:
-            cls.box_a = f.read()
-        cls.ca, cert, key = make_pki(cls.tmp)
+        cls.prepare("mugshot-pytls-")
+        ca, cert, key = make_pki(cls.tmp)
         tokens = os.path.join(cls.tmp, "tokens")
         with open(tokens, "w") as f:
             f.write("read %s\nwrite %s\n" % (READ_TOKEN, WRITE_TOKEN))
-        cls.server = Server(os.path.join(cls.tmp, "t.db"),
-                            ["--tls-cert", cert, "--tls-key", key,
-                             "--auth-token-file", tokens])
-        with open(cls.ca, "rb") as f:
-            creds = grpc.ssl_channel_credentials(root_certificates=f.read())
-        cls.channel = grpc.secure_channel(cls.server.address, creds)
-        cls.stub = cls.pb_grpc.MugshotStub(cls.channel)
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.channel.close()
-        code = cls.server.stop()
-        shutil.rmtree(cls.tmp, ignore_errors=True)
-        if code != 0:
-            raise AssertionError("mugshotd exited with %d" % code)
-
-    def cluster(self):
-        m = self.meta["box_a"]
-        c = self.pb.Cloud(cluster=self.pb.PackedCluster(
-            point_count=m["point_count"], quantum_m=m["quantum_m"],
-            data=self.box_a))
-        c.cluster.plane.extend(self.meta["plane"])
-        return c
+        with open(ca, "rb") as f:
+            creds = cls.grpc.ssl_channel_credentials(root_certificates=f.read())
+        cls.start(["--tls-cert", cert, "--tls-key", key,
+                   "--auth-token-file", tokens], creds)
 
     @staticmethod
     def bearer(token):
         return (("authorization", "Bearer " + token),)
 
     def test_1_health_is_open_and_calls_need_a_token(self):
-        health = self.hpb_grpc.HealthStub(self.channel)
-        resp = health.Check(self.hpb.HealthCheckRequest(), timeout=30)
+        resp = self.health.Check(self.hpb.HealthCheckRequest(), timeout=30)
         self.assertEqual(resp.status, self.hpb.HealthCheckResponse.SERVING)
         with self.assertRaises(self.grpc.RpcError) as e:
             self.stub.ListObjects(self.pb.ListObjectsRequest(), timeout=30)
@@ -323,7 +303,7 @@ class PythonTlsTokenTest(unittest.TestCase):
                          self.grpc.StatusCode.UNAUTHENTICATED)
 
     def test_2_roles(self):
-        req = self.pb.AddViewRequest(object="box_a", cloud=self.cluster())
+        req = self.pb.AddViewRequest(object="box_a", cloud=self.cluster("box_a"))
         with self.assertRaises(self.grpc.RpcError) as e:
             self.stub.AddView(req, timeout=60,
                               metadata=self.bearer(READ_TOKEN))
@@ -338,7 +318,7 @@ class PythonTlsTokenTest(unittest.TestCase):
                               metadata=self.bearer(WRITE_TOKEN))
         self.assertTrue(r.created)
         c = self.stub.Classify(self.pb.ClassifyRequest(
-            cloud=self.cluster(),
+            cloud=self.cluster("box_a"),
             options=self.pb.ClassifyOptions(disable_unknown=True)),
             timeout=60, metadata=self.bearer(READ_TOKEN))
         self.assertEqual([o.label for o in c.objects], ["box_a"])
