@@ -8,6 +8,7 @@ add_library(mugshot_core
   src/planar.cc
   src/scene_refine.cc
   src/index.cc
+  src/index_kernels.cc
   src/classifier.cc
   src/pipeline.cc
 )
@@ -23,7 +24,8 @@ target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 # persisted by mugshotd) are valid only for the code that computed them: they
 # carry a hash of that code, and a snapshot of other code is recomputed.
 # CMAKE_CONFIGURE_DEPENDS re-runs the hash when either file changes.
-set(_mugshot_prepared_sources src/classifier.cc src/index.cc)
+set(_mugshot_prepared_sources src/classifier.cc src/index.cc
+  src/index_kernels.cc)
 set(_mugshot_prepared_hash "")
 foreach(_f IN LISTS _mugshot_prepared_sources)
   file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/${_f}" _h)

@@ -23,6 +23,7 @@
 #include <unordered_set>
 #include <utility>
 
+#include "index_kernels.h"
 #include "parallel.h"
 
 namespace mugshot {
@@ -173,6 +174,8 @@ struct Clusters {
   int dim = 0;
   RowMatrixXf centroids;      // nlist x dim
   Eigen::VectorXf half_norm2;  // 0.5 |c|^2
+  // The centroids as internal::NearestCentroids reads them (CentroidsSet).
+  std::unique_ptr<internal::CentroidPanels> panels;
   std::vector<std::vector<uint32_t>> rows;
   // Mean raw vector of each list's members when built (empty lists: 0):
   // L2 picks the same lists by these (see SearchClusters).
@@ -197,17 +200,11 @@ struct Clusters {
 
   int nlist() const { return static_cast<int>(centroids.rows()); }
 
-  // Index of the centroid nearest (L2 in sqrt space) to each row of `x`.
-  void Assign(const Eigen::Ref<const RowMatrixXf>& x,
-              std::vector<int>* out) const {
-    const Eigen::MatrixXf dots = x * centroids.transpose();  // m x nlist
-    out->resize(x.rows());
-    for (Eigen::Index i = 0; i < x.rows(); ++i) {
-      // argmin |c|^2 / 2 - x.c  ==  argmin |x - c|^2
-      Eigen::Index best = 0;
-      (half_norm2.transpose() - dots.row(i)).minCoeff(&best);
-      (*out)[i] = static_cast<int>(best);
-    }
+  // After `centroids` changed: their half norms and kernel layout.
+  void CentroidsSet() {
+    half_norm2 = 0.5f * centroids.rowwise().squaredNorm();
+    panels = std::make_unique<internal::CentroidPanels>(
+        centroids.data(), half_norm2.data(), nlist(), dim);
   }
 
   void Insert(int list, uint32_t row, const float* /*s*/) {
@@ -215,31 +212,23 @@ struct Clusters {
   }
 
   void AddRow(uint32_t row, const float* s) {
-    std::vector<int> a;
-    Assign(Eigen::Map<const RowMatrixXf>(s, 1, dim), &a);
-    Insert(a[0], row, s);
+    int list = 0;
+    // argmin |c|^2 / 2 - x.c  ==  argmin |x - c|^2 (L2 in sqrt space)
+    internal::NearestCentroids(*panels, s, 1, &list);
+    Insert(list, row, s);
   }
 };
 
 // Nearest centroid of each of the m rows at `rows` (row-major, c.dim wide)
-// into out[0, m): blocks of kBlock rows through one matrix product each
-// (the m x nlist product at once would be 126 MB at 100k rows), the blocks
-// split over internal::BulkThreads() (the same answer as one thread: each
-// row's argmin is its own).
+// into out[0, m), in contiguous chunks over internal::BulkThreads() (the
+// same answer as one thread: each row's argmin is its own).
 void AssignRows(const Clusters& c, const float* rows, std::size_t m,
                 std::vector<int>* out) {
-  constexpr std::size_t kBlock = 4096;
   out->resize(m);
   internal::ParallelChunks(
-      m, kBlock / 2, [&](std::size_t, std::size_t begin, std::size_t end) {
-        std::vector<int> part;
-        for (std::size_t b = begin; b < end; b += kBlock) {
-          const std::size_t len = std::min(kBlock, end - b);
-          c.Assign(Eigen::Map<const RowMatrixXf>(rows + b * c.dim,
-                                                 Eigen::Index(len), c.dim),
-                   &part);
-          std::copy(part.begin(), part.end(), out->begin() + b);
-        }
+      m, 2048, [&](std::size_t, std::size_t begin, std::size_t end) {
+        internal::NearestCentroids(*c.panels, rows + begin * c.dim, end - begin,
+                                   out->data() + begin);
       });
 }
 
@@ -268,7 +257,7 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
   c->centroids = x.topRows(nlist);
   std::vector<int> assign;
   for (int iter = 0; iter < 8; ++iter) {
-    c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+    c->CentroidsSet();
     AssignRows(*c, x.data(), sample.size(), &assign);
     RowMatrixXf sum = RowMatrixXf::Zero(nlist, dim);
     std::vector<int> count(nlist, 0);
@@ -281,7 +270,7 @@ std::unique_ptr<Clusters> BuildClusters(const float* space_rows, int dim,
       if (count[j] > 0) c->centroids.row(j) = sum.row(j) / float(count[j]);
     }
   }
-  c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+  c->CentroidsSet();
   c->rows.assign(nlist, {});
   // Every row (dead ones too, then skipped): contiguous blocks.
   AssignRows(*c, space_rows, dead.size(), &assign);
@@ -778,10 +767,16 @@ std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
   const int base = std::min(im.options.cluster_probes, 1 << 20);
   const int probes =
       std::clamp(l2 ? (raw_keys ? base + base / 3 : 2 * base) : base, 1, nlist);
-  Eigen::VectorXf key =
-      raw_keys ? Eigen::VectorXf(cl.raw_half_norm2 -
-                                 cl.raw_centroids * qraw.transpose())
-               : Eigen::VectorXf(cl.half_norm2 - cl.centroids * qv.transpose());
+  // |c|^2 / 2 - q.c orders the lists as |q - c|^2 does.
+  Eigen::VectorXf key(nlist);
+  for (int j = 0; j < nlist; ++j) {
+    key[j] = raw_keys
+                 ? cl.raw_half_norm2[j] -
+                       internal::Dot(cl.raw_centroids.row(j).data(),
+                                     qraw.data(), dim)
+                 : cl.half_norm2[j] - internal::Dot(cl.centroids.row(j).data(),
+                                                    qv.data(), dim);
+  }
   std::vector<int> order(nlist);
   std::iota(order.begin(), order.end(), 0);
   const std::size_t rerank = std::max(im.options.rerank, 4 * want);
@@ -815,16 +810,10 @@ std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
             reinterpret_cast<const char*>(space.row(rows[i + 1]));
         for (int b = 0; b < dim * 4; b += 256) __builtin_prefetch(next + b);
       }
-      if (l2) {
-        cand.emplace_back(
-            (Eigen::Map<const Eigen::RowVectorXf>(space.row(r), dim) - qraw)
-                .squaredNorm(),
-            r);
-      } else {
-        cand.emplace_back(
-            -Eigen::Map<const Eigen::RowVectorXf>(space.row(r), dim).dot(qv),
-            r);
-      }
+      cand.emplace_back(
+          l2 ? internal::SquaredDistance(space.row(r), qraw.data(), dim)
+             : -internal::Dot(space.row(r), qv.data(), dim),
+          r);
     }
     if (cand.size() > before) ++useful;
   }
@@ -994,7 +983,7 @@ Status VfhIndex::ImportLists(const Lists& lists) {
   c->dim = dim;
   c->centroids = Eigen::Map<const RowMatrixXf>(lists.centroids.data(),
                                                Eigen::Index(nlist), dim);
-  c->half_norm2 = 0.5f * c->centroids.rowwise().squaredNorm();
+  c->CentroidsSet();
   c->raw_centroids = Eigen::Map<const RowMatrixXf>(lists.raw_centroids.data(),
                                                    Eigen::Index(nlist), dim);
   c->raw_half_norm2 = 0.5f * c->raw_centroids.rowwise().squaredNorm();

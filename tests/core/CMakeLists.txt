@@ -21,3 +21,8 @@ target_include_directories(parallel_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
 # calibration with a parallel one.
 target_include_directories(classifier_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
+# The clustered index's float kernels (core/src/index_kernels.h, internal).
+mugshot_add_test(index_kernels_test SOURCES index_kernels_test.cc
+  LIBS mugshot::core)
+target_include_directories(index_kernels_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)

@@ -1,0 +1,230 @@
+#include "index_kernels.h"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstddef>
+#include <limits>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define MUGSHOT_KERNELS_X86 1
+#include <immintrin.h>
+#endif
+
+namespace mugshot {
+namespace internal {
+namespace {
+
+using RowMatrixXf =
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// The Eigen path the index used before these kernels: blocks of rows
+// through one matrix product each (the whole m x nlist product at once
+// would be 126 MB at 100k rows).
+void NearestCentroidsPortable(const CentroidPanels& c, const float* rows,
+                              std::size_t m, int* out) {
+  constexpr std::size_t kBlock = 4096;
+  const Eigen::Map<const RowMatrixXf> centroids(c.centroid(0), c.nlist(),
+                                                c.dim());
+  Eigen::VectorXf half(c.nlist());
+  for (int j = 0; j < c.nlist(); ++j) half[j] = c.centroid_half_norm2(j);
+  for (std::size_t b = 0; b < m; b += kBlock) {
+    const std::size_t len = std::min(kBlock, m - b);
+    const Eigen::Map<const RowMatrixXf> x(
+        rows + b * c.dim(), static_cast<Eigen::Index>(len), c.dim());
+    const Eigen::MatrixXf dots = x * centroids.transpose();  // len x nlist
+    for (std::size_t i = 0; i < len; ++i) {
+      Eigen::Index best = 0;
+      (half.transpose() - dots.row(static_cast<Eigen::Index>(i)))
+          .minCoeff(&best);
+      out[b + i] = static_cast<int>(best);
+    }
+  }
+}
+
+#ifdef MUGSHOT_KERNELS_X86
+// Four rows against one 16-centroid panel: eight 8-lane accumulators, two
+// panel loads and four broadcasts per dimension (fused multiply-adds are the
+// bound: 64 per 4 cycles at two per cycle). A block of rows visits every
+// panel while the panel is in L1.
+__attribute__((target("avx2,fma"))) void NearestCentroidsAvx2(
+    const CentroidPanels& c, const float* rows, std::size_t m, int* out) {
+  constexpr std::size_t kBlock = 32;
+  constexpr int kW = CentroidPanels::kWidth;
+  const int dim = c.dim();
+  alignas(32) float dots[4][kW];
+  float best[kBlock];
+  for (std::size_t b = 0; b < m; b += kBlock) {
+    const std::size_t len = std::min(kBlock, m - b);
+    std::fill(best, best + len, std::numeric_limits<float>::infinity());
+    std::fill(out + b, out + b + len, 0);
+    for (int p = 0; p < c.panels(); ++p) {
+      const float* panel = c.panel(p);
+      const float* half = c.half_norm2(p);
+      for (std::size_t i = 0; i < len; i += 4) {
+        const std::size_t here = std::min<std::size_t>(4, len - i);
+        // A short last group repeats its last row (its result is unused).
+        const float* x[4];
+        for (std::size_t k = 0; k < 4; ++k) {
+          x[k] = rows + (b + i + std::min(k, here - 1)) * dim;
+        }
+        __m256 a00 = _mm256_setzero_ps(), a01 = _mm256_setzero_ps();
+        __m256 a10 = _mm256_setzero_ps(), a11 = _mm256_setzero_ps();
+        __m256 a20 = _mm256_setzero_ps(), a21 = _mm256_setzero_ps();
+        __m256 a30 = _mm256_setzero_ps(), a31 = _mm256_setzero_ps();
+        const float* col = panel;
+        for (int d = 0; d < dim; ++d, col += kW) {
+          const __m256 c0 = _mm256_loadu_ps(col);
+          const __m256 c1 = _mm256_loadu_ps(col + 8);
+          __m256 v = _mm256_broadcast_ss(x[0] + d);
+          a00 = _mm256_fmadd_ps(v, c0, a00);
+          a01 = _mm256_fmadd_ps(v, c1, a01);
+          v = _mm256_broadcast_ss(x[1] + d);
+          a10 = _mm256_fmadd_ps(v, c0, a10);
+          a11 = _mm256_fmadd_ps(v, c1, a11);
+          v = _mm256_broadcast_ss(x[2] + d);
+          a20 = _mm256_fmadd_ps(v, c0, a20);
+          a21 = _mm256_fmadd_ps(v, c1, a21);
+          v = _mm256_broadcast_ss(x[3] + d);
+          a30 = _mm256_fmadd_ps(v, c0, a30);
+          a31 = _mm256_fmadd_ps(v, c1, a31);
+        }
+        _mm256_store_ps(dots[0], a00);
+        _mm256_store_ps(dots[0] + 8, a01);
+        _mm256_store_ps(dots[1], a10);
+        _mm256_store_ps(dots[1] + 8, a11);
+        _mm256_store_ps(dots[2], a20);
+        _mm256_store_ps(dots[2] + 8, a21);
+        _mm256_store_ps(dots[3], a30);
+        _mm256_store_ps(dots[3] + 8, a31);
+        for (std::size_t k = 0; k < here; ++k) {
+          // Strictly smaller, in ascending centroid order: ties keep the
+          // lowest index, as Eigen's minCoeff does.
+          for (int l = 0; l < kW; ++l) {
+            const float v = half[l] - dots[k][l];
+            if (v < best[i + k]) {
+              best[i + k] = v;
+              out[b + i + k] = p * kW + l;
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+__attribute__((target("avx2,fma"))) float HorizontalSum(__m256 v) {
+  const __m128 s =
+      _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 t = _mm_add_ps(s, _mm_movehl_ps(s, s));
+  return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehdup_ps(t)));
+}
+
+__attribute__((target("avx2,fma"))) float DotAvx2(const float* a,
+                                                  const float* b, int n) {
+  __m256 s0 = _mm256_setzero_ps(), s1 = _mm256_setzero_ps();
+  __m256 s2 = _mm256_setzero_ps(), s3 = _mm256_setzero_ps();
+  int i = 0;
+  for (; i + 32 <= n; i += 32) {
+    s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
+    s1 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 8), _mm256_loadu_ps(b + i + 8),
+                         s1);
+    s2 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 16),
+                         _mm256_loadu_ps(b + i + 16), s2);
+    s3 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i + 24),
+                         _mm256_loadu_ps(b + i + 24), s3);
+  }
+  for (; i + 8 <= n; i += 8) {
+    s0 = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s0);
+  }
+  float sum = HorizontalSum(
+      _mm256_add_ps(_mm256_add_ps(s0, s1), _mm256_add_ps(s2, s3)));
+  for (; i < n; ++i) sum += a[i] * b[i];
+  return sum;
+}
+
+__attribute__((target("avx2,fma"))) float SquaredDistanceAvx2(const float* a,
+                                                              const float* b,
+                                                              int n) {
+  __m256 s0 = _mm256_setzero_ps(), s1 = _mm256_setzero_ps();
+  int i = 0;
+  for (; i + 16 <= n; i += 16) {
+    const __m256 d0 =
+        _mm256_sub_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i));
+    const __m256 d1 =
+        _mm256_sub_ps(_mm256_loadu_ps(a + i + 8), _mm256_loadu_ps(b + i + 8));
+    s0 = _mm256_fmadd_ps(d0, d0, s0);
+    s1 = _mm256_fmadd_ps(d1, d1, s1);
+  }
+  for (; i + 8 <= n; i += 8) {
+    const __m256 d0 =
+        _mm256_sub_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i));
+    s0 = _mm256_fmadd_ps(d0, d0, s0);
+  }
+  float sum = HorizontalSum(_mm256_add_ps(s0, s1));
+  for (; i < n; ++i) sum += (a[i] - b[i]) * (a[i] - b[i]);
+  return sum;
+}
+#endif
+
+bool UseAvx2(KernelIsa isa) { return isa == KernelIsa::kBest && HasAvx2Fma(); }
+
+}  // namespace
+
+bool HasAvx2Fma() {
+#ifdef MUGSHOT_KERNELS_X86
+  static const bool has =
+      __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+#else
+  return false;
+#endif
+}
+
+CentroidPanels::CentroidPanels(const float* centroids, const float* half_norm2,
+                               int nlist, int dim)
+    : nlist_(nlist),
+      dim_(dim),
+      panels_((nlist + kWidth - 1) / kWidth),
+      data_(static_cast<std::size_t>(panels_) * dim * kWidth, 0.0f),
+      half_norm2_(static_cast<std::size_t>(panels_) * kWidth,
+                  std::numeric_limits<float>::infinity()),
+      rows_(centroids, centroids + static_cast<std::size_t>(nlist) * dim) {
+  for (int j = 0; j < nlist; ++j) {
+    const int p = j / kWidth, l = j % kWidth;
+    float* panel = data_.data() + static_cast<std::size_t>(p) * dim * kWidth;
+    const float* row = centroids + static_cast<std::size_t>(j) * dim;
+    for (int d = 0; d < dim; ++d) panel[d * kWidth + l] = row[d];
+    half_norm2_[j] = half_norm2[j];
+  }
+}
+
+void NearestCentroids(const CentroidPanels& c, const float* rows, std::size_t m,
+                      int* out, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) {
+    NearestCentroidsAvx2(c, rows, m, out);
+    return;
+  }
+#endif
+  NearestCentroidsPortable(c, rows, m, out);
+}
+
+float Dot(const float* a, const float* b, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return DotAvx2(a, b, n);
+#endif
+  return Eigen::Map<const Eigen::VectorXf>(a, n).dot(
+      Eigen::Map<const Eigen::VectorXf>(b, n));
+}
+
+float SquaredDistance(const float* a, const float* b, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SquaredDistanceAvx2(a, b, n);
+#endif
+  return (Eigen::Map<const Eigen::VectorXf>(a, n) -
+          Eigen::Map<const Eigen::VectorXf>(b, n))
+      .squaredNorm();
+}
+
+}  // namespace internal
+}  // namespace mugshot
