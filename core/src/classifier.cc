@@ -564,21 +564,24 @@ struct ModelSet::Impl {
   // Candidates for q (best score first), all stage distances filled.
   // exclude: a view id left out (leave-one-out), or -1... any id not stored.
   // colors: optional precomputed colour table (see ColorTable).
-  StatusOr<std::vector<Candidate>> Score(const ViewDescriptor& q,
-                                         const ClassifyOptions& opt,
-                                         const Calibration& cal,
-                                         const int64_t* exclude,
-                                         const ColorTable* colors =
-                                             nullptr) const {
+  StatusOr<std::vector<Candidate>> Score(
+      const ViewDescriptor& q, const ClassifyOptions& opt,
+      const Calibration& cal, const int64_t* exclude,
+      const ColorTable* colors = nullptr,
+      const std::vector<Neighbor>* known = nullptr) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
-    // With geometry or colour on, the later stages re-rank a VFH shortlist
-    // of kShortlistFactor * k views and keep the best k. VFH alone cannot
-    // tell a small mug from a big one, so with few views per object the
-    // right object is often not among the plain 10 nearest at all.
-    const std::size_t pool =
-        opt.stages == Stages::kVfh ? k : k * kShortlistFactor;
-    auto nn = index.Search(q.vfh, exclude ? pool + 1 : pool, opt.metric);
-    if (!nn.ok()) return nn.status();
+    const std::size_t pool = ShortlistSize(opt);
+    // `known`: the caller's kNN of q, at least as long as this search's
+    // (Calibrate's, which has one already). Its first `pool` views other
+    // than *exclude are the ones a search of pool + 1 returns: the exact
+    // path orders by (distance, id) whatever k is asked.
+    StatusOr<std::vector<Neighbor>> searched = std::vector<Neighbor>();
+    if (known == nullptr) {
+      searched = index.Search(q.vfh, exclude ? pool + 1 : pool, opt.metric);
+      if (!searched.ok()) return searched.status();
+      known = &*searched;
+    }
+    const std::vector<Neighbor>* nn = known;
     std::vector<Candidate> out;
     out.reserve(nn->size());
     std::unordered_map<std::string, std::optional<float>> color_memo;
@@ -625,6 +628,15 @@ struct ModelSet::Impl {
                      });
     if (out.size() > k) out.resize(k);
     return out;
+  }
+
+  // With geometry or colour on, the later stages re-rank a VFH shortlist
+  // of kShortlistFactor * k views and keep the best k. VFH alone cannot
+  // tell a small mug from a big one, so with few views per object the
+  // right object is often not among the plain 10 nearest at all.
+  static std::size_t ShortlistSize(const ClassifyOptions& opt) {
+    const std::size_t k = static_cast<std::size_t>(opt.k);
+    return opt.stages == Stages::kVfh ? k : k * kShortlistFactor;
   }
 
   // Scales and thresholds for (metric, stages, k); see classifier.h.
@@ -716,6 +728,14 @@ struct ModelSet::Impl {
     };
     std::vector<ScaleFigures> scale_parts(
         internal::ChunkCount(ids.size(), kCalibrationChunk));
+    // The threshold pass below classifies every sampled view (Score) from
+    // a kNN of its shortlist plus the view itself; this pass's kNN is made
+    // at least that long and kept, so each sampled view is searched once
+    // for both (a third of a 100k-view calibration's searches).
+    const std::size_t first_k =
+        std::max<std::size_t>(32, ShortlistSize(opt) + 1);
+    std::vector<std::vector<Neighbor>> knn(ids.size());
+    std::vector<char> has_knn(ids.size(), 0);
     internal::ParallelChunks(
         ids.size(), kCalibrationChunk,
         [&](std::size_t chunk, std::size_t begin, std::size_t end) {
@@ -737,14 +757,13 @@ struct ModelSet::Impl {
             // the scans below pick (by_object lists are ascending).
             const bool want_same = same.size() >= 2;
             const bool want_rival = by_object.size() >= 2;
-            // One kNN of 32; what it misses comes from the filtered searches
-            // below (growing k instead re-ranked up to 4 x 2048 rows exactly
-            // per sampled view, ~40 s at 100k views under load).
-            for (std::size_t k = 32; (want_same || want_rival) && k <= 32;
-                 k *= 4) {
-              const std::size_t kk = std::min(k, views.size());
-              auto nn = index.Search(vd.vfh, kk, opt.metric);
-              if (!nn.ok()) break;
+            // One kNN (of first_k, at least 32); what it misses comes from
+            // the filtered searches below (growing k instead re-ranked up to
+            // 4 x 2048 rows exactly per sampled view, ~40 s at 100k views
+            // under load).
+            auto nn = index.Search(vd.vfh, std::min(first_k, views.size()),
+                                   opt.metric);
+            if (nn.ok()) {
               for (const Neighbor& n : *nn) {
                 if (n.id == id) continue;
                 const View& o = views.at(n.id);
@@ -759,11 +778,8 @@ struct ModelSet::Impl {
                 }
                 if ((best || !want_same) && (rival || !want_rival)) break;
               }
-              if ((best || !want_same) && (rival || !want_rival)) break;
-              // The approximate path returns at most its re-ranked candidates:
-              // growing k further would not help, the filtered searches below
-              // finish the job.
-              if (kk >= views.size() || nn->size() < kk) break;
+              knn[si] = std::move(nn).value();
+              has_knn[si] = 1;
             }
             // Only when the kNN missed: a search restricted to the wanted views
             // (exact below exact_search_max, i.e. the original scans'
@@ -862,7 +878,8 @@ struct ModelSet::Impl {
           for (std::size_t si = begin; si < end; ++si) {
             const int64_t id = ids[si];
             const ViewDescriptor& vd = sampled.at(id);
-            auto cands = Score(vd, opt, cal, &id, &colors);
+            auto cands = Score(vd, opt, cal, &id, &colors,
+                               has_knn[si] ? &knn[si] : nullptr);
             if (!cands.ok() || cands->empty()) continue;
             float min_vfh = std::numeric_limits<float>::infinity();
             for (const Candidate& c : *cands) {
