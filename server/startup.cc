@@ -3,9 +3,15 @@
 #include <spdlog/spdlog.h>
 
 #include <Eigen/Core>
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -99,18 +105,85 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
   if (count.ok() && *count > 0) {
     models.Reserve(static_cast<std::size_t>(*count));
   }
+  // Two stages on two threads: a reader steps SQLite and parses the rows
+  // (about half of a 100k-view load), this thread adds them to the models
+  // (the other half, most of it first touches of the index's fresh memory).
+  // Batches go through a short bounded queue, in database order, so the
+  // models are filled exactly as a single thread would fill them.
+  constexpr std::size_t kBatch = 512;
+  constexpr std::size_t kQueued = 8;
+  using Batch = std::vector<db::StoredView>;
+  std::mutex mu;
+  std::condition_variable changed;
+  std::deque<Batch> queue;
+  bool reader_done = false;
+  std::atomic<bool> stop{false};
+  Status read_status;
+  auto push = [&](Batch&& b) {
+    std::unique_lock lock(mu);
+    changed.wait(lock, [&] { return queue.size() < kQueued || stop.load(); });
+    if (stop.load()) return;
+    queue.push_back(std::move(b));
+    changed.notify_all();
+  };
+  auto read = [&] {
+    Batch batch;
+    batch.reserve(kBatch);
+    Status s = db.ForEachView(false, [&](db::StoredView&& v) {
+      // After a failed Add the rest is read and dropped: ForEachView
+      // cannot be stopped from its callback.
+      if (stop.load(std::memory_order_relaxed)) return;
+      batch.push_back(std::move(v));
+      if (batch.size() == kBatch) {
+        push(std::move(batch));
+        batch = Batch();
+        batch.reserve(kBatch);
+      }
+    });
+    if (!batch.empty()) push(std::move(batch));
+    std::lock_guard lock(mu);
+    read_status = std::move(s);
+    reader_done = true;
+    changed.notify_all();
+  };
+  std::optional<std::thread> reader;
+  try {
+    reader.emplace(read);
+  } catch (const std::system_error&) {
+    read();  // no thread to be had: read everything first, then add
+  }
   Status add_error;
-  MUGSHOT_RETURN_IF_ERROR(db.ForEachView(false, [&](db::StoredView&& v) {
-    if (!add_error.ok()) return;
-    const int64_t id = v.id;
-    Status s = models.Add({v.id, std::move(v.object), std::move(v.descriptor)});
-    if (!s.ok()) {
-      add_error = Status(s.code(), "loading view " + std::to_string(id) +
-                                       ": " + s.message());
-      return;
+  for (;;) {
+    Batch batch;
+    {
+      std::unique_lock lock(mu);
+      changed.wait(lock, [&] { return !queue.empty() || reader_done; });
+      if (queue.empty()) break;
+      batch = std::move(queue.front());
+      queue.pop_front();
+      changed.notify_all();
     }
-    ++*loaded;
-  }));
+    for (db::StoredView& v : batch) {
+      const int64_t id = v.id;
+      Status s =
+          models.Add({v.id, std::move(v.object), std::move(v.descriptor)});
+      if (!s.ok()) {
+        add_error = Status(s.code(), "loading view " + std::to_string(id) +
+                                         ": " + s.message());
+        break;
+      }
+      ++*loaded;
+    }
+    if (!add_error.ok()) {
+      std::lock_guard lock(mu);
+      stop.store(true);
+      queue.clear();
+      changed.notify_all();
+      break;
+    }
+  }
+  if (reader) reader->join();
+  MUGSHOT_RETURN_IF_ERROR(read_status);
   return add_error;
 }
 

@@ -5,3 +5,11 @@ mugshot_add_test(thread_pool_test
   LIBS Threads::Threads
   LABELS server)
 target_include_directories(thread_pool_test PRIVATE ${PROJECT_SOURCE_DIR}/server)
+# LoadModels and the other startup steps against a real SQLite file.
+mugshot_add_test(startup_test
+  SOURCES startup_test.cc ${PROJECT_SOURCE_DIR}/server/startup.cc
+    ${PROJECT_SOURCE_DIR}/server/convert.cc
+  LIBS mugshot::proto mugshot::core mugshot::wire mugshot::db spdlog::spdlog
+    PkgConfig::SQLITE3 Threads::Threads
+  LABELS server)
+target_include_directories(startup_test PRIVATE ${PROJECT_SOURCE_DIR}/server)

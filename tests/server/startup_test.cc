@@ -1,0 +1,125 @@
+// LoadModels (server/startup.cc) against a real SQLite file: it reads on one
+// thread and adds on another, in batches, and must fill the models exactly as
+// one thread adding every row in database order would, and stop at a
+// corrupt row with that row's id in the error.
+#include "startup.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "mugshot/core/classifier.h"
+#include "mugshot/db/database.h"
+#include "random_histograms.h"
+#include "server_process.h"
+
+namespace mugshot::server {
+namespace {
+
+// More views than two of LoadModels' batches, not a multiple of one.
+constexpr int kViews = 1300;
+const char* const kObjects[] = {"mug", "bowl", "cow_mug"};
+
+std::unique_ptr<db::Database> MakeDatabase(const std::string& path, int n) {
+  auto db_or = db::Database::Open(path);
+  EXPECT_TRUE(db_or.ok()) << db_or.status().ToString();
+  if (!db_or.ok()) return nullptr;
+  std::unique_ptr<db::Database> db = std::move(db_or).value();
+  std::mt19937 rng(20261217);
+  std::vector<testing::Hist> centers;
+  for (int o = 0; o < 3; ++o) centers.push_back(testing::RandomHistogram(rng));
+  std::vector<db::StoredView> views;
+  for (int i = 0; i < n; ++i) {
+    const int o = i % 3;
+    db::StoredView v;
+    v.object = kObjects[o];
+    v.descriptor.vfh = testing::Perturb(centers[o], rng, 0.2f);
+    v.descriptor.geometry = {0.08f + 0.04f * o, 0.09f, 0.07f, true};
+    v.descriptor.range_m = 0.9f;
+    v.descriptor.num_points = 1000;
+    v.content_hash = "view-" + std::to_string(i);
+    views.push_back(std::move(v));
+  }
+  auto added = db->AddViews(views);
+  EXPECT_TRUE(added.ok()) << added.status().ToString();
+  return db;
+}
+
+// What LoadModels must equal: every row added in database order, here.
+Status LoadSerially(db::Database& db, ModelSet& models) {
+  Status error;
+  Status s = db.ForEachView(false, [&](db::StoredView&& v) {
+    if (!error.ok()) return;
+    error = models.Add({v.id, std::move(v.object), std::move(v.descriptor)});
+  });
+  return s.ok() ? error : s;
+}
+
+TEST(LoadModelsTest, FillsTheModelsAsOneThreadAddingInOrderWould) {
+  testing::TempDir tmp;
+  auto db = MakeDatabase((tmp.path() / "m.db").string(), kViews);
+  ASSERT_NE(db, nullptr);
+  ModelSet loaded, serial;
+  std::size_t count = 0;
+  ASSERT_TRUE(LoadModels(*db, loaded, &count).ok());
+  EXPECT_EQ(count, static_cast<std::size_t>(kViews));
+  EXPECT_EQ(loaded.size(), static_cast<std::size_t>(kViews));
+  ASSERT_TRUE(LoadSerially(*db, serial).ok());
+  EXPECT_EQ(loaded.Objects(), serial.Objects());
+  // The calibration reads every view (ids, descriptors, objects): equal
+  // snapshots mean equal models.
+  const ClassifyOptions options;
+  ASSERT_TRUE(loaded.Prepare(options).ok());
+  ASSERT_TRUE(serial.Prepare(options).ok());
+  EXPECT_EQ(loaded.SavePrepared(), serial.SavePrepared());
+}
+
+TEST(LoadModelsTest, AnEmptyDatabaseLoadsNothing) {
+  testing::TempDir tmp;
+  auto db = MakeDatabase((tmp.path() / "e.db").string(), 0);
+  ASSERT_NE(db, nullptr);
+  ModelSet models;
+  std::size_t count = 7;
+  ASSERT_TRUE(LoadModels(*db, models, &count).ok());
+  EXPECT_EQ(count, 0u);
+  EXPECT_EQ(models.size(), 0u);
+}
+
+TEST(LoadModelsTest, StopsAtACorruptRowAndNamesIt) {
+  testing::TempDir tmp;
+  const std::string path = (tmp.path() / "c.db").string();
+  {
+    auto db = MakeDatabase(path, kViews);
+    ASSERT_NE(db, nullptr);
+  }
+  // Row 700's first bin made negative behind the database's back (the
+  // database validates what it stores; this is a damaged file).
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(raw,
+                         "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) "
+                         "WHERE id = 700",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  EXPECT_EQ(sqlite3_changes(raw), 1);
+  sqlite3_close(raw);
+
+  auto db_or = db::Database::Open(path);
+  ASSERT_TRUE(db_or.ok());
+  ModelSet models;
+  std::size_t count = 0;
+  const Status s = LoadModels(**db_or, models, &count);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
+  EXPECT_NE(s.message().find("loading view 700"), std::string::npos)
+      << s.message();
+  // Views 1..699 were added before it, none after.
+  EXPECT_EQ(count, 699u);
+  EXPECT_EQ(models.size(), 699u);
+}
+
+}  // namespace
+}  // namespace mugshot::server
