@@ -547,7 +547,6 @@ struct VfhIndex::Impl {
 
   std::vector<Neighbor> SearchClusters(const Clusters& cl,
                                        const std::vector<float>& query,
-                                       const std::vector<int>& q_nonzero,
                                        const std::vector<double>& q_sqrt,
                                        const std::vector<double>& q_log,
                                        std::size_t want, Metric metric,
@@ -556,54 +555,31 @@ struct VfhIndex::Impl {
   // Exact distance of the query to row r, equal to HistogramDistance up to
   // float rounding (double accumulators throughout). KL reads log_row, or
   // log_values when null (which must then exist).
-  float Exact(Metric m, const float* q, const std::vector<int>& q_nonzero,
-              const std::vector<double>& q_sqrt,
+  float Exact(Metric m, const float* q, const std::vector<double>& q_sqrt,
               const std::vector<double>& q_log, std::size_t r,
               const float* log_row = nullptr) const {
     const float* p = values.row(r);
-    const std::size_t n = static_cast<std::size_t>(dim);
+    const int n_bins = dim;
     switch (m) {
-      case Metric::kL1: {
-        double s = 0.0;
-        for (std::size_t i = 0; i < n; ++i) s += std::fabs(double(q[i]) - p[i]);
-        return static_cast<float>(s);
-      }
-      case Metric::kL2: {
-        double s = 0.0;
-        for (std::size_t i = 0; i < n; ++i) {
-          const double d = double(q[i]) - p[i];
-          s += d * d;
-        }
-        return static_cast<float>(std::sqrt(s));
-      }
-      case Metric::kHIK: {
-        double s = 0.0;
-        for (std::size_t i = 0; i < n; ++i) s += std::min(q[i], p[i]);
-        return static_cast<float>(1.0 - s);
-      }
-      case Metric::kChi2: {
-        double s = 0.0;
-        for (std::size_t i = 0; i < n; ++i) {
-          const double a = q[i], b = p[i];
-          const double sum = a + b;
-          if (sum > 0.0) s += (a - b) * (a - b) / sum;
-        }
-        return static_cast<float>(s);
-      }
+      case Metric::kL1:
+        return static_cast<float>(internal::L1Sum(q, p, n_bins));
+      case Metric::kL2:
+        return static_cast<float>(
+            std::sqrt(internal::L2SquaredSum(q, p, n_bins)));
+      case Metric::kHIK:
+        return static_cast<float>(1.0 - internal::MinSum(q, p, n_bins));
+      case Metric::kChi2:
+        return static_cast<float>(internal::Chi2Sum(q, p, n_bins));
       case Metric::kBhattacharyya: {
-        const float* sp = sqrt_values.row(r);
-        double bc = 0.0;
-        for (int i : q_nonzero) bc += q_sqrt[i] * sp[i];
+        const double bc = internal::BhattacharyyaSum(
+            q_sqrt.data(), sqrt_values.row(r), n_bins);
         if (bc <= 0.0) return std::numeric_limits<float>::infinity();
         return static_cast<float>(-std::log(bc));
       }
       case Metric::kKL: {
         const float* lp = log_row ? log_row : log_values->row(r);
-        double s = 0.0;
-        for (int i : q_nonzero) {
-          if (p[i] <= 0.0f) return std::numeric_limits<float>::infinity();
-          s += double(q[i]) * (q_log[i] - lp[i]);
-        }
+        const double s = internal::KlSum(q, p, q_log.data(), lp, n_bins);
+        if (std::isinf(s)) return std::numeric_limits<float>::infinity();
         return static_cast<float>(s);
       }
     }
@@ -740,9 +716,8 @@ Status VfhIndex::Remove(int64_t id) {
 // the best max(rerank, 4k) proxy candidates.
 std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
     const Clusters& cl, const std::vector<float>& query,
-    const std::vector<int>& q_nonzero, const std::vector<double>& q_sqrt,
-    const std::vector<double>& q_log, std::size_t want, Metric metric,
-    const VfhIndex::Filter* accept) const {
+    const std::vector<double>& q_sqrt, const std::vector<double>& q_log,
+    std::size_t want, Metric metric, const VfhIndex::Filter* accept) const {
   const Impl& im = *this;
   const int dim = im.dim;
   const bool l2 = metric == Metric::kL2;
@@ -831,8 +806,8 @@ std::vector<Neighbor> VfhIndex::Impl::SearchClusters(
       log_row = Eigen::Map<const Eigen::ArrayXf>(im.values.row(r), dim).log();
       lr = log_row.data();
     }
-    out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
-                                       q_sqrt, q_log, r, lr)});
+    out.push_back(
+        {im.ids[r], im.Exact(metric, query.data(), q_sqrt, q_log, r, lr)});
   }
   std::sort(out.begin(), out.end(), [](const Neighbor& a, const Neighbor& b) {
     if (a.distance != b.distance) return a.distance < b.distance;
@@ -1024,11 +999,11 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
   const Impl& im = *impl_;
   const std::size_t n = static_cast<std::size_t>(im.dim);
 
-  std::vector<int> q_nonzero;
+  // Zero where the query's bin is 0 (the kernels rely on q_sqrt's zeros;
+  // KlSum ignores q_log there).
   std::vector<double> q_sqrt(n), q_log(n);
   for (std::size_t i = 0; i < n; ++i) {
     if (query[i] > 0.0f) {
-      q_nonzero.push_back(static_cast<int>(i));
       q_sqrt[i] = std::sqrt(double(query[i]));
       q_log[i] = std::log(double(query[i]));
     }
@@ -1061,8 +1036,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
       if (im.dead[r]) continue;
       if (accept && !(*accept)(im.ids[r])) continue;
       out.push_back(
-          {im.ids[r], im.Exact(metric, query.data(), q_nonzero, q_sqrt, q_log,
-                               r)});
+          {im.ids[r], im.Exact(metric, query.data(), q_sqrt, q_log, r)});
     }
     const std::size_t n_out = std::min(want, out.size());
     std::partial_sort(out.begin(), out.begin() + n_out, out.end(),
@@ -1089,8 +1063,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
       return InternalError(std::string("building the clusters failed: ") +
                            e.what());
     }
-    return im.SearchClusters(*cl, query, q_nonzero, q_sqrt, q_log, want,
-                             metric, accept);
+    return im.SearchClusters(*cl, query, q_sqrt, q_log, want, metric, accept);
   }
 
   const Family fam = FamilyOf(metric);
@@ -1123,12 +1096,12 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
     if (metric == Metric::kKL && !im.log_values) {
       Eigen::ArrayXf lr =
           Eigen::Map<const Eigen::ArrayXf>(im.values.row(r), im.dim).log();
-      out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
-                                         q_sqrt, q_log, r, lr.data())});
+      out.push_back({im.ids[r], im.Exact(metric, query.data(), q_sqrt, q_log, r,
+                                         lr.data())});
       continue;
     }
-    out.push_back({im.ids[r], im.Exact(metric, query.data(), q_nonzero,
-                                       q_sqrt, q_log, r)});
+    out.push_back(
+        {im.ids[r], im.Exact(metric, query.data(), q_sqrt, q_log, r)});
   }
   std::sort(out.begin(), out.end(), by_distance_then_id);
   return out;

@@ -2,6 +2,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <limits>
 
@@ -39,6 +40,56 @@ void NearestCentroidsPortable(const CentroidPanels& c, const float* rows,
       out[b + i] = static_cast<int>(best);
     }
   }
+}
+
+double Chi2SumPortable(const float* q, const float* p, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double a = q[i], b = p[i];
+    const double sum = a + b;
+    if (sum > 0.0) s += (a - b) * (a - b) / sum;
+  }
+  return s;
+}
+
+double L1SumPortable(const float* q, const float* p, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += std::fabs(double(q[i]) - p[i]);
+  return s;
+}
+
+double L2SquaredSumPortable(const float* q, const float* p, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double d = double(q[i]) - p[i];
+    s += d * d;
+  }
+  return s;
+}
+
+double KlSumPortable(const float* q, const float* p, const double* q_log,
+                     const float* lp, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) {
+    if (!(q[i] > 0.0f)) continue;
+    if (p[i] <= 0.0f) return std::numeric_limits<double>::infinity();
+    s += double(q[i]) * (q_log[i] - lp[i]);
+  }
+  return s;
+}
+
+// Zero bins add +0.0, which leaves the sum as the sparse loop over q > 0
+// bins had it.
+double BhattacharyyaSumPortable(const double* q_sqrt, const float* sp, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += q_sqrt[i] * sp[i];
+  return s;
+}
+
+double MinSumPortable(const float* q, const float* p, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += std::min(q[i], p[i]);
+  return s;
 }
 
 #ifdef MUGSHOT_KERNELS_X86
@@ -164,6 +215,132 @@ __attribute__((target("avx2,fma"))) float SquaredDistanceAvx2(const float* a,
   for (; i < n; ++i) sum += (a[i] - b[i]) * (a[i] - b[i]);
   return sum;
 }
+
+enum class SumKind { kChi2, kL1, kL2Squared, kMin };
+
+// One bin's double term of each sum, four bins at a time.
+template <SumKind K>
+__attribute__((target("avx2,fma"), always_inline)) inline __m256d Term(
+    __m256d a, __m256d b) {
+  if constexpr (K == SumKind::kChi2) {
+    const __m256d sum = _mm256_add_pd(a, b);
+    const __m256d d = _mm256_sub_pd(a, b);
+    // Empty bins (sum 0) give 0 / 0 = NaN, masked to 0.
+    const __m256d keep = _mm256_cmp_pd(sum, _mm256_setzero_pd(), _CMP_GT_OQ);
+    return _mm256_and_pd(keep, _mm256_div_pd(_mm256_mul_pd(d, d), sum));
+  } else if constexpr (K == SumKind::kL1) {
+    return _mm256_andnot_pd(_mm256_set1_pd(-0.0), _mm256_sub_pd(a, b));
+  } else if constexpr (K == SumKind::kL2Squared) {
+    const __m256d d = _mm256_sub_pd(a, b);
+    return _mm256_mul_pd(d, d);
+  } else {
+    return _mm256_min_pd(a, b);
+  }
+}
+
+template <SumKind K>
+inline double ScalarTerm(double a, double b) {
+  if constexpr (K == SumKind::kChi2) {
+    const double sum = a + b;
+    return sum > 0.0 ? (a - b) * (a - b) / sum : 0.0;
+  } else if constexpr (K == SumKind::kL1) {
+    return std::fabs(a - b);
+  } else if constexpr (K == SumKind::kL2Squared) {
+    return (a - b) * (a - b);
+  } else {
+    return std::min(a, b);
+  }
+}
+
+// Four bins per step, widened to double; two accumulators hide the add
+// latency.
+template <SumKind K>
+__attribute__((target("avx2,fma"))) double SumAvx2(const float* q,
+                                                   const float* p, int n) {
+  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
+  int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    s0 = _mm256_add_pd(s0, Term<K>(_mm256_cvtps_pd(_mm_loadu_ps(q + i)),
+                                   _mm256_cvtps_pd(_mm_loadu_ps(p + i))));
+    s1 = _mm256_add_pd(s1, Term<K>(_mm256_cvtps_pd(_mm_loadu_ps(q + i + 4)),
+                                   _mm256_cvtps_pd(_mm_loadu_ps(p + i + 4))));
+  }
+  for (; i + 4 <= n; i += 4) {
+    s0 = _mm256_add_pd(s0, Term<K>(_mm256_cvtps_pd(_mm_loadu_ps(q + i)),
+                                   _mm256_cvtps_pd(_mm_loadu_ps(p + i))));
+  }
+  const __m256d t = _mm256_add_pd(s0, s1);
+  const __m128d h =
+      _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1));
+  double s = _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
+  for (; i < n; ++i) s += ScalarTerm<K>(q[i], p[i]);
+  return s;
+}
+
+__attribute__((target("avx2,fma"))) double Reduce(__m256d a, __m256d b) {
+  const __m256d t = _mm256_add_pd(a, b);
+  const __m128d h =
+      _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1));
+  return _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
+}
+
+// Four bins of KlSumAvx2: unused bins (q = 0) may hold ln p = -inf, so
+// their terms are masked, not multiplied in.
+__attribute__((target("avx2,fma"), always_inline)) inline void KlStep(
+    const float* q, const float* p, const double* q_log, const float* lp,
+    __m256d* bad, __m256d* acc) {
+  const __m256d zero = _mm256_setzero_pd();
+  const __m256d qd = _mm256_cvtps_pd(_mm_loadu_ps(q));
+  const __m256d pd = _mm256_cvtps_pd(_mm_loadu_ps(p));
+  const __m256d used = _mm256_cmp_pd(qd, zero, _CMP_GT_OQ);
+  *bad = _mm256_or_pd(*bad,
+                      _mm256_and_pd(used, _mm256_cmp_pd(pd, zero, _CMP_LE_OQ)));
+  const __m256d diff =
+      _mm256_sub_pd(_mm256_loadu_pd(q_log), _mm256_cvtps_pd(_mm_loadu_ps(lp)));
+  *acc = _mm256_add_pd(*acc, _mm256_and_pd(used, _mm256_mul_pd(qd, diff)));
+}
+
+__attribute__((target("avx2,fma"))) double KlSumAvx2(const float* q,
+                                                     const float* p,
+                                                     const double* q_log,
+                                                     const float* lp, int n) {
+  __m256d s0 = _mm256_setzero_pd(), s1 = s0, bad = s0;
+  int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    KlStep(q + i, p + i, q_log + i, lp + i, &bad, &s0);
+    KlStep(q + i + 4, p + i + 4, q_log + i + 4, lp + i + 4, &bad, &s1);
+  }
+  for (; i + 4 <= n; i += 4) KlStep(q + i, p + i, q_log + i, lp + i, &bad, &s0);
+  if (_mm256_movemask_pd(bad) != 0) {
+    return std::numeric_limits<double>::infinity();
+  }
+  double s = Reduce(s0, s1);
+  for (; i < n; ++i) {
+    if (!(q[i] > 0.0f)) continue;
+    if (p[i] <= 0.0f) return std::numeric_limits<double>::infinity();
+    s += double(q[i]) * (q_log[i] - lp[i]);
+  }
+  return s;
+}
+
+__attribute__((target("avx2,fma"))) double BhattacharyyaSumAvx2(
+    const double* q_sqrt, const float* sp, int n) {
+  __m256d s0 = _mm256_setzero_pd(), s1 = _mm256_setzero_pd();
+  int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    s0 = _mm256_fmadd_pd(_mm256_loadu_pd(q_sqrt + i),
+                         _mm256_cvtps_pd(_mm_loadu_ps(sp + i)), s0);
+    s1 = _mm256_fmadd_pd(_mm256_loadu_pd(q_sqrt + i + 4),
+                         _mm256_cvtps_pd(_mm_loadu_ps(sp + i + 4)), s1);
+  }
+  for (; i + 4 <= n; i += 4) {
+    s0 = _mm256_fmadd_pd(_mm256_loadu_pd(q_sqrt + i),
+                         _mm256_cvtps_pd(_mm_loadu_ps(sp + i)), s0);
+  }
+  double s = Reduce(s0, s1);
+  for (; i < n; ++i) s += q_sqrt[i] * sp[i];
+  return s;
+}
 #endif
 
 bool UseAvx2(KernelIsa isa) { return isa == KernelIsa::kBest && HasAvx2Fma(); }
@@ -207,6 +384,50 @@ void NearestCentroids(const CentroidPanels& c, const float* rows, std::size_t m,
   }
 #endif
   NearestCentroidsPortable(c, rows, m, out);
+}
+
+double Chi2Sum(const float* q, const float* p, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SumAvx2<SumKind::kChi2>(q, p, n);
+#endif
+  return Chi2SumPortable(q, p, n);
+}
+
+double L1Sum(const float* q, const float* p, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SumAvx2<SumKind::kL1>(q, p, n);
+#endif
+  return L1SumPortable(q, p, n);
+}
+
+double L2SquaredSum(const float* q, const float* p, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SumAvx2<SumKind::kL2Squared>(q, p, n);
+#endif
+  return L2SquaredSumPortable(q, p, n);
+}
+
+double MinSum(const float* q, const float* p, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SumAvx2<SumKind::kMin>(q, p, n);
+#endif
+  return MinSumPortable(q, p, n);
+}
+
+double KlSum(const float* q, const float* p, const double* q_log,
+             const float* lp, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return KlSumAvx2(q, p, q_log, lp, n);
+#endif
+  return KlSumPortable(q, p, q_log, lp, n);
+}
+
+double BhattacharyyaSum(const double* q_sqrt, const float* sp, int n,
+                        KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return BhattacharyyaSumAvx2(q_sqrt, sp, n);
+#endif
+  return BhattacharyyaSumPortable(q_sqrt, sp, n);
 }
 
 float Dot(const float* a, const float* b, int n, KernelIsa isa) {

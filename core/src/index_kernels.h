@@ -75,6 +75,29 @@ class CentroidPanels {
 void NearestCentroids(const CentroidPanels& c, const float* rows, std::size_t m,
                       int* out, KernelIsa isa = KernelIsa::kBest);
 
+// The exact scan's per-row distances between a query q and a stored row p
+// of n bins, summed in double (the portable path in bin order, the AVX2
+// path in four lanes: the same double sum up to its last bits, so the
+// float results agree but for values on a float rounding boundary):
+//   Chi2: sum over bins with q + p > 0 of (q - p)^2 / (q + p)
+//   L1:   sum |q - p|;  L2 squared: sum (q - p)^2;  HIK: sum min(q, p)
+double Chi2Sum(const float* q, const float* p, int n,
+               KernelIsa isa = KernelIsa::kBest);
+double L1Sum(const float* q, const float* p, int n,
+             KernelIsa isa = KernelIsa::kBest);
+double L2SquaredSum(const float* q, const float* p, int n,
+                    KernelIsa isa = KernelIsa::kBest);
+double MinSum(const float* q, const float* p, int n,
+              KernelIsa isa = KernelIsa::kBest);
+// KL(q || p) = sum over bins with q > 0 of q (ln q - ln p), from q_log[i] =
+// ln q[i] (any finite value where q[i] = 0) and lp[i] = ln p[i]; +inf when
+// some bin has q > 0 and p <= 0. Bhattacharyya coefficient: sum q_sqrt[i] *
+// sp[i] (q_sqrt[i] = sqrt q[i], sp[i] = sqrt p[i]).
+double KlSum(const float* q, const float* p, const double* q_log,
+             const float* lp, int n, KernelIsa isa = KernelIsa::kBest);
+double BhattacharyyaSum(const double* q_sqrt, const float* sp, int n,
+                        KernelIsa isa = KernelIsa::kBest);
+
 // sum a[i] * b[i] and sum (a[i] - b[i])^2 over [0, n), in float.
 float Dot(const float* a, const float* b, int n,
           KernelIsa isa = KernelIsa::kBest);

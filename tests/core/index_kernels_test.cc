@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -146,6 +147,91 @@ TEST(IndexKernelsTest, DotAndSquaredDistanceMatchDoubleSums) {
       EXPECT_NEAR(SquaredDistance(a.data(), b.data(), n, isa), d2,
                   1e-5 * (1 + n))
           << "n " << n;
+    }
+  }
+}
+
+TEST(IndexKernelsTest, HistogramSumsMatchDoubleSumsOnBothPaths) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0.0f, 0.01f);
+  std::bernoulli_distribution empty(0.3);
+  for (int n : {0, 1, 3, 4, 5, 7, 8, 9, 12, 17, 308}) {
+    std::vector<float> q(n), p(n);
+    // Bins empty in one histogram or both (chi2 skips q + p == 0).
+    for (int i = 0; i < n; ++i) {
+      q[i] = empty(rng) ? 0.0f : u(rng);
+      p[i] = empty(rng) ? 0.0f : u(rng);
+    }
+    if (n > 2) q[2] = p[2] = 0.0f;
+    double chi2 = 0.0, l1 = 0.0, l2 = 0.0, hik = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double a = q[i], b = p[i];
+      if (a + b > 0.0) chi2 += (a - b) * (a - b) / (a + b);
+      l1 += std::fabs(a - b);
+      l2 += (a - b) * (a - b);
+      hik += std::min(a, b);
+    }
+    for (KernelIsa isa : {KernelIsa::kBest, KernelIsa::kPortable}) {
+      SCOPED_TRACE(::testing::Message() << "n " << n << " portable "
+                                        << (isa == KernelIsa::kPortable));
+      // Double sums in another order: equal to the last few bits.
+      const double tol = 1e-14;
+      const double c = Chi2Sum(q.data(), p.data(), n, isa);
+      EXPECT_TRUE(std::isfinite(c));
+      EXPECT_NEAR(c, chi2, tol);
+      EXPECT_NEAR(L1Sum(q.data(), p.data(), n, isa), l1, tol);
+      EXPECT_NEAR(L2SquaredSum(q.data(), p.data(), n, isa), l2, tol);
+      EXPECT_NEAR(MinSum(q.data(), p.data(), n, isa), hik, tol);
+      // As floats (what the index returns) they agree exactly here.
+      EXPECT_EQ(static_cast<float>(c), static_cast<float>(chi2));
+    }
+  }
+  // Every bin empty in both: 0, not NaN.
+  const std::vector<float> none(308, 0.0f);
+  EXPECT_EQ(Chi2Sum(none.data(), none.data(), 308), 0.0);
+}
+
+TEST(IndexKernelsTest, KlAndBhattacharyyaSumsMatchTheSparseLoops) {
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<float> u(0.001f, 0.01f);
+  std::bernoulli_distribution empty(0.3);
+  for (int n : {1, 3, 4, 5, 8, 9, 17, 308}) {
+    std::vector<float> q(n), p(n), lp(n), sp(n);
+    std::vector<double> q_log(n, 0.0), q_sqrt(n, 0.0);
+    for (int i = 0; i < n; ++i) {
+      q[i] = empty(rng) ? 0.0f : u(rng);
+      // p may be empty only where q is (else KL is infinite: below).
+      p[i] = q[i] == 0.0f && empty(rng) ? 0.0f : u(rng);
+      lp[i] = std::log(p[i]);  // -inf where p is 0
+      sp[i] = std::sqrt(p[i]);
+      if (q[i] > 0.0f) {
+        q_log[i] = std::log(double(q[i]));
+        q_sqrt[i] = std::sqrt(double(q[i]));
+      }
+    }
+    double kl = 0.0, bc = 0.0;
+    for (int i = 0; i < n; ++i) {
+      if (q[i] <= 0.0f) continue;
+      kl += double(q[i]) * (q_log[i] - lp[i]);
+      bc += q_sqrt[i] * sp[i];
+    }
+    for (KernelIsa isa : {KernelIsa::kBest, KernelIsa::kPortable}) {
+      SCOPED_TRACE(::testing::Message() << "n " << n << " portable "
+                                        << (isa == KernelIsa::kPortable));
+      EXPECT_NEAR(KlSum(q.data(), p.data(), q_log.data(), lp.data(), n, isa),
+                  kl, 1e-14);
+      EXPECT_NEAR(BhattacharyyaSum(q_sqrt.data(), sp.data(), n, isa), bc,
+                  1e-14);
+      // A used bin (q > 0) with p = 0, at every position: infinite.
+      for (int at = 0; at < n; ++at) {
+        if (q[at] <= 0.0f) continue;
+        std::vector<float> p0 = p, lp0 = lp;
+        p0[at] = 0.0f;
+        lp0[at] = -std::numeric_limits<float>::infinity();
+        EXPECT_EQ(KlSum(q.data(), p0.data(), q_log.data(), lp0.data(), n, isa),
+                  std::numeric_limits<double>::infinity())
+            << "p = 0 at " << at;
+      }
     }
   }
 }
