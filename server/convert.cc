@@ -96,6 +96,7 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
   // here, when the caller has one to spare (an idle server).
   StatusOr<wire::ColorImage> color = wire::ColorImage();
   StatusOr<wire::DepthImage> depth = InternalError("depth not decoded");
+  DecodedCloud out;
   std::thread color_thread;
   auto decode_color = [&] {
     color = wire::DecodeColor(f.color(), color_codec, f.width(), f.height(),
@@ -122,6 +123,14 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
     } join{color_thread};
     depth = wire::DecodeDepth(f.depth(), depth_codec, f.width(), f.height(),
                               limits);
+    // The cloud's allocation and PCL's value-initialisation of every point
+    // (~10 MB at VGA) take place while the JPEG still decodes (it takes
+    // longer than the depth), instead of after it.
+    if (depth.ok()) {
+      out.cloud.reset(new Cloud);
+      out.cloud->points.resize(static_cast<std::size_t>(f.width()) *
+                               f.height());
+    }
   }
   if (!depth.ok()) return Annotate(depth.status(), "frame.depth");
   if (!color.ok()) return Annotate(color.status(), "frame.color");
@@ -131,15 +140,12 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
   intr.cx = f.cx();
   intr.cy = f.cy();
 
-  DecodedCloud out;
   out.from_frame = true;
   out.has_color = color_codec != wire::ColorCodec::kNone;
-  out.cloud.reset(new Cloud);
   Cloud& c = *out.cloud;
   c.width = f.width();
   c.height = f.height();
   c.is_dense = false;
-  c.points.resize(static_cast<std::size_t>(f.width()) * f.height());
   // Back-projected straight into the PCL points (colour is stored BGRA).
   wire::PointSink sink;
   sink.xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);

@@ -177,7 +177,9 @@ StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
                                      const PipelineOptions& options) {
   const auto start = Clock::now();
   SceneResult result;
-  auto seg = SegmentScene(scene, options.segmentation);
+  SegmentationOptions segmentation = options.segmentation;
+  segmentation.threads = std::max(segmentation.threads, options.threads);
+  auto seg = SegmentScene(scene, segmentation);
   const auto t_seg = Clock::now();
   result.timings.segmentation_ms = Ms(start, t_seg);
   if (!seg.ok()) return seg.status();

@@ -8,6 +8,7 @@
 #include <optional>
 #include <utility>
 
+#include "parallel.h"
 #include "planar.h"
 
 namespace mugshot {
@@ -401,7 +402,8 @@ double ConcavityTowardSensor(const Cloud& cloud, const Eigen::Vector3f& n) {
 
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
-    float min_overlap, const HalvesRule& halves, const Fragments& fragments) {
+    float min_overlap, const HalvesRule& halves, const Fragments& fragments,
+    std::size_t threads) {
   const size_t first_fragment = std::min(fragments.first, objects.size());
   auto without_fragments = [&] {
     objects.resize(first_fragment);
@@ -412,36 +414,44 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   const float offset = plane[3] / n.norm();
   n.normalize();
   const auto [u, v] = PlaneAxes(n);
-  std::vector<std::vector<Eigen::Vector2d>> hulls;
-  std::vector<double> areas, majors, tops, ahead, concavity;
-  std::vector<std::optional<Sight>> sights;
-  for (const ObjectCluster& o : objects) {
-    hulls.push_back(o.cloud ? Footprint(*o.cloud, u, v)
-                            : std::vector<Eigen::Vector2d>{});
-    areas.push_back(PolygonArea(hulls.back()));
-    majors.push_back(MinAreaRect(hulls.back()).major);
-    double top = 0.0;
-    if (o.cloud) {
-      for (const Point& p : o.cloud->points) {
-        if (Finite(p)) {
-          top = std::max(top, double(n.dot(p.getVector3fMap()) + offset));
+  const std::size_t k = objects.size();
+  std::vector<std::vector<Eigen::Vector2d>> hulls(k);
+  std::vector<double> areas(k), majors(k), tops(k), ahead(k), concavity(k);
+  std::vector<std::optional<Sight>> sights(k);
+  // Each cluster's figures land in its own slots, so any number of threads
+  // gives the one-thread result.
+  ParallelFor(
+      k, threads,
+      [&](std::size_t i) {
+        const ObjectCluster& o = objects[i];
+        hulls[i] = o.cloud ? Footprint(*o.cloud, u, v)
+                           : std::vector<Eigen::Vector2d>{};
+        areas[i] = PolygonArea(hulls[i]);
+        majors[i] = MinAreaRect(hulls[i]).major;
+        double top = 0.0;
+        if (o.cloud) {
+          for (const Point& p : o.cloud->points) {
+            if (Finite(p)) {
+              top = std::max(top, double(n.dot(p.getVector3fMap()) + offset));
+            }
+          }
         }
-      }
-    }
-    tops.push_back(top);
-    // Range along the horizontal line of sight to the centroid, and how
-    // hollow the cluster looks from the sensor.
-    size_t count = 0;
-    const std::optional<Eigen::Vector3d> c =
-        o.cloud ? FiniteCentroid(*o.cloud, &count) : std::nullopt;
-    sights.push_back(c ? SightTo(*c, n) : std::nullopt);
-    // (Without a sight line the cluster is not concave and never merges as
-    // a half, so its distance does not matter.)
-    ahead.push_back(sights.back() ? sights.back()->distance : 0.0);
-    concavity.push_back(sights.back() && halves.touch_gap_m > 0.0f
-                            ? Concavity(*o.cloud, count, *sights.back())
-                            : 0.0);
-  }
+        tops[i] = top;
+        // Range along the horizontal line of sight to the centroid, and how
+        // hollow the cluster looks from the sensor.
+        size_t count = 0;
+        const std::optional<Eigen::Vector3d> c =
+            o.cloud ? FiniteCentroid(*o.cloud, &count) : std::nullopt;
+        sights[i] = c ? SightTo(*c, n) : std::nullopt;
+        // (Without a sight line the cluster is not concave and never merges
+        // as a half, so its distance does not matter.)
+        ahead[i] = sights[i] ? sights[i]->distance : 0.0;
+        concavity[i] = sights[i] && halves.touch_gap_m > 0.0f
+                           ? Concavity(*o.cloud, count, *sights[i])
+                           : 0.0;
+        return true;
+      },
+      [] { return false; });
   // Two halves of one footprint (see HalvesRule): close, as tall, and
   // together no longer than the longer alone.
   auto halves_of_one = [&](size_t i, size_t j) {

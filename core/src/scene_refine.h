@@ -106,10 +106,13 @@ struct Fragments {
   size_t first = std::numeric_limits<size_t>::max();
   size_t min_group_points = 0;
 };
+// threads: the per-cluster measurements (footprint hull, height, sight
+// line, concavity) run on up to that many threads (internal::ParallelFor);
+// the result is the same for any count.
 std::vector<ObjectCluster> MergeFootprintOverlaps(
     std::vector<ObjectCluster> objects, const Eigen::Vector4f& plane,
     float min_overlap, const HalvesRule& halves = HalvesRule{},
-    const Fragments& fragments = Fragments{});
+    const Fragments& fragments = Fragments{}, std::size_t threads = 1);
 
 // Area of the intersection of two convex polygons given counter-clockwise
 // (as ConvexHull returns them), by Sutherland-Hodgman clipping. 0 when

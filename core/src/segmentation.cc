@@ -29,6 +29,7 @@
 #include <utility>
 #include <vector>
 
+#include "parallel.h"
 #include "planar.h"
 #include "scene_refine.h"
 
@@ -1849,34 +1850,68 @@ StatusOr<SceneSegmentation> SegmentOrganized(
   // forming a table-sized "object" (internal::FitPlaneNoise, scene_refine.h).
   const internal::DepthNoise noise = internal::FitPlaneNoise(
       scene, chosen.plane, kNoiseBandM, options.max_range_m, kNoiseStride);
+  // One pass over every pixel, in contiguous row bands on up to
+  // options.threads threads; the bands' cells concatenated in order and
+  // their counts summed are exactly one thread's.
+  struct Band {
+    std::vector<int> cells;
+    int inliers = 0;
+    long valid = 0;
+    float max_cut = 0.0f;
+  };
+  const std::size_t bands = static_cast<std::size_t>(
+      std::clamp(options.threads, 1, std::max(1, h / 64)));
+  std::vector<Band> band(bands);
+  internal::ParallelFor(
+      bands, bands,
+      [&](std::size_t b) {
+        Band& out = band[b];
+        const size_t begin = n * b / bands, end = n * (b + 1) / bands;
+        out.cells.reserve((end - begin) / 4);
+        out.max_cut = options.min_object_height_m;
+        for (size_t i = begin; i < end; ++i) {
+          const Point& pt = scene.points[i];
+          if (!InRange(pt, max_range_sq)) continue;
+          ++out.valid;
+          const Eigen::Vector3f p = pt.getVector3fMap();
+          const float hh = normal.dot(p) + offset;
+          if (std::abs(hh) <= thr) ++out.inliers;
+          // Below the fixed minimum is below any cut (the cut only grows
+          // from it): most pixels are the table's, and need no range or
+          // noise then.
+          if (hh > options.max_object_height_m ||
+              hh < options.min_object_height_m) {
+            continue;
+          }
+          float cut = options.min_object_height_m;
+          if (noise.samples > 0) {
+            const float r = p.norm();
+            cut = std::max(cut, kNoiseCutSigmas * noise.Sigma(r) *
+                                    std::abs(normal.dot(p)) / r);
+          }
+          if (hh < cut) continue;
+          out.max_cut = std::max(out.max_cut, cut);
+          if (!frame.InsideRaster(frame.Project(p))) continue;
+          if (!walls.empty() && on_wall(p)) continue;
+          out.cells.push_back(static_cast<int>(i));
+        }
+        return true;
+      },
+      [] { return false; });
   float max_cut = options.min_object_height_m;
   std::vector<int> cells;
-  cells.reserve(n / 4);
   int inliers = 0;
   long valid = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const Point& pt = scene.points[i];
-    if (!InRange(pt, max_range_sq)) continue;
-    ++valid;
-    const Eigen::Vector3f p = pt.getVector3fMap();
-    const float hh = normal.dot(p) + offset;
-    if (std::abs(hh) <= thr) ++inliers;
-    // Below the fixed minimum is below any cut (the cut only grows from
-    // it): most pixels are the table's, and need no range or noise then.
-    if (hh > options.max_object_height_m || hh < options.min_object_height_m) {
-      continue;
-    }
-    float cut = options.min_object_height_m;
-    if (noise.samples > 0) {
-      const float r = p.norm();
-      cut = std::max(
-          cut, kNoiseCutSigmas * noise.Sigma(r) * std::abs(normal.dot(p)) / r);
-    }
-    if (hh < cut) continue;
-    max_cut = std::max(max_cut, cut);
-    if (!frame.InsideRaster(frame.Project(p))) continue;
-    if (!walls.empty() && on_wall(p)) continue;
-    cells.push_back(static_cast<int>(i));
+  {
+    std::size_t total = 0;
+    for (const Band& b : band) total += b.cells.size();
+    cells.reserve(total);
+  }
+  for (const Band& b : band) {
+    cells.insert(cells.end(), b.cells.begin(), b.cells.end());
+    inliers += b.inliers;
+    valid += b.valid;
+    max_cut = std::max(max_cut, b.max_cut);
   }
   if (valid < options.min_cluster_points) return TooFewPoints(valid, options);
   result.plane.inlier_count = inliers;
@@ -2047,7 +2082,8 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
                         std::make_move_iterator(fragments.end()));
       r->objects = internal::MergeFootprintOverlaps(
           std::move(r->objects), r->plane.coefficients, kFootprintMergeOverlap,
-          Halves(options), f);
+          Halves(options), f,
+          static_cast<std::size_t>(std::max(1, options.threads)));
       if (!r->objects.empty()) return r;
     }
     // The image path's table extent comes from a strided sample; on a far
@@ -2107,7 +2143,8 @@ StatusOr<SceneSegmentation> SegmentVoxels(const Cloud& scene,
       ClusterVoxels(grid, *chosen.frame, options, any_wall ? &walls : nullptr);
   result.objects = internal::MergeFootprintOverlaps(
       MapToFullResolution(scene, grid, *chosen.frame, clusters, options),
-      chosen.plane, kFootprintMergeOverlap, Halves(options));
+      chosen.plane, kFootprintMergeOverlap, Halves(options), {},
+      static_cast<std::size_t>(std::max(1, options.threads)));
   return result;
 }
 

@@ -749,6 +749,49 @@ TEST(SegmentSceneDataTest, MosdTablePlaneAndObjects) {
 // Kinect's minimum range and has (almost) no depth returns. Behind them, at
 // ~1.5-1.8 m, an office chair's wheels and a cabinet foot also stand on the
 // floor; they are real, small clusters, not noise.
+// SegmentationOptions::threads splits the per-pixel pass into row bands and
+// the per-cluster measurements of the footprint merge: on real frames the
+// result must be one thread's, bit for bit.
+TEST(SegmentSceneDataTest, ThreadsDoNotChangeTheResult) {
+  MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
+  std::vector<Cloud::Ptr> scenes;
+  scenes.push_back(LoadScene("pcl-scenes/milk_cartoon_all_small_clorox.pcd"));
+  scenes.push_back(LoadScene("pcl-scenes/table_scene_mug_stereo_textured.pcd"));
+  for (const char* frame : {"mosd/learn10.pcd", "mosd/learn30.pcd"}) {
+    if (!std::filesystem::exists(testing::DataPath(frame))) continue;
+    pcl::PointCloud<pcl::PointXYZRGBL> labelled;
+    ASSERT_EQ(pcl::io::loadPCDFile(testing::DataPath(frame).string(), labelled),
+              0);
+    Cloud::Ptr c(new Cloud);
+    pcl::copyPointCloud(labelled, *c);
+    scenes.push_back(c);
+  }
+  int compared = 0;
+  for (const Cloud::Ptr& scene : scenes) {
+    ASSERT_NE(scene, nullptr);
+    SegmentationOptions one;
+    auto serial = SegmentScene(*scene, one);
+    ASSERT_TRUE(serial.ok()) << serial.status();
+    for (int threads : {2, 3, 7}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "scene " << compared << " threads " << threads);
+      SegmentationOptions many = one;
+      many.threads = threads;
+      auto par = SegmentScene(*scene, many);
+      ASSERT_TRUE(par.ok()) << par.status();
+      EXPECT_EQ(par->plane.coefficients, serial->plane.coefficients);
+      EXPECT_EQ(par->plane.inlier_count, serial->plane.inlier_count);
+      ASSERT_EQ(par->objects.size(), serial->objects.size());
+      for (std::size_t o = 0; o < par->objects.size(); ++o) {
+        EXPECT_EQ(par->objects[o].indices, serial->objects[o].indices)
+            << "object " << o;
+      }
+    }
+    ++compared;
+  }
+  EXPECT_GE(compared, 2);
+}
+
 TEST(SegmentSceneDataTest, MilkCartonSceneFloorAndObjects) {
   MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
   Cloud::Ptr scene = LoadScene("pcl-scenes/milk_cartoon_all_small_clorox.pcd");

@@ -19,7 +19,8 @@ struct PipelineOptions {
   DescriptorOptions descriptors;
   ClassifyOptions classify;
   int max_objects = 16;  // largest clusters first; 0 = no limit
-  // Threads RecognizeScene may use for the clusters' descriptors and
+  // Threads RecognizeScene may use for the segmentation's passes (it raises
+  // segmentation.threads to this) and the clusters' descriptors and
   // matching: the calling thread plus threads - 1 short-lived helpers
   // (values < 1 count as 1). The result does not depend on it. A server
   // lends its idle workers' share here; on a busy one 1 avoids

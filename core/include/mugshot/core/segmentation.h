@@ -33,6 +33,10 @@ struct SegmentationOptions {
   // Cluster size limits, counted in full-resolution input points.
   int min_cluster_points = 150;
   int max_cluster_points = 250000;
+  // Threads SegmentScene may use for its per-pixel and per-cluster passes:
+  // the calling thread plus threads - 1 short-lived helpers (values below 1
+  // mean 1). The result is the same for any count.
+  int threads = 1;
 };
 
 // One object standing on the plane.
