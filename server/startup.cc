@@ -7,7 +7,9 @@
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <exception>
 #include <mutex>
+#include <new>
 #include <optional>
 #include <string>
 #include <system_error>
@@ -117,30 +119,42 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
   std::condition_variable changed;
   std::deque<Batch> queue;
   bool reader_done = false;
+  // False when the reader runs on this thread (no thread to be had): then
+  // nothing drains the queue while it reads, so it must not wait.
+  bool bounded = true;
   std::atomic<bool> stop{false};
   Status read_status;
   auto push = [&](Batch&& b) {
     std::unique_lock lock(mu);
-    changed.wait(lock, [&] { return queue.size() < kQueued || stop.load(); });
+    changed.wait(lock, [&] {
+      return !bounded || queue.size() < kQueued || stop.load();
+    });
     if (stop.load()) return;
     queue.push_back(std::move(b));
     changed.notify_all();
   };
   auto read = [&] {
-    Batch batch;
-    batch.reserve(kBatch);
-    Status s = db.ForEachView(false, [&](db::StoredView&& v) {
-      // After a failed Add the rest is read and dropped: ForEachView
-      // cannot be stopped from its callback.
-      if (stop.load(std::memory_order_relaxed)) return;
-      batch.push_back(std::move(v));
-      if (batch.size() == kBatch) {
-        push(std::move(batch));
-        batch = Batch();
-        batch.reserve(kBatch);
-      }
-    });
-    if (!batch.empty()) push(std::move(batch));
+    Status s;
+    try {
+      Batch batch;
+      batch.reserve(kBatch);
+      s = db.ForEachView(false, [&](db::StoredView&& v) {
+        // After a failed Add the rest is read and dropped: ForEachView
+        // cannot be stopped from its callback.
+        if (stop.load(std::memory_order_relaxed)) return;
+        batch.push_back(std::move(v));
+        if (batch.size() == kBatch) {
+          push(std::move(batch));
+          batch = Batch();
+          batch.reserve(kBatch);
+        }
+      });
+      if (!batch.empty()) push(std::move(batch));
+    } catch (const std::bad_alloc&) {
+      s = ResourceExhaustedError("out of memory while reading the views");
+    } catch (const std::exception& e) {
+      s = InternalError(std::string("reading the views failed: ") + e.what());
+    }
     std::lock_guard lock(mu);
     read_status = std::move(s);
     reader_done = true;
@@ -150,8 +164,26 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
   try {
     reader.emplace(read);
   } catch (const std::system_error&) {
+    bounded = false;
     read();  // no thread to be had: read everything first, then add
   }
+  // On every way out (an exception from Add included) the reader is told
+  // to stop and joined.
+  struct StopReader {
+    std::optional<std::thread>& reader;
+    std::mutex& mu;
+    std::condition_variable& changed;
+    std::atomic<bool>& stop;
+    ~StopReader() {
+      if (!reader || !reader->joinable()) return;
+      {
+        std::lock_guard lock(mu);
+        stop.store(true);
+      }
+      changed.notify_all();
+      reader->join();
+    }
+  } stop_reader{reader, mu, changed, stop};
   Status add_error;
   for (;;) {
     Batch batch;

@@ -40,6 +40,7 @@
 #include <unordered_map>
 #include <utility>
 
+#include "index_kernels.h"
 #include "mugshot/core/index.h"
 #include "parallel.h"
 
@@ -750,8 +751,9 @@ struct ModelSet::Impl {
             const View* rival = nullptr;
             float rival_d = std::numeric_limits<float>::infinity();
             // Both the VFH-nearest same-object view and the VFH-nearest view of
-            // another object come from the index's kNN, k grown until both are
-            // found: scanning every view for each sampled view made the first
+            // another object come from the index's kNN when it holds them (the
+            // filtered searches below otherwise): scanning every view for each
+            // sampled view made the first
             // Classify O(1000 N) (75 s at 100k views). Below exact_search_max
             // the kNN is exact with ties by ascending id, i.e. the same views
             // the scans below pick (by_object lists are ascending).
@@ -1045,13 +1047,17 @@ namespace {
 // (metric, stages, k, the nine figures of Calibration).
 constexpr uint32_t kPreparedMagic = 0x3150534du;  // "MSP1" little-endian
 constexpr uint32_t kPreparedFormat = 1;
-// A hash of the code whose results a snapshot holds (classifier.cc and
-// index.cc, from CMake): a snapshot of other code is refused, never taken
-// for current.
+// A hash of the code whose results a snapshot holds (classifier.cc,
+// index.cc and index_kernels.cc, from CMake), plus the kernel path this CPU
+// takes (the AVX2 one rounds differently, so its lists differ): a snapshot
+// of other code, or of the other path, is refused, never taken for current.
 #ifndef MUGSHOT_PREPARED_CODE
 #define MUGSHOT_PREPARED_CODE "unversioned"
 #endif
-constexpr const char* kPreparedCode = MUGSHOT_PREPARED_CODE;
+std::string PreparedCode() {
+  return std::string(MUGSHOT_PREPARED_CODE) +
+         (internal::HasAvx2Fma() ? "+avx2" : "+portable");
+}
 
 class ByteWriter {
  public:
@@ -1124,7 +1130,7 @@ std::string ModelSet::SavePrepared() const {
   ByteWriter w;
   w.Put(kPreparedMagic);
   w.Put(kPreparedFormat);
-  const std::string code = kPreparedCode;
+  const std::string code = PreparedCode();
   w.Put(static_cast<uint32_t>(code.size()));
   w.PutArray(std::vector<char>(code.begin(), code.end()));
   w.Put(static_cast<uint64_t>(im.views.size()));
@@ -1177,11 +1183,11 @@ Status ModelSet::LoadPrepared(std::string_view bytes) {
   if (!r.Get(&code_size) || !r.GetArray(code_size, &code)) {
     return DataLossError("prepared-models snapshot truncated");
   }
-  if (std::string(code.begin(), code.end()) != kPreparedCode) {
+  if (std::string(code.begin(), code.end()) != PreparedCode()) {
     return FailedPreconditionError(
         "prepared-models snapshot written by other classifier code (" +
         std::string(code.begin(), code.end()) + ", this build " +
-        kPreparedCode + ")");
+        PreparedCode() + ")");
   }
   uint64_t views = 0;
   uint8_t has_lists = 0;

@@ -234,7 +234,9 @@ __attribute__((target("avx2,fma"), always_inline)) inline __m256d Term(
     const __m256d d = _mm256_sub_pd(a, b);
     return _mm256_mul_pd(d, d);
   } else {
-    return _mm256_min_pd(a, b);
+    // MINPD returns its second operand unless the first is smaller: (b, a)
+    // is std::min(a, b), NaN and signed zeros included.
+    return _mm256_min_pd(b, a);
   }
 }
 

@@ -413,7 +413,10 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   if (!(n.norm() > 0.0f) || objects.size() < 2) return without_fragments();
   const float offset = plane[3] / n.norm();
   n.normalize();
-  const auto [u, v] = PlaneAxes(n);
+  // Named copies: a lambda may not capture structured bindings in C++17.
+  const auto axes = PlaneAxes(n);
+  const auto& u = axes.first;
+  const auto& v = axes.second;
   const std::size_t k = objects.size();
   std::vector<std::vector<Eigen::Vector2d>> hulls(k);
   std::vector<double> areas(k), majors(k), tops(k), ahead(k), concavity(k);

@@ -744,11 +744,6 @@ TEST(SegmentSceneDataTest, MosdTablePlaneAndObjects) {
   EXPECT_GE(covered, static_cast<int>(std::ceil(0.8 * objects)));
 }
 
-// The frame shows four objects on the carpet, but only three are measurable:
-// the small Clorox bottle in the lower-left corner is closer than the
-// Kinect's minimum range and has (almost) no depth returns. Behind them, at
-// ~1.5-1.8 m, an office chair's wheels and a cabinet foot also stand on the
-// floor; they are real, small clusters, not noise.
 // SegmentationOptions::threads splits the per-pixel pass into row bands and
 // the per-cluster measurements of the footprint merge: on real frames the
 // result must be one thread's, bit for bit.
@@ -792,6 +787,11 @@ TEST(SegmentSceneDataTest, ThreadsDoNotChangeTheResult) {
   EXPECT_GE(compared, 2);
 }
 
+// The frame shows four objects on the carpet, but only three are measurable:
+// the small Clorox bottle in the lower-left corner is closer than the
+// Kinect's minimum range and has (almost) no depth returns. Behind them, at
+// ~1.5-1.8 m, an office chair's wheels and a cabinet foot also stand on the
+// floor; they are real, small clusters, not noise.
 TEST(SegmentSceneDataTest, MilkCartonSceneFloorAndObjects) {
   MUGSHOT_REQUIRE_DATA("pcl-scenes/milk_cartoon_all_small_clorox.pcd");
   Cloud::Ptr scene = LoadScene("pcl-scenes/milk_cartoon_all_small_clorox.pcd");

@@ -71,7 +71,9 @@ TEST(LoadModelsTest, FillsTheModelsAsOneThreadAddingInOrderWould) {
   ASSERT_TRUE(LoadSerially(*db, serial).ok());
   EXPECT_EQ(loaded.Objects(), serial.Objects());
   // The calibration reads every view (ids, descriptors, objects): equal
-  // snapshots mean equal models.
+  // snapshots mean the same views with the same content. (Their order is
+  // not observable here: below exact_search_max every search breaks ties by
+  // id; StopsAtACorruptRow... checks what was added before a bad row.)
   const ClassifyOptions options;
   ASSERT_TRUE(loaded.Prepare(options).ok());
   ASSERT_TRUE(serial.Prepare(options).ok());
@@ -89,36 +91,72 @@ TEST(LoadModelsTest, AnEmptyDatabaseLoadsNothing) {
   EXPECT_EQ(models.size(), 0u);
 }
 
-TEST(LoadModelsTest, StopsAtACorruptRowAndNamesIt) {
+// Damages one stored row behind the database's back (the database
+// validates what it stores; this is a damaged file).
+void DamageRow(const std::string& path, const char* sql) {
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(raw, sql, nullptr, nullptr, nullptr), SQLITE_OK);
+  EXPECT_EQ(sqlite3_changes(raw), 1);
+  sqlite3_close(raw);
+}
+
+// A row the models refuse (a negative bin) at `bad` of `views`: the load
+// stops there, names it, and holds exactly the views before it.
+void ExpectStopsAtNegativeBin(int views, int bad) {
   testing::TempDir tmp;
   const std::string path = (tmp.path() / "c.db").string();
   {
-    auto db = MakeDatabase(path, kViews);
+    auto db = MakeDatabase(path, views);
     ASSERT_NE(db, nullptr);
   }
-  // Row 700's first bin made negative behind the database's back (the
-  // database validates what it stores; this is a damaged file).
-  sqlite3* raw = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(raw,
-                         "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) "
-                         "WHERE id = 700",
-                         nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  EXPECT_EQ(sqlite3_changes(raw), 1);
-  sqlite3_close(raw);
-
+  const std::string sql =
+      "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) WHERE id = " +
+      std::to_string(bad);
+  ASSERT_NO_FATAL_FAILURE(DamageRow(path, sql.c_str()));
   auto db_or = db::Database::Open(path);
   ASSERT_TRUE(db_or.ok());
   ModelSet models;
   std::size_t count = 0;
   const Status s = LoadModels(**db_or, models, &count);
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
-  EXPECT_NE(s.message().find("loading view 700"), std::string::npos)
+  EXPECT_NE(s.message().find("loading view " + std::to_string(bad)),
+            std::string::npos)
       << s.message();
-  // Views 1..699 were added before it, none after.
-  EXPECT_EQ(count, 699u);
-  EXPECT_EQ(models.size(), 699u);
+  EXPECT_EQ(count, static_cast<std::size_t>(bad - 1));
+  EXPECT_EQ(models.size(), static_cast<std::size_t>(bad - 1));
+}
+
+TEST(LoadModelsTest, StopsAtACorruptRowAndNamesIt) {
+  ExpectStopsAtNegativeBin(kViews, 700);
+}
+
+// More rows than the queue holds, the bad one in the first batch: the reader
+// is (or will be) blocked on a full queue when the adding side stops, and
+// must be released, not left waiting.
+TEST(LoadModelsTest, AStopWithAFullQueueReleasesTheReader) {
+  ExpectStopsAtNegativeBin(5300, 100);
+}
+
+// A row the database cannot read (a VFH blob of the wrong length): the
+// reader's error is returned, after the views before it were added.
+TEST(LoadModelsTest, AnUnreadableRowIsDataLoss) {
+  testing::TempDir tmp;
+  const std::string path = (tmp.path() / "r.db").string();
+  {
+    auto db = MakeDatabase(path, kViews);
+    ASSERT_NE(db, nullptr);
+  }
+  ASSERT_NO_FATAL_FAILURE(
+      DamageRow(path, "UPDATE views SET vfh = substr(vfh, 5) WHERE id = 300"));
+  auto db_or = db::Database::Open(path);
+  ASSERT_TRUE(db_or.ok());
+  ModelSet models;
+  std::size_t count = 0;
+  const Status s = LoadModels(**db_or, models, &count);
+  EXPECT_EQ(s.code(), StatusCode::kDataLoss) << s.ToString();
+  EXPECT_NE(s.message().find("view 300"), std::string::npos) << s.message();
+  EXPECT_EQ(count, 299u);
 }
 
 }  // namespace
