@@ -582,11 +582,10 @@ struct ModelSet::Impl {
       if (!searched.ok()) return searched.status();
       known = &*searched;
     }
-    const std::vector<Neighbor>* nn = known;
     std::vector<Candidate> out;
-    out.reserve(nn->size());
+    out.reserve(known->size());
     std::unordered_map<std::string, std::optional<float>> color_memo;
-    for (const Neighbor& n : *nn) {
+    for (const Neighbor& n : *known) {
       if (exclude && n.id == *exclude) continue;
       if (out.size() == pool) break;
       const View& m = views.at(n.id);
@@ -735,8 +734,9 @@ struct ModelSet::Impl {
     // for both (a third of a 100k-view calibration's searches).
     const std::size_t first_k =
         std::max<std::size_t>(32, ShortlistSize(opt) + 1);
+    // Empty where the search failed (a search that ran holds the view
+    // itself at least): Score then searches again.
     std::vector<std::vector<Neighbor>> knn(ids.size());
-    std::vector<char> has_knn(ids.size(), 0);
     internal::ParallelChunks(
         ids.size(), kCalibrationChunk,
         [&](std::size_t chunk, std::size_t begin, std::size_t end) {
@@ -781,7 +781,6 @@ struct ModelSet::Impl {
                 if ((best || !want_same) && (rival || !want_rival)) break;
               }
               knn[si] = std::move(nn).value();
-              has_knn[si] = 1;
             }
             // Only when the kNN missed: a search restricted to the wanted views
             // (exact below exact_search_max, i.e. the original scans'
@@ -881,7 +880,7 @@ struct ModelSet::Impl {
             const int64_t id = ids[si];
             const ViewDescriptor& vd = sampled.at(id);
             auto cands = Score(vd, opt, cal, &id, &colors,
-                               has_knn[si] ? &knn[si] : nullptr);
+                               knn[si].empty() ? nullptr : &knn[si]);
             if (!cands.ok() || cands->empty()) continue;
             float min_vfh = std::numeric_limits<float>::infinity();
             for (const Candidate& c : *cands) {

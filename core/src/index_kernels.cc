@@ -42,28 +42,29 @@ void NearestCentroidsPortable(const CentroidPanels& c, const float* rows,
   }
 }
 
-double Chi2SumPortable(const float* q, const float* p, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const double a = q[i], b = p[i];
+enum class SumKind { kChi2, kL1, kL2Squared, kMin };
+
+// One bin's double term of each sum (the AVX2 Term's scalar twin).
+template <SumKind K>
+inline double ScalarTerm(double a, double b) {
+  if constexpr (K == SumKind::kChi2) {
     const double sum = a + b;
-    if (sum > 0.0) s += (a - b) * (a - b) / sum;
+    return sum > 0.0 ? (a - b) * (a - b) / sum : 0.0;
+  } else if constexpr (K == SumKind::kL1) {
+    return std::fabs(a - b);
+  } else if constexpr (K == SumKind::kL2Squared) {
+    return (a - b) * (a - b);
+  } else {
+    return std::min(a, b);
   }
-  return s;
 }
 
-double L1SumPortable(const float* q, const float* p, int n) {
+// The portable sums, bin by bin in double (chi2 adds 0.0 for an empty bin,
+// which leaves the sum as skipping it did).
+template <SumKind K>
+double SumPortable(const float* q, const float* p, int n) {
   double s = 0.0;
-  for (int i = 0; i < n; ++i) s += std::fabs(double(q[i]) - p[i]);
-  return s;
-}
-
-double L2SquaredSumPortable(const float* q, const float* p, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const double d = double(q[i]) - p[i];
-    s += d * d;
-  }
+  for (int i = 0; i < n; ++i) s += ScalarTerm<K>(q[i], p[i]);
   return s;
 }
 
@@ -83,12 +84,6 @@ double KlSumPortable(const float* q, const float* p, const double* q_log,
 double BhattacharyyaSumPortable(const double* q_sqrt, const float* sp, int n) {
   double s = 0.0;
   for (int i = 0; i < n; ++i) s += q_sqrt[i] * sp[i];
-  return s;
-}
-
-double MinSumPortable(const float* q, const float* p, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) s += std::min(q[i], p[i]);
   return s;
 }
 
@@ -216,8 +211,6 @@ __attribute__((target("avx2,fma"))) float SquaredDistanceAvx2(const float* a,
   return sum;
 }
 
-enum class SumKind { kChi2, kL1, kL2Squared, kMin };
-
 // One bin's double term of each sum, four bins at a time.
 template <SumKind K>
 __attribute__((target("avx2,fma"), always_inline)) inline __m256d Term(
@@ -240,18 +233,11 @@ __attribute__((target("avx2,fma"), always_inline)) inline __m256d Term(
   }
 }
 
-template <SumKind K>
-inline double ScalarTerm(double a, double b) {
-  if constexpr (K == SumKind::kChi2) {
-    const double sum = a + b;
-    return sum > 0.0 ? (a - b) * (a - b) / sum : 0.0;
-  } else if constexpr (K == SumKind::kL1) {
-    return std::fabs(a - b);
-  } else if constexpr (K == SumKind::kL2Squared) {
-    return (a - b) * (a - b);
-  } else {
-    return std::min(a, b);
-  }
+__attribute__((target("avx2,fma"))) double Reduce(__m256d a, __m256d b) {
+  const __m256d t = _mm256_add_pd(a, b);
+  const __m128d h =
+      _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1));
+  return _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
 }
 
 // Four bins per step, widened to double; two accumulators hide the add
@@ -271,19 +257,7 @@ __attribute__((target("avx2,fma"))) double SumAvx2(const float* q,
     s0 = _mm256_add_pd(s0, Term<K>(_mm256_cvtps_pd(_mm_loadu_ps(q + i)),
                                    _mm256_cvtps_pd(_mm_loadu_ps(p + i))));
   }
-  const __m256d t = _mm256_add_pd(s0, s1);
-  const __m128d h =
-      _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1));
-  double s = _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
-  for (; i < n; ++i) s += ScalarTerm<K>(q[i], p[i]);
-  return s;
-}
-
-__attribute__((target("avx2,fma"))) double Reduce(__m256d a, __m256d b) {
-  const __m256d t = _mm256_add_pd(a, b);
-  const __m128d h =
-      _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1));
-  return _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
+  return Reduce(s0, s1) + SumPortable<K>(q + i, p + i, n - i);
 }
 
 // Four bins of KlSumAvx2: unused bins (q = 0) may hold ln p = -inf, so
@@ -316,13 +290,7 @@ __attribute__((target("avx2,fma"))) double KlSumAvx2(const float* q,
   if (_mm256_movemask_pd(bad) != 0) {
     return std::numeric_limits<double>::infinity();
   }
-  double s = Reduce(s0, s1);
-  for (; i < n; ++i) {
-    if (!(q[i] > 0.0f)) continue;
-    if (p[i] <= 0.0f) return std::numeric_limits<double>::infinity();
-    s += double(q[i]) * (q_log[i] - lp[i]);
-  }
-  return s;
+  return Reduce(s0, s1) + KlSumPortable(q + i, p + i, q_log + i, lp + i, n - i);
 }
 
 __attribute__((target("avx2,fma"))) double BhattacharyyaSumAvx2(
@@ -339,13 +307,19 @@ __attribute__((target("avx2,fma"))) double BhattacharyyaSumAvx2(
     s0 = _mm256_fmadd_pd(_mm256_loadu_pd(q_sqrt + i),
                          _mm256_cvtps_pd(_mm_loadu_ps(sp + i)), s0);
   }
-  double s = Reduce(s0, s1);
-  for (; i < n; ++i) s += q_sqrt[i] * sp[i];
-  return s;
+  return Reduce(s0, s1) + BhattacharyyaSumPortable(q_sqrt + i, sp + i, n - i);
 }
 #endif
 
 bool UseAvx2(KernelIsa isa) { return isa == KernelIsa::kBest && HasAvx2Fma(); }
+
+template <SumKind K>
+double Sum(const float* q, const float* p, int n, KernelIsa isa) {
+#ifdef MUGSHOT_KERNELS_X86
+  if (UseAvx2(isa)) return SumAvx2<K>(q, p, n);
+#endif
+  return SumPortable<K>(q, p, n);
+}
 
 }  // namespace
 
@@ -389,31 +363,19 @@ void NearestCentroids(const CentroidPanels& c, const float* rows, std::size_t m,
 }
 
 double Chi2Sum(const float* q, const float* p, int n, KernelIsa isa) {
-#ifdef MUGSHOT_KERNELS_X86
-  if (UseAvx2(isa)) return SumAvx2<SumKind::kChi2>(q, p, n);
-#endif
-  return Chi2SumPortable(q, p, n);
+  return Sum<SumKind::kChi2>(q, p, n, isa);
 }
 
 double L1Sum(const float* q, const float* p, int n, KernelIsa isa) {
-#ifdef MUGSHOT_KERNELS_X86
-  if (UseAvx2(isa)) return SumAvx2<SumKind::kL1>(q, p, n);
-#endif
-  return L1SumPortable(q, p, n);
+  return Sum<SumKind::kL1>(q, p, n, isa);
 }
 
 double L2SquaredSum(const float* q, const float* p, int n, KernelIsa isa) {
-#ifdef MUGSHOT_KERNELS_X86
-  if (UseAvx2(isa)) return SumAvx2<SumKind::kL2Squared>(q, p, n);
-#endif
-  return L2SquaredSumPortable(q, p, n);
+  return Sum<SumKind::kL2Squared>(q, p, n, isa);
 }
 
 double MinSum(const float* q, const float* p, int n, KernelIsa isa) {
-#ifdef MUGSHOT_KERNELS_X86
-  if (UseAvx2(isa)) return SumAvx2<SumKind::kMin>(q, p, n);
-#endif
-  return MinSumPortable(q, p, n);
+  return Sum<SumKind::kMin>(q, p, n, isa);
 }
 
 double KlSum(const float* q, const float* p, const double* q_log,

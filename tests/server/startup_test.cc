@@ -101,24 +101,32 @@ void DamageRow(const std::string& path, const char* sql) {
   sqlite3_close(raw);
 }
 
-// A row the models refuse (a negative bin) at `bad` of `views`: the load
-// stops there, names it, and holds exactly the views before it.
-void ExpectStopsAtNegativeBin(int views, int bad) {
+// `views` stored, one row damaged by `sql`, then LoadModels into *models.
+void LoadDamaged(int views, const std::string& sql, ModelSet* models,
+                 std::size_t* count, Status* status) {
   testing::TempDir tmp;
-  const std::string path = (tmp.path() / "c.db").string();
+  const std::string path = (tmp.path() / "d.db").string();
   {
     auto db = MakeDatabase(path, views);
     ASSERT_NE(db, nullptr);
   }
-  const std::string sql =
-      "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) WHERE id = " +
-      std::to_string(bad);
   ASSERT_NO_FATAL_FAILURE(DamageRow(path, sql.c_str()));
   auto db_or = db::Database::Open(path);
   ASSERT_TRUE(db_or.ok());
+  *status = LoadModels(**db_or, *models, count);
+}
+
+// A row the models refuse (a negative bin) at `bad` of `views`: the load
+// stops there, names it, and holds exactly the views before it.
+void ExpectStopsAtNegativeBin(int views, int bad) {
   ModelSet models;
   std::size_t count = 0;
-  const Status s = LoadModels(**db_or, models, &count);
+  Status s;
+  ASSERT_NO_FATAL_FAILURE(LoadDamaged(
+      views,
+      "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) WHERE id = " +
+          std::to_string(bad),
+      &models, &count, &s));
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
   EXPECT_NE(s.message().find("loading view " + std::to_string(bad)),
             std::string::npos)
@@ -141,19 +149,12 @@ TEST(LoadModelsTest, AStopWithAFullQueueReleasesTheReader) {
 // A row the database cannot read (a VFH blob of the wrong length): the
 // reader's error is returned, after the views before it were added.
 TEST(LoadModelsTest, AnUnreadableRowIsDataLoss) {
-  testing::TempDir tmp;
-  const std::string path = (tmp.path() / "r.db").string();
-  {
-    auto db = MakeDatabase(path, kViews);
-    ASSERT_NE(db, nullptr);
-  }
-  ASSERT_NO_FATAL_FAILURE(
-      DamageRow(path, "UPDATE views SET vfh = substr(vfh, 5) WHERE id = 300"));
-  auto db_or = db::Database::Open(path);
-  ASSERT_TRUE(db_or.ok());
   ModelSet models;
   std::size_t count = 0;
-  const Status s = LoadModels(**db_or, models, &count);
+  Status s;
+  ASSERT_NO_FATAL_FAILURE(LoadDamaged(
+      kViews, "UPDATE views SET vfh = substr(vfh, 5) WHERE id = 300", &models,
+      &count, &s));
   EXPECT_EQ(s.code(), StatusCode::kDataLoss) << s.ToString();
   EXPECT_NE(s.message().find("view 300"), std::string::npos) << s.message();
   EXPECT_EQ(count, 299u);
