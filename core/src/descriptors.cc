@@ -589,6 +589,7 @@ std::string DescriptorOptions::Fingerprint() const {
   j["descriptor_version"] = kDescriptorVersion;
   j["voxel_leaf_m"] = ShortestDouble(voxel_leaf_m);
   j["normal_radius_m"] = ShortestDouble(normal_radius_m);
+  j["normal_support_leaf_m"] = ShortestDouble(normal_support_leaf_m);
   j["vfh_normalize_bins"] = vfh_normalize_bins;
   j["vfh_normalize_distances"] = vfh_normalize_distances;
   j["vfh_size_component"] = vfh_size_component;
@@ -774,11 +775,26 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
       }
     }
 
-    // Normals of the sampled points from the full-resolution neighbourhood:
-    // down-sampling then only thins the VFH's input, not the normals'
-    // support. NormalEstimation flips them towards the viewpoint.
+    // Normals of the sampled points, oriented towards the viewpoint (as
+    // NormalEstimation flips them).
+    // The normals' neighbourhood: every point, or the centroids of voxels
+    // of normal_support_leaf_m (the sampled cloud itself when the leaves
+    // agree), unless that leaves too few points.
+    Cloud::Ptr support = finite;
+    if (options.normal_support_leaf_m > 0.0f) {
+      if (options.normal_support_leaf_m == options.voxel_leaf_m) {
+        support = sampled;
+      } else {
+        auto thin = std::make_shared<Cloud>();
+        if (VoxelCentroids(*finite, options.normal_support_leaf_m,
+                           thin.get()) &&
+            thin->size() >= static_cast<std::size_t>(kMinClusterPoints)) {
+          support = thin;
+        }
+      }
+    }
     pcl::PointCloud<pcl::Normal> normals;
-    RadiusNormals(sampled, finite, options.normal_radius_m, &normals);
+    RadiusNormals(sampled, support, options.normal_radius_m, &normals);
 
     auto vfh = ComputeVfh(*sampled, normals, options, /*renormalize=*/true);
     if (!vfh.ok()) {
