@@ -276,9 +276,9 @@ using V4f = float __attribute__((vector_size(16)));
 using V4i = std::int32_t __attribute__((vector_size(16)));
 #define MUGSHOT_INLINE inline __attribute__((always_inline))
 
-// Sorted-by-cell surface of GridNormals, cells of r / kCellsPerRadius.
+// Sorted-by-cell surface of GridNormals, cells of r / cells_per_radius.
 struct NormalGrid {
-  static constexpr float kCellsPerRadius = 2.0f;
+  float cells_per_radius = 2.0f;
   Eigen::Vector3f lo;
   float inv = 0.0f;  // cells per metre
   int nx = 0, ny = 0, nz = 0;
@@ -343,8 +343,7 @@ MUGSHOT_INLINE void ScanQueries(const NormalGrid& g, const Cloud& queries,
   constexpr int kW = sizeof(VF) / sizeof(float);
   constexpr int kParts = 8 / kW;
   constexpr float kCellMargin = 1e-3f;
-  const float reach =
-      NormalGrid::kCellsPerRadius * (1.0f + 1e-4f) + kCellMargin;
+  const float reach = g.cells_per_radius * (1.0f + 1e-4f) + kCellMargin;
   const VF r_sq = VF{} + g.r_sq;
   VI lanes[kParts];
   for (int p = 0; p < kParts; ++p) {
@@ -444,10 +443,17 @@ bool HasAvx2() {
 // Callgrind put ~75 % of the descriptor cost in PCL's kd-tree search (before
 // the 04:15 pass), then ~70 % in the point-by-point scan and PCL's
 // covariance over index lists (before the descriptors pass).
+// cells_per_radius (> 0): the grid's cells are radius / cells_per_radius.
+// The neighbours found do not depend on it, the cost does: each query visits
+// ~(2 cells_per_radius + 1)^2 columns of cells, and every point in them. Two
+// per radius suit a full-resolution surface (~150 points within 1.5 cm);
+// on voxel centroids (~30) the visits cost more than the points and one
+// cell per radius is ~15 % faster (scene_bench, docs/PERFORMANCE.md).
 // Returns false (and leaves `normals` untouched) when the cluster's bounding
 // box would need too many cells, e.g. a huge sparse cluster; the caller then
 // uses pcl::NormalEstimation.
 bool GridNormals(const Cloud& queries, const Cloud& surface, float radius,
+                 float cells_per_radius,
                  pcl::PointCloud<pcl::Normal>* normals) {
   if (surface.empty()) return false;
   NormalGrid g;
@@ -457,7 +463,8 @@ bool GridNormals(const Cloud& queries, const Cloud& surface, float radius,
     g.lo = g.lo.cwiseMin(p.getVector3fMap());
     hi = hi.cwiseMax(p.getVector3fMap());
   }
-  g.inv = NormalGrid::kCellsPerRadius / radius;
+  g.cells_per_radius = cells_per_radius;
+  g.inv = cells_per_radius / radius;
   const Eigen::Vector3f extent = (hi - g.lo) * g.inv;
   constexpr float kMaxCellsPerAxis = 4096.0f;
   if (!(extent.maxCoeff() < kMaxCellsPerAxis)) return false;
@@ -545,8 +552,11 @@ bool GridNormals(const Cloud& queries, const Cloud& surface, float radius,
 // surface: finite. May throw (PCL).
 void RadiusNormals(const Cloud::ConstPtr& queries,
                    const Cloud::ConstPtr& surface, float radius,
-                   pcl::PointCloud<pcl::Normal>* normals) {
-  if (GridNormals(*queries, *surface, radius, normals)) return;
+                   pcl::PointCloud<pcl::Normal>* normals,
+                   float cells_per_radius = 2.0f) {
+  if (GridNormals(*queries, *surface, radius, cells_per_radius, normals)) {
+    return;
+  }
   pcl::NormalEstimation<Point, pcl::Normal> ne;
   ne.setInputCloud(queries);
   ne.setSearchSurface(surface);
@@ -783,7 +793,7 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     Cloud::Ptr support = finite;
     if (options.normal_support_leaf_m > 0.0f) {
       if (options.normal_support_leaf_m == options.voxel_leaf_m) {
-        support = sampled;
+        if (sampled != finite) support = sampled;
       } else {
         auto thin = std::make_shared<Cloud>();
         if (VoxelCentroids(*finite, options.normal_support_leaf_m,
@@ -793,8 +803,16 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
         }
       }
     }
+    // Cells of at least three leaves on a thinned surface (see GridNormals).
+    const float cells_per_radius =
+        support == finite
+            ? 2.0f
+            : std::clamp(options.normal_radius_m /
+                             (3.0f * options.normal_support_leaf_m),
+                         0.5f, 2.0f);
     pcl::PointCloud<pcl::Normal> normals;
-    RadiusNormals(sampled, support, options.normal_radius_m, &normals);
+    RadiusNormals(sampled, support, options.normal_radius_m, &normals,
+                  cells_per_radius);
 
     auto vfh = ComputeVfh(*sampled, normals, options, /*renormalize=*/true);
     if (!vfh.ok()) {
