@@ -1,15 +1,18 @@
 #include "convert.h"
 
+#include <spdlog/fmt/fmt.h>
+
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <numeric>
 #include <system_error>
 #include <thread>
 #include <utility>
 #include <vector>
-
-#include <spdlog/fmt/fmt.h>
 
 namespace mugshot::server {
 namespace {
@@ -92,35 +95,80 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
         "frame.color is set but color_encoding is COLOR_ENCODING_NONE");
   }
 
-  // The colour image decodes on a second thread while the depth decodes
-  // here, when the caller has one to spare (an idle server).
+  wire::Intrinsics intr;
+  intr.fx = f.fx();
+  intr.fy = f.fy();
+  intr.cx = f.cx();
+  intr.cy = f.cy();
   StatusOr<wire::ColorImage> color = wire::ColorImage();
   StatusOr<wire::DepthImage> depth = InternalError("depth not decoded");
   DecodedCloud out;
-  std::thread color_thread;
+  out.from_frame = true;
+  out.has_color = color_codec != wire::ColorCodec::kNone;
+  wire::PointSink sink;
   auto decode_color = [&] {
     color = wire::DecodeColor(f.color(), color_codec, f.width(), f.height(),
                               limits);
   };
-  if (color_codec != wire::ColorCodec::kNone) {
-    if (threads > 1) {
-      try {
-        color_thread = std::thread(decode_color);
-      } catch (const std::system_error&) {
-        decode_color();  // no thread to be had
-      }
-    } else {
-      decode_color();
+  auto rows = [&](uint32_t begin, uint32_t end) {
+    return wire::PointsFromFrameRowsInto(*depth, *color, intr, f.depth_unit_m(),
+                                         sink, begin, end);
+  };
+
+  // When the caller has a thread to spare (an idle server), the colour image
+  // decodes on a second thread while the depth decodes here and the cloud is
+  // allocated; then that thread, still awake, back-projects the lower half of
+  // the rows while this one does the upper half. (A thread started on this
+  // VM's idle vCPU can start 2-3 ms late: docs/PERFORMANCE.md.)
+  struct Handoff {
+    std::mutex mu;
+    std::condition_variable cv;
+    bool color_done = false;  // `color` is final
+    bool depth_done = false;  // `depth`, the cloud and `sink` are final
+    bool go = false;          // ... and the lower half is the helper's
+  } handoff;
+  const uint32_t split = f.height() / 2;
+  StatusOr<std::size_t> lower = std::size_t{0};
+  std::thread helper;
+  if (color_codec != wire::ColorCodec::kNone && threads > 1) {
+    try {
+      helper = std::thread([&] {
+        try {
+          decode_color();
+        } catch (const std::exception& e) {
+          color = InternalError(std::string("colour decode: ") + e.what());
+        }
+        std::unique_lock<std::mutex> lock(handoff.mu);
+        handoff.color_done = true;
+        handoff.cv.notify_all();
+        handoff.cv.wait(lock, [&] { return handoff.depth_done; });
+        if (!handoff.go || !color.ok()) return;
+        lock.unlock();
+        try {
+          lower = rows(split, f.height());
+        } catch (const std::exception& e) {
+          lower = InternalError(std::string("back-projection: ") + e.what());
+        }
+      });
+    } catch (const std::system_error&) {
+      // No thread to be had: everything below runs here.
     }
   }
+  const bool shared = helper.joinable();
   {
-    // Joined on every way out, an exception included.
+    // Releases and joins the helper on every way out, an exception included.
     struct Join {
+      Handoff& h;
       std::thread& t;
       ~Join() {
+        {
+          std::lock_guard<std::mutex> lock(h.mu);
+          h.depth_done = true;
+        }
+        h.cv.notify_all();
         if (t.joinable()) t.join();
       }
-    } join{color_thread};
+    } join{handoff, helper};
     depth = wire::DecodeDepth(f.depth(), depth_codec, f.width(), f.height(),
                               limits);
     // The cloud's allocation and PCL's value-initialisation of every point
@@ -130,39 +178,41 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
       out.cloud.reset(new Cloud);
       out.cloud->points.resize(static_cast<std::size_t>(f.width()) *
                                f.height());
+      Cloud& c = *out.cloud;
+      c.width = f.width();
+      c.height = f.height();
+      c.is_dense = false;
+      // Back-projected straight into the PCL points (colour is stored BGRA).
+      sink.xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);
+      sink.xyz_stride = sizeof(Point);
+      sink.rgb[0] = &c.points[0].r;
+      sink.rgb[1] = &c.points[0].g;
+      sink.rgb[2] = &c.points[0].b;
+      sink.rgb_stride = sizeof(Point);
     }
-  }
+    if (shared) {
+      std::unique_lock<std::mutex> lock(handoff.mu);
+      handoff.go = depth.ok();
+      handoff.depth_done = true;
+      handoff.cv.notify_all();
+      handoff.cv.wait(lock, [&] { return handoff.color_done; });
+    } else if (color_codec != wire::ColorCodec::kNone) {
+      decode_color();
+    }
+    if (depth.ok() && color.ok()) {
+      auto upper = rows(0, shared ? split : f.height());
+      if (!upper.ok()) return Annotate(upper.status(), "frame");
+      out.finite_points = *upper;
+    }
+  }  // the helper's half is done here
   if (!depth.ok()) return Annotate(depth.status(), "frame.depth");
   if (!color.ok()) return Annotate(color.status(), "frame.color");
-  wire::Intrinsics intr;
-  intr.fx = f.fx();
-  intr.fy = f.fy();
-  intr.cx = f.cx();
-  intr.cy = f.cy();
-
-  out.from_frame = true;
-  out.has_color = color_codec != wire::ColorCodec::kNone;
-  Cloud& c = *out.cloud;
-  c.width = f.width();
-  c.height = f.height();
-  c.is_dense = false;
-  // Back-projected straight into the PCL points (colour is stored BGRA).
-  wire::PointSink sink;
-  sink.xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);
-  sink.xyz_stride = sizeof(Point);
-  sink.rgb[0] = &c.points[0].r;
-  sink.rgb[1] = &c.points[0].g;
-  sink.rgb[2] = &c.points[0].b;
-  sink.rgb_stride = sizeof(Point);
-  auto finite_or =
-      wire::PointsFromFrameInto(*depth, *color, intr, f.depth_unit_m(), sink);
-  if (!finite_or.ok()) return Annotate(finite_or.status(), "frame");
-  const std::size_t finite = *finite_or;
-  if (finite == 0) {
+  if (!lower.ok()) return Annotate(lower.status(), "frame");
+  out.finite_points += *lower;
+  if (out.finite_points == 0) {
     return InvalidArgumentError(
         "frame has no valid depth: every pixel is 0 (no return)");
   }
-  out.finite_points = finite;
   return out;
 }
 

@@ -13,3 +13,10 @@ mugshot_add_test(startup_test
     PkgConfig::SQLITE3 Threads::Threads
   LABELS server)
 target_include_directories(startup_test PRIVATE ${PROJECT_SOURCE_DIR}/server)
+# Frame decoding with and without its helper thread.
+mugshot_add_test(convert_test
+  SOURCES convert_test.cc ${PROJECT_SOURCE_DIR}/server/convert.cc
+  LIBS mugshot::proto mugshot::core mugshot::wire spdlog::spdlog
+    Threads::Threads
+  LABELS server)
+target_include_directories(convert_test PRIVATE ${PROJECT_SOURCE_DIR}/server)

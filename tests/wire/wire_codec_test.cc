@@ -636,6 +636,46 @@ TEST(WireOrganized, PointsFromFrameIntoFillsAStridedLayout) {
             StatusCode::kInvalidArgument);
 }
 
+// Two row ranges (as two threads fill one frame) write exactly what one call
+// writes, each only its own rows, and their finite counts add up.
+TEST(WireOrganized, PointsFromFrameRowsIntoSplitsTheFrame) {
+  const DepthImage d = SyntheticDepth(16, 9, 5);
+  const ColorImage c = SyntheticColor(16, 9, 6);
+  const Intrinsics k{500.0f, 510.0f, 7.5f, 3.5f};
+  auto whole = PointsFromFrame(d, c, k, 0.001f);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  for (uint32_t split : {0u, 1u, 4u, 8u, 9u}) {
+    Points parts;
+    parts.xyz.assign(whole->xyz.size(), 7.0f);
+    parts.rgb.assign(whole->rgb.size(), 9);
+    PointSink sink;
+    sink.xyz = reinterpret_cast<unsigned char*>(parts.xyz.data());
+    sink.xyz_stride = 3 * sizeof(float);
+    for (int ch = 0; ch < 3; ++ch) sink.rgb[ch] = parts.rgb.data() + ch;
+    sink.rgb_stride = 3;
+    auto upper = PointsFromFrameRowsInto(d, c, k, 0.001f, sink, 0, split);
+    ASSERT_TRUE(upper.ok()) << upper.status();
+    // Only rows [0, split) were written so far.
+    const std::size_t written = std::size_t{split} * d.width;
+    for (std::size_t i = written; i < d.data.size(); ++i) {
+      ASSERT_EQ(parts.xyz[3 * i], 7.0f) << split << " " << i;
+      ASSERT_EQ(parts.rgb[3 * i], 9) << split << " " << i;
+    }
+    // An end past the frame is clamped.
+    auto lower = PointsFromFrameRowsInto(d, c, k, 0.001f, sink, split, 1000);
+    ASSERT_TRUE(lower.ok()) << lower.status();
+    std::size_t finite = 0;
+    for (std::size_t i = 0; i < d.data.size(); ++i) {
+      if (d.data[i] != 0) ++finite;
+    }
+    EXPECT_EQ(*upper + *lower, finite) << split;
+    EXPECT_EQ(0, std::memcmp(parts.xyz.data(), whole->xyz.data(),
+                             parts.xyz.size() * sizeof(float)))
+        << split;  // bit for bit, NaNs included
+    EXPECT_EQ(parts.rgb, whole->rgb) << split;
+  }
+}
+
 // The back-projection is bit-identical to the per-pixel pinhole formula,
 // (u - cx) * z / fx in float, NaN where the depth is 0, at widths that
 // leave a partial block of pixels at the end of each row.

@@ -1092,6 +1092,14 @@ StatusOr<std::size_t> PointsFromFrameInto(const DepthImage& depth,
                                           const Intrinsics& intrinsics,
                                           float depth_unit_m,
                                           const PointSink& out) {
+  return PointsFromFrameRowsInto(depth, color, intrinsics, depth_unit_m, out, 0,
+                                 depth.height);
+}
+
+StatusOr<std::size_t> PointsFromFrameRowsInto(
+    const DepthImage& depth, const ColorImage& color,
+    const Intrinsics& intrinsics, float depth_unit_m, const PointSink& out,
+    uint32_t row_begin, uint32_t row_end) {
   MUGSHOT_RETURN_IF_ERROR(CheckEncodeDims("points from frame: depth",
                                           depth.width, depth.height,
                                           depth.data.size(), 1));
@@ -1122,7 +1130,8 @@ StatusOr<std::size_t> PointsFromFrameInto(const DepthImage& depth,
   }
   const float nan = std::numeric_limits<float>::quiet_NaN();
   std::size_t finite = 0;
-  for (uint32_t v = 0; v < depth.height; ++v) {
+  row_end = std::min(row_end, depth.height);
+  for (uint32_t v = row_begin; v < row_end; ++v) {
     for (uint32_t u = 0; u < depth.width; ++u) {
       const size_t i = size_t{v} * depth.width + u;
       float p[3];

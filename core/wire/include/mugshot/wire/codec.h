@@ -122,6 +122,13 @@ StatusOr<std::size_t> PointsFromFrameInto(const DepthImage& depth,
                                           const Intrinsics& intrinsics,
                                           float depth_unit_m,
                                           const PointSink& out);
+// The same for rows [row_begin, row_end) only (clamped to the frame; the
+// other rows are not written), so that two threads can each fill part of
+// one frame. Same checks and errors; returns that part's finite points.
+StatusOr<std::size_t> PointsFromFrameRowsInto(
+    const DepthImage& depth, const ColorImage& color,
+    const Intrinsics& intrinsics, float depth_unit_m, const PointSink& out,
+    uint32_t row_begin, uint32_t row_end);
 
 // Lower-case hex SHA-256 of a byte string (OpenSSL), for content hashes.
 std::string ContentHash(std::string_view bytes);
