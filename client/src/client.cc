@@ -344,11 +344,50 @@ Client::~Client() = default;
 Client::Client(Client&&) noexcept = default;
 Client& Client::operator=(Client&&) noexcept = default;
 
+struct EncodedCloud::Impl {
+  pb::Cloud msg;
+};
+
+EncodedCloud::EncodedCloud() = default;
+EncodedCloud::~EncodedCloud() = default;
+EncodedCloud::EncodedCloud(const EncodedCloud&) = default;
+EncodedCloud& EncodedCloud::operator=(const EncodedCloud&) = default;
+
+std::size_t EncodedCloud::bytes() const {
+  return impl_ == nullptr ? 0 : impl_->msg.ByteSizeLong();
+}
+
+StatusOr<EncodedCloud> Client::Encode(const CloudInput& cloud) {
+  auto impl = std::make_shared<EncodedCloud::Impl>();
+  MUGSHOT_RETURN_IF_ERROR(EncodeCloud(cloud, &impl->msg));
+  EncodedCloud out;
+  out.impl_ = std::move(impl);
+  return out;
+}
+
 StatusOr<ClassifyResult> Client::Classify(const CloudInput& cloud,
                                           const ClassifyOptions& options,
                                           const CallOptions& call) const {
   pb::ClassifyRequest req;
   MUGSHOT_RETURN_IF_ERROR(EncodeCloud(cloud, req.mutable_cloud()));
+  return SendClassify(&req, options, call);
+}
+
+StatusOr<ClassifyResult> Client::Classify(const EncodedCloud& cloud,
+                                          const ClassifyOptions& options,
+                                          const CallOptions& call) const {
+  if (cloud.empty()) {
+    return InvalidArgumentError("Classify: the EncodedCloud holds no cloud");
+  }
+  pb::ClassifyRequest req;
+  *req.mutable_cloud() = cloud.impl_->msg;
+  return SendClassify(&req, options, call);
+}
+
+StatusOr<ClassifyResult> Client::SendClassify(pb::ClassifyRequest* request,
+                                              const ClassifyOptions& options,
+                                              const CallOptions& call) const {
+  pb::ClassifyRequest& req = *request;
   pb::ClassifyOptions* o = req.mutable_options();
   o->set_metric(ToProto(options.metric));
   o->set_stages(ToProto(options.stages));

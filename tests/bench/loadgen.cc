@@ -8,7 +8,12 @@
 //                counted).
 //   2. latency:  Classify of a real VGA RGB-D frame (RVL + JPEG 90), one
 //                client, client-side and server-side p50/p95/p99.
-//   3. throughput: 1/4/8 concurrent clients (one channel each), frames/s.
+//   3. throughput: 1/4/8 concurrent clients (one channel each), frames/s
+//                of the server: each client sends the frame it encoded once
+//                (Client::Encode), as clients on other machines would cost
+//                this one nothing; then the highest concurrency again with
+//                every request encoded by its client on these same cores
+//                (classify<N>c_client_encode).
 //   4. cold start (--spawn only): a database with N views is written
 //                directly with SQLite, mugshotd is spawned on it, and the
 //                time until grpc.health answers SERVING is measured, plus
@@ -165,6 +170,7 @@ bool WaitServing(const mc::Client& client, double timeout_s) {
 struct Inputs {
   std::vector<mc::ViewUpload> base_views;  // kitchen clusters + milk
   mc::CloudInput frame;
+  mc::EncodedCloud encoded;                          // `frame`, encoded once
   std::vector<mugshot::ViewDescriptor> descriptors;  // of the base views
   std::vector<std::string> labels;
 };
@@ -205,6 +211,12 @@ bool LoadInputs(bool tiny, Inputs* in) {
     return false;
   }
   in->frame = std::move(frame).value();
+  auto encoded = mc::Client::Encode(in->frame);
+  if (!encoded.ok()) {
+    std::fprintf(stderr, "loadgen: %s\n", encoded.status().ToString().c_str());
+    return false;
+  }
+  in->encoded = std::move(encoded).value();
   return !in->base_views.empty();
 }
 
@@ -309,8 +321,11 @@ void Latency(const mc::Client& client, const Inputs& in, std::size_t requests,
   report->Add("classify1.server_p50_matching_ms", Percentile(match_ms, 0.5));
 }
 
+// encode_each: every request is encoded by its client (else the frame
+// encoded once is sent).
 void Throughput(const std::string& target, const Inputs& in, int clients,
-                std::size_t max_requests, double duration_s, Report* report) {
+                std::size_t max_requests, double duration_s, bool encode_each,
+                Report* report) {
   std::vector<std::unique_ptr<mc::Client>> cs;
   for (int i = 0; i < clients; ++i) cs.push_back(mc::Client::Create(target));
   std::atomic<std::size_t> ok{0}, errors{0}, issued{0};
@@ -323,7 +338,8 @@ void Throughput(const std::string& target, const Inputs& in, int clients,
       std::vector<double> mine;
       while (MsSince(t0) < duration_s * 1000 && issued++ < max_requests) {
         const auto t = Clock::now();
-        auto r = cs[i]->Classify(in.frame);
+        auto r = encode_each ? cs[i]->Classify(in.frame)
+                             : cs[i]->Classify(in.encoded);
         if (r.ok()) {
           mine.push_back(MsSince(t));
           ++ok;
@@ -337,7 +353,8 @@ void Throughput(const std::string& target, const Inputs& in, int clients,
   }
   for (auto& t : threads) t.join();
   const double s = MsSince(t0) / 1000;
-  const std::string k = "classify" + std::to_string(clients) + "c";
+  const std::string k = "classify" + std::to_string(clients) + "c" +
+                        (encode_each ? "_client_encode" : "");
   report->Add(k + ".ok", ok.load());
   report->Add(k + ".errors", errors.load());
   report->Add(k + ".frames_per_s", ok.load() / s);
@@ -561,7 +578,12 @@ int main(int argc, char** argv) {
       Latency(*client, in, requests, duration_s, &report);
       for (int c : concurrency) {
         Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
-                   &report);
+                   false, &report);
+      }
+      if (!concurrency.empty()) {
+        const int c = *std::max_element(concurrency.begin(), concurrency.end());
+        Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
+                   true, &report);
       }
       // Bulk ingest last, so that Classify above ran against the base models.
       if (ingest_extra > 0 &&

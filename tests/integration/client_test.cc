@@ -183,6 +183,12 @@ TEST_F(ClientTest, LocalInputErrorsNeedNoServer) {
   frame.data = f;
   EXPECT_EQ(client_->Classify(frame).status().code(),
             StatusCode::kInvalidArgument);
+  // Encoding is where that error comes from; an empty EncodedCloud is
+  // refused before anything is sent.
+  EXPECT_EQ(Client::Encode(frame).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->Classify(EncodedCloud()).status().code(),
+            StatusCode::kInvalidArgument);
 }
 
 TEST_F(ClientTest, BulkUploadDedupAndRestartFindsEveryView) {
@@ -552,6 +558,22 @@ TEST_F(ClientTest, OrganizedPcdTravelsAsRgbdFrame) {
   EXPECT_FALSE(r->objects.empty());
   for (size_t i = 1; i < r->objects.size(); ++i) {
     EXPECT_GE(r->objects[i - 1].points, r->objects[i].points);
+  }
+
+  // The same frame encoded once and sent twice gets the same answer.
+  StatusOr<EncodedCloud> encoded = Client::Encode(*in);
+  ASSERT_TRUE(encoded.ok()) << encoded.status();
+  EXPECT_GT(encoded->bytes(), 10'000u);   // RVL + JPEG of a VGA frame
+  EXPECT_LT(encoded->bytes(), 300'000u);  // ... far below its 9.2 MB raw
+  for (int i = 0; i < 2; ++i) {
+    StatusOr<ClassifyResult> again = client_->Classify(*encoded);
+    ASSERT_TRUE(again.ok()) << again.status();
+    ASSERT_EQ(again->objects.size(), r->objects.size());
+    for (size_t k = 0; k < r->objects.size(); ++k) {
+      EXPECT_EQ(again->objects[k].label, r->objects[k].label);
+      EXPECT_EQ(again->objects[k].points, r->objects[k].points);
+    }
+    EXPECT_EQ(again->plane, r->plane);
   }
 }
 

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstddef>
 #include <memory>
 #include <string>
 #include <vector>
@@ -27,6 +28,9 @@
 namespace grpc {
 class ChannelInterface;
 }  // namespace grpc
+namespace mugshot::v1 {
+class ClassifyRequest;
+}  // namespace mugshot::v1
 
 namespace mugshot::client {
 
@@ -63,6 +67,28 @@ struct ClientOptions {
   std::string bearer_token;
 };
 
+// A CloudInput compressed for the wire once (Client::Encode), so that one
+// frame can be classified many times (several settings of it, a load
+// generator) without paying the depth and colour compression on each call
+// (~2 ms of CPU for a VGA frame). Immutable and cheap to copy (the encoded
+// bytes are shared); safe to use from many threads at once. A
+// default-constructed one holds nothing (Classify: kInvalidArgument).
+class EncodedCloud {
+ public:
+  EncodedCloud();
+  ~EncodedCloud();
+  EncodedCloud(const EncodedCloud&);
+  EncodedCloud& operator=(const EncodedCloud&);
+  bool empty() const { return impl_ == nullptr; }
+  // Size of the encoded message (what Classify sends, options aside).
+  std::size_t bytes() const;
+
+ private:
+  friend class Client;
+  struct Impl;
+  std::shared_ptr<const Impl> impl_;
+};
+
 // Thread-safe: one Client may be shared by many threads (gRPC stubs are).
 // Movable, not copyable. The channel is shared with the caller and outlives
 // every call in flight.
@@ -93,6 +119,13 @@ class Client {
   StatusOr<ClassifyResult> Classify(const CloudInput& cloud,
                                     const ClassifyOptions& options = {},
                                     const CallOptions& call = {}) const;
+  // The same request, from a cloud encoded beforehand: the same result.
+  StatusOr<ClassifyResult> Classify(const EncodedCloud& cloud,
+                                    const ClassifyOptions& options = {},
+                                    const CallOptions& call = {}) const;
+  // Encodes `cloud` as Classify sends it; the errors Classify would return
+  // for it before any network traffic (kInvalidArgument). Needs no server.
+  static StatusOr<EncodedCloud> Encode(const CloudInput& cloud);
 
   // Stores one training view of `object`. Uploading identical content twice
   // stores it once (created = false, same view_id).
@@ -130,6 +163,10 @@ class Client {
                                      const CallOptions& call = {}) const;
 
  private:
+  // Fills the request's options, sends it, converts the reply.
+  StatusOr<ClassifyResult> SendClassify(v1::ClassifyRequest* request,
+                                        const ClassifyOptions& options,
+                                        const CallOptions& call) const;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
