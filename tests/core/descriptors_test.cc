@@ -774,6 +774,65 @@ TEST(NormalsTest, MatchPclNormalEstimationOnKitchenClusters) {
       total.nan_mismatch);
 }
 
+// ComputeDescriptors' VFH with its default normals (the 5 mm voxel centroids
+// as queries and as the neighbourhood, on the coarser grid a thinned
+// surface gets) against the same VFH from pcl::VoxelGrid + a
+// pcl::NormalEstimation on those centroids, on real kitchen clusters.
+// Tolerance: PCL sums each voxel's points in another order and so does the
+// covariance, so a few normals in a thousand land in another bin (as in
+// MatchesPclTutorialReference: max bin < 0.25 of the 100-scale, L1 < 5e-3,
+// here on the renormalised histogram; on these ten clusters they came out
+// identical, 2026-12-18). With the full-resolution
+// neighbourhood instead (normal_support_leaf_m = 0) the same comparison
+// misses by far more, which shows the test sees the neighbourhood used.
+TEST(ComputeDescriptorsTest, NormalsFromTheVoxelCentroidsMatchPcl) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  const auto paths = RefClusterPaths();
+  ASSERT_EQ(paths.size(), 70u);
+  const DescriptorOptions o;
+  ASSERT_EQ(o.normal_support_leaf_m, o.voxel_leaf_m);
+  DescriptorOptions full = o;
+  full.normal_support_leaf_m = 0.0f;
+  EXPECT_NE(o.Fingerprint(), full.Fingerprint());
+  double worst_l1 = 0.0, worst_bin = 0.0, min_full_l1 = 1e9;
+  for (std::size_t i = 0; i < paths.size(); i += 7) {
+    RefCluster c;
+    ASSERT_TRUE(LoadRefCluster(paths[i], &c)) << paths[i];
+    auto ours = ComputeDescriptors(c.cloud, std::nullopt, o);
+    ASSERT_TRUE(ours.ok()) << paths[i] << ": " << ours.status();
+    auto sampled = std::make_shared<Cloud>();
+    pcl::VoxelGrid<Point> grid;
+    grid.setInputCloud(std::make_shared<Cloud>(c.cloud));
+    grid.setLeafSize(o.voxel_leaf_m, o.voxel_leaf_m, o.voxel_leaf_m);
+    grid.filter(*sampled);
+    ASSERT_GE(sampled->size(), 50u);
+    const auto normals = PclNormals(*sampled, *sampled, o.normal_radius_m);
+    auto ref = ComputeVfh(*sampled, normals, o, /*renormalize=*/true);
+    ASSERT_TRUE(ref.ok()) << ref.status();
+    // Compare works on blocks of ~100; renormalised histograms sum to 1
+    // over five blocks.
+    const auto blocks = [](std::vector<float> v) {
+      for (float& x : v) x *= 500.0f;
+      return v;
+    };
+    const VfhDiff d = Compare(blocks(ours->vfh), blocks(*ref));
+    worst_l1 = std::max(worst_l1, d.l1);
+    worst_bin = std::max(worst_bin, d.max_bin);
+    auto with_full = ComputeDescriptors(c.cloud, std::nullopt, full);
+    ASSERT_TRUE(with_full.ok()) << with_full.status();
+    min_full_l1 =
+        std::min(min_full_l1, Compare(blocks(with_full->vfh), blocks(*ref)).l1);
+  }
+  std::printf(
+      "[figure] VFH, normals from the 5 mm centroids vs PCL's on the same "
+      "centroids (10 kitchen clusters): worst L1 %.2e, worst bin %.3f; "
+      "full-resolution neighbourhood vs the same reference: best L1 %.2e\n",
+      worst_l1, worst_bin, min_full_l1);
+  EXPECT_LT(worst_l1, 5e-3);
+  EXPECT_LT(worst_bin, 0.25);
+  EXPECT_GT(min_full_l1, 5e-3);  // the tolerance can tell them apart
+}
+
 // A tilted, noisy plane with a hole, NaN points (in the surface and among
 // the queries) and isolated points with no neighbour within the radius.
 TEST(NormalsTest, MatchPclWithHoleNaNsAndIsolatedPoints) {
