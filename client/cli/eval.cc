@@ -486,6 +486,9 @@ int RunEval(const EvalFlags& flags) {
         removed_id = it->second;
       }
     }
+    // Compressed once for all settings (lossless PNG colour is slow to
+    // encode); an input the client cannot encode fails every setting alike.
+    const StatusOr<mc::EncodedCloud> encoded = mc::Client::Encode(*cloud);
     for (const Setting& set : settings) {
       mc::ClassifyOptions o;
       o.metric = *mc::ParseMetric(set.metric);
@@ -493,7 +496,8 @@ int RunEval(const EvalFlags& flags) {
       o.disable_unknown = !unknown_on;
       o.include_indices = true;
       const auto t0 = std::chrono::steady_clock::now();
-      auto r = client->Classify(*cloud, o);
+      auto r = encoded.ok() ? client->Classify(*encoded, o)
+                            : StatusOr<mc::ClassifyResult>(encoded.status());
       const double ms = std::chrono::duration<double, std::milli>(
                             std::chrono::steady_clock::now() - t0)
                             .count();

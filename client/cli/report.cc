@@ -89,6 +89,9 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
        << Fixed(e.latency_p95_ms, 1) << " | " << Fixed(e.server_p50_ms, 1)
        << " |\n";
   }
+  md << "\np50/p95 ms: one Classify round trip of the sample, already "
+        "encoded (`Client::Encode`, once for all settings); server p50 ms: "
+        "the server's own time for it.\n";
   if (!r.baselines.empty()) {
     md << "\n## Baseline in the same run\n\n";
     md << "| method | samples | mean recognition | accuracy |\n";
