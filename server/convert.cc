@@ -157,10 +157,10 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
   const bool shared = helper.joinable();
   {
     // Releases and joins the helper on every way out, an exception included.
-    struct Join {
+    struct ReleaseAndJoin {
       Handoff& h;
       std::thread& t;
-      ~Join() {
+      ~ReleaseAndJoin() {
         {
           std::lock_guard<std::mutex> lock(h.mu);
           h.depth_done = true;
@@ -168,7 +168,7 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
         h.cv.notify_all();
         if (t.joinable()) t.join();
       }
-    } join{handoff, helper};
+    } release_and_join{handoff, helper};
     depth = wire::DecodeDepth(f.depth(), depth_codec, f.width(), f.height(),
                               limits);
     // The cloud's allocation and PCL's value-initialisation of every point

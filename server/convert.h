@@ -38,7 +38,9 @@ struct DecodedCloud {
 // non-finite or non-positive intrinsics, depth_unit_m <= 0, quantum_m <= 0,
 // a bad plane, payloads that do not decode, and clouds with no finite point.
 // threads > 1 lets a frame's colour image decode on a second, short-lived
-// thread beside its depth; the result is the same.
+// thread beside its depth, which then back-projects the lower half of the
+// rows; the result is the same (an exception on that thread, e.g.
+// std::bad_alloc, comes back as kInternal instead of being thrown).
 StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
                                    const wire::Limits& limits,
                                    std::size_t threads = 1);

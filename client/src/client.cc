@@ -299,6 +299,11 @@ struct Client::Impl {
     return OkStatus();
   }
 
+  // Fills the request's options, sends it, converts the reply.
+  StatusOr<ClassifyResult> SendClassify(pb::ClassifyRequest* request,
+                                        const ClassifyOptions& options,
+                                        const CallOptions& call) const;
+
   std::shared_ptr<grpc::ChannelInterface> channel;
   std::unique_ptr<pb::Mugshot::Stub> stub;
   grpc::GenericStub generic;
@@ -344,6 +349,41 @@ Client::~Client() = default;
 Client::Client(Client&&) noexcept = default;
 Client& Client::operator=(Client&&) noexcept = default;
 
+StatusOr<ClassifyResult> Client::Impl::SendClassify(
+    pb::ClassifyRequest* request, const ClassifyOptions& options,
+    const CallOptions& call) const {
+  pb::ClassifyRequest& req = *request;
+  pb::ClassifyOptions* o = req.mutable_options();
+  o->set_metric(ToProto(options.metric));
+  o->set_stages(ToProto(options.stages));
+  o->set_k(options.k);
+  o->set_max_objects(options.max_objects);
+  o->set_disable_unknown(options.disable_unknown);
+  o->set_include_indices(options.include_indices);
+
+  grpc::ClientContext ctx;
+  MUGSHOT_RETURN_IF_ERROR(Prepare(&ctx, call));
+  pb::ClassifyResponse resp;
+  MUGSHOT_RETURN_IF_ERROR(FromGrpc(stub->Classify(&ctx, req, &resp)));
+
+  ClassifyResult result;
+  result.objects.reserve(resp.objects_size());
+  for (const pb::ObjectResult& o : resp.objects()) {
+    result.objects.push_back(FromProto(o));
+  }
+  // The proto promises largest first; sort anyway so callers can rely on it
+  // whatever server version answers.
+  std::stable_sort(result.objects.begin(), result.objects.end(),
+                   [](const ObjectResult& a, const ObjectResult& b) {
+                     return a.points > b.points;
+                   });
+  result.plane = PlaneFromProto(resp.plane());
+  const pb::Timings& t = resp.timings();
+  result.timings = {t.segmentation_ms(), t.descriptors_ms(), t.matching_ms(),
+                    t.decode_ms(), t.total_ms()};
+  return result;
+}
+
 struct EncodedCloud::Impl {
   pb::Cloud msg;
 };
@@ -352,6 +392,8 @@ EncodedCloud::EncodedCloud() = default;
 EncodedCloud::~EncodedCloud() = default;
 EncodedCloud::EncodedCloud(const EncodedCloud&) = default;
 EncodedCloud& EncodedCloud::operator=(const EncodedCloud&) = default;
+EncodedCloud::EncodedCloud(EncodedCloud&&) noexcept = default;
+EncodedCloud& EncodedCloud::operator=(EncodedCloud&&) noexcept = default;
 
 std::size_t EncodedCloud::bytes() const {
   return impl_ == nullptr ? 0 : impl_->msg.ByteSizeLong();
@@ -370,7 +412,7 @@ StatusOr<ClassifyResult> Client::Classify(const CloudInput& cloud,
                                           const CallOptions& call) const {
   pb::ClassifyRequest req;
   MUGSHOT_RETURN_IF_ERROR(EncodeCloud(cloud, req.mutable_cloud()));
-  return SendClassify(&req, options, call);
+  return impl_->SendClassify(&req, options, call);
 }
 
 StatusOr<ClassifyResult> Client::Classify(const EncodedCloud& cloud,
@@ -381,42 +423,7 @@ StatusOr<ClassifyResult> Client::Classify(const EncodedCloud& cloud,
   }
   pb::ClassifyRequest req;
   *req.mutable_cloud() = cloud.impl_->msg;
-  return SendClassify(&req, options, call);
-}
-
-StatusOr<ClassifyResult> Client::SendClassify(pb::ClassifyRequest* request,
-                                              const ClassifyOptions& options,
-                                              const CallOptions& call) const {
-  pb::ClassifyRequest& req = *request;
-  pb::ClassifyOptions* o = req.mutable_options();
-  o->set_metric(ToProto(options.metric));
-  o->set_stages(ToProto(options.stages));
-  o->set_k(options.k);
-  o->set_max_objects(options.max_objects);
-  o->set_disable_unknown(options.disable_unknown);
-  o->set_include_indices(options.include_indices);
-
-  grpc::ClientContext ctx;
-  MUGSHOT_RETURN_IF_ERROR(impl_->Prepare(&ctx, call));
-  pb::ClassifyResponse resp;
-  MUGSHOT_RETURN_IF_ERROR(FromGrpc(impl_->stub->Classify(&ctx, req, &resp)));
-
-  ClassifyResult result;
-  result.objects.reserve(resp.objects_size());
-  for (const pb::ObjectResult& o : resp.objects()) {
-    result.objects.push_back(FromProto(o));
-  }
-  // The proto promises largest first; sort anyway so callers can rely on it
-  // whatever server version answers.
-  std::stable_sort(result.objects.begin(), result.objects.end(),
-                   [](const ObjectResult& a, const ObjectResult& b) {
-                     return a.points > b.points;
-                   });
-  result.plane = PlaneFromProto(resp.plane());
-  const pb::Timings& t = resp.timings();
-  result.timings = {t.segmentation_ms(), t.descriptors_ms(), t.matching_ms(),
-                    t.decode_ms(), t.total_ms()};
-  return result;
+  return impl_->SendClassify(&req, options, call);
 }
 
 StatusOr<AddViewResult> Client::AddView(

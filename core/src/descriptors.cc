@@ -446,9 +446,9 @@ bool HasAvx2() {
 // cells_per_radius (> 0): the grid's cells are radius / cells_per_radius.
 // The neighbours found do not depend on it, the cost does: each query visits
 // ~(2 cells_per_radius + 1)^2 columns of cells, and every point in them. Two
-// per radius suit a full-resolution surface (~150 points within 1.5 cm);
-// on voxel centroids (~30) the visits cost more than the points and one
-// cell per radius is ~15 % faster (scene_bench, docs/PERFORMANCE.md).
+// per radius suit a full-resolution surface (~150 points within 1.5 cm); on
+// voxel centroids (~30) the visits dominate and one per radius is faster
+// (docs/PERFORMANCE.md, "Normals from the voxel centroids").
 // Returns false (and leaves `normals` untouched) when the cluster's bounding
 // box would need too many cells, e.g. a huge sparse cluster; the caller then
 // uses pcl::NormalEstimation.
@@ -746,6 +746,11 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
       options.normal_radius_m <= 0.0f) {
     return InvalidArgumentError("normal_radius_m must be finite and > 0");
   }
+  if (!std::isfinite(options.normal_support_leaf_m) ||
+      options.normal_support_leaf_m < 0.0f) {
+    return InvalidArgumentError(
+        "normal_support_leaf_m must be finite and >= 0");
+  }
   if (options.color_bins <= 0 || options.color_bins > 256) {
     return InvalidArgumentError("color_bins must be in [1, 256]");
   }
@@ -789,7 +794,9 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     // NormalEstimation flips them).
     // The normals' neighbourhood: every point, or the centroids of voxels
     // of normal_support_leaf_m (the sampled cloud itself when the leaves
-    // agree), unless that leaves too few points.
+    // agree). Every point as well when that leaves too few points, or, for
+    // a leaf of its own, when the box needs more voxels than VoxelCentroids
+    // indexes (PCL's VoxelGrid would then keep every point too).
     Cloud::Ptr support = finite;
     if (options.normal_support_leaf_m > 0.0f) {
       if (options.normal_support_leaf_m == options.voxel_leaf_m) {
@@ -803,7 +810,8 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
         }
       }
     }
-    // Cells of at least three leaves on a thinned surface (see GridNormals).
+    // About three leaves per cell on a thinned surface, within r/2..2r
+    // (see GridNormals).
     const float cells_per_radius =
         support == finite
             ? 2.0f

@@ -578,12 +578,12 @@ int main(int argc, char** argv) {
       Latency(*client, in, requests, duration_s, &report);
       for (int c : concurrency) {
         Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
-                   false, &report);
+                   /*encode_each=*/false, &report);
       }
       if (!concurrency.empty()) {
         const int c = *std::max_element(concurrency.begin(), concurrency.end());
         Throughput(target, in, c, requests * std::max(1, c / 2), duration_s / 2,
-                   true, &report);
+                   /*encode_each=*/true, &report);
       }
       // Bulk ingest last, so that Classify above ran against the base models.
       if (ingest_extra > 0 &&

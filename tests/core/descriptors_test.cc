@@ -382,6 +382,21 @@ TEST(ComputeDescriptorsTest, RejectsDegeneratePlaneAndBadOptions) {
   o.color_bins = 0;
   EXPECT_EQ(ComputeDescriptors(box, std::nullopt, o).status().code(),
             StatusCode::kInvalidArgument);
+  for (float leaf : {-0.001f, kNaN}) {
+    o = DescriptorOptions();
+    o.normal_support_leaf_m = leaf;
+    const auto bad = ComputeDescriptors(box, std::nullopt, o);
+    EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(bad.status().message().find("normal_support_leaf_m"),
+              std::string::npos)
+        << bad.status();
+  }
+  // A leaf of its own (not voxel_leaf_m's) and none at all both work.
+  for (float leaf : {0.0f, 0.003f}) {
+    o = DescriptorOptions();
+    o.normal_support_leaf_m = leaf;
+    EXPECT_TRUE(ComputeDescriptors(box, std::nullopt, o).ok()) << leaf;
+  }
 }
 
 TEST(ComputeDescriptorsTest, FullDescriptorOfABox) {
@@ -457,7 +472,7 @@ TEST(FingerprintTest, CanonicalAndSensitiveToEveryField) {
   // Sorted keys, shortest float spelling.
   EXPECT_NE(f.find("\"voxel_leaf_m\":0.005"), std::string::npos) << f;
   EXPECT_LT(f.find("\"color_bins\""), f.find("\"voxel_leaf_m\"")) << f;
-  std::vector<DescriptorOptions> changed(8, a);
+  std::vector<DescriptorOptions> changed(9, a);
   changed[0].voxel_leaf_m = 0.004f;
   changed[1].normal_radius_m = 0.02f;
   changed[2].vfh_normalize_bins = !a.vfh_normalize_bins;
@@ -466,6 +481,7 @@ TEST(FingerprintTest, CanonicalAndSensitiveToEveryField) {
   changed[5].vfh_epsilon = 1e-5f;
   changed[6].color_bins = 8;
   changed[7].color_space = ColorSpace::kChromaticity;
+  changed[8].normal_support_leaf_m = 0.0f;
   for (std::size_t i = 0; i < changed.size(); ++i) {
     EXPECT_NE(changed[i].Fingerprint(), f) << "field " << i;
   }

@@ -11,16 +11,18 @@
 #include <cstring>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "mugshot/wire/codec.h"
 
 namespace mugshot::server {
 namespace {
 
-// A 64 x 37 frame (odd height: the halves differ by a row) with holes, a
-// depth step and a colour pattern, as the given codecs encode it.
-v1::Cloud MakeFrame(v1::ColorEncoding color_encoding) {
-  constexpr uint32_t kW = 64, kH = 37;
+// A 64 x kH frame (37 by default, odd: the halves differ by a row) with
+// holes, a depth step and a colour pattern; RVL depth, and JPEG colour or
+// none.
+v1::Cloud MakeFrame(v1::ColorEncoding color_encoding, uint32_t kH = 37) {
+  constexpr uint32_t kW = 64;
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> noise(0, 7);
   wire::DepthImage d{kW, kH, std::vector<uint16_t>(kW * kH)};
@@ -76,17 +78,21 @@ void ExpectSameCloud(const DecodedCloud& a, const DecodedCloud& b) {
 
 TEST(ConvertTest, AHelperThreadGivesTheSameFrame) {
   for (auto enc : {v1::COLOR_ENCODING_JPEG, v1::COLOR_ENCODING_NONE}) {
-    const v1::Cloud msg = MakeFrame(enc);
-    auto one = DecodeCloud(msg, wire::kDefaultLimits, 1);
-    ASSERT_TRUE(one.ok()) << one.status();
-    auto two = DecodeCloud(msg, wire::kDefaultLimits, 2);
-    ASSERT_TRUE(two.ok()) << two.status();
-    ExpectSameCloud(*one, *two);
-    std::size_t finite = 0;
-    for (const auto& p : *one->cloud) finite += std::isfinite(p.z) ? 1 : 0;
-    EXPECT_EQ(one->finite_points, finite);
-    EXPECT_GT(finite, 0u);
-    EXPECT_LT(finite, one->cloud->size());  // the holes
+    // Heights 1 and 2: the upper half is empty or one row.
+    for (uint32_t h : {37u, 2u, 1u}) {
+      SCOPED_TRACE(testing::Message() << "height " << h << " colour " << enc);
+      const v1::Cloud msg = MakeFrame(enc, h);
+      auto one = DecodeCloud(msg, wire::kDefaultLimits, 1);
+      ASSERT_TRUE(one.ok()) << one.status();
+      auto two = DecodeCloud(msg, wire::kDefaultLimits, 2);
+      ASSERT_TRUE(two.ok()) << two.status();
+      ExpectSameCloud(*one, *two);
+      std::size_t finite = 0;
+      for (const auto& p : *one->cloud) finite += std::isfinite(p.z) ? 1 : 0;
+      EXPECT_EQ(one->finite_points, finite);
+      EXPECT_GT(finite, 0u);
+      if (h == 37) EXPECT_LT(finite, one->cloud->size());  // the holes
+    }
   }
 }
 
@@ -109,6 +115,7 @@ TEST(ConvertTest, BadPayloadsAreInvalidArgumentWithEitherThreadCount) {
     // Both broken: the depth is reported, as before the helper existed.
     bad_depth.mutable_frame()->mutable_color()->resize(100);
     auto both = DecodeCloud(bad_depth, wire::kDefaultLimits, threads);
+    EXPECT_EQ(both.status().code(), StatusCode::kInvalidArgument);
     EXPECT_NE(both.status().message().find("frame.depth"), std::string::npos)
         << both.status();
   }

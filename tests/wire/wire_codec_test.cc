@@ -673,6 +673,15 @@ TEST(WireOrganized, PointsFromFrameRowsIntoSplitsTheFrame) {
                              parts.xyz.size() * sizeof(float)))
         << split;  // bit for bit, NaNs included
     EXPECT_EQ(parts.rgb, whole->rgb) << split;
+    // And the lower range alone leaves the rows above it alone.
+    parts.xyz.assign(whole->xyz.size(), 7.0f);
+    parts.rgb.assign(whole->rgb.size(), 9);
+    ASSERT_TRUE(
+        PointsFromFrameRowsInto(d, c, k, 0.001f, sink, split, d.height).ok());
+    for (std::size_t i = 0; i < written; ++i) {
+      ASSERT_EQ(parts.xyz[3 * i], 7.0f) << split << " " << i;
+      ASSERT_EQ(parts.rgb[3 * i + 2], 9) << split << " " << i;
+    }
   }
 }
 

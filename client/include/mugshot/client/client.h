@@ -28,9 +28,6 @@
 namespace grpc {
 class ChannelInterface;
 }  // namespace grpc
-namespace mugshot::v1 {
-class ClassifyRequest;
-}  // namespace mugshot::v1
 
 namespace mugshot::client {
 
@@ -79,6 +76,8 @@ class EncodedCloud {
   ~EncodedCloud();
   EncodedCloud(const EncodedCloud&);
   EncodedCloud& operator=(const EncodedCloud&);
+  EncodedCloud(EncodedCloud&&) noexcept;
+  EncodedCloud& operator=(EncodedCloud&&) noexcept;
   bool empty() const { return impl_ == nullptr; }
   // Size of the encoded message (what Classify sends, options aside).
   std::size_t bytes() const;
@@ -163,10 +162,6 @@ class Client {
                                      const CallOptions& call = {}) const;
 
  private:
-  // Fills the request's options, sends it, converts the reply.
-  StatusOr<ClassifyResult> SendClassify(v1::ClassifyRequest* request,
-                                        const ClassifyOptions& options,
-                                        const CallOptions& call) const;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -58,14 +58,13 @@ struct DescriptorOptions {
   float voxel_leaf_m = 0.005f;
   // Radius of the normal-estimation neighbourhood.
   float normal_radius_m = 0.015f;
-  // The normals' neighbourhood: the cluster thinned to the centroids of
-  // voxels of this leaf (0 = every point; equal to voxel_leaf_m = the points
-  // the VFH is computed on, which costs nothing extra). At 5 mm a 1.5 cm
-  // neighbourhood holds ~30 centroids instead of ~150 points: a frame's
-  // descriptors take ~25 % less CPU, and every `mugshot eval` scenario's
-  // vfh+geometry+color accuracy stayed or rose (docs/PERFORMANCE.md,
-  // "Normals from the voxel centroids"). Changing it changes Fingerprint(),
-  // so a database made with another value needs `mugshotd --reindex`.
+  // The normals' neighbourhood (metres, finite, >= 0): the cluster thinned
+  // to the centroids of voxels of this leaf; 0 = every point; equal to
+  // voxel_leaf_m = the points the VFH is computed on, at no extra cost. At
+  // 5 mm a 1.5 cm neighbourhood holds ~30 centroids instead of ~150 points
+  // (why, and what it did to accuracy: docs/PERFORMANCE.md, "Normals from
+  // the voxel centroids"). It is part of Fingerprint(): a database made with
+  // another value needs `mugshotd --reindex`.
   float normal_support_leaf_m = 0.005f;
   // VFH options with PCL's meaning (see above for the defaults).
   bool vfh_normalize_bins = true;
