@@ -9,8 +9,9 @@
 //   minor with w = 2, 1, 1 (height is the steadiest dimension: it does not
 //   change with yaw or self-occlusion). sigma_i^2 = noise(z_q)^2 +
 //   noise(z_c)^2 + spread_i(object of c)^2, noise(z) = 1.2 mm + 1.9 mm/m^2 *
-//   (z - 0.4 m)^2 (Kinect-class depth noise at range z), spread_i = standard
-//   deviation of dimension i over that object's stored views.
+//   (z - 0.4 m)^2 (Kinect-class depth noise at range z), spread_i = robust
+//   spread (1.4826 x median absolute deviation, see RobustSpreadMm) of
+//   dimension i over that object's stored views.
 // d_col: mean over the three colour blocks of -ln(BC) (BC = Bhattacharyya
 //   coefficient), capped at kMaxColorDistance. Neutral when either side has
 //   no colour (see ColorTerm).
@@ -110,7 +111,45 @@ Status ValidateDescriptor(const ViewDescriptor& d, const char* what) {
 }
 
 struct Spread {
-  float mm[3] = {0.0f, 0.0f, 0.0f};  // std of height, major, minor
+  float mm[3] = {0.0f, 0.0f, 0.0f};  // of height, major, minor
+  float median_mm[3] = {0.0f, 0.0f, 0.0f};
+};
+
+// Median of v (reordered); 0 for an empty v.
+float MedianOf(std::vector<float>* v) {
+  if (v->empty()) return 0.0f;
+  const std::size_t n = v->size(), mid = n / 2;
+  std::nth_element(v->begin(), v->begin() + mid, v->end());
+  const float upper = (*v)[mid];
+  if (n % 2 == 1) return upper;
+  const float lower = *std::max_element(v->begin(), v->begin() + mid);
+  return 0.5f * (lower + upper);
+}
+
+// 1.4826 x the median absolute deviation from the median: the standard
+// deviation of a normal sample, but not inflated by a minority of views
+// measured on something else. Real training sets hold such views: two of
+// vfh-kitchen's 70 clusters are a box next to the object, and one of them
+// tripled the height spread of its object (15 mm against 3 mm), so that a
+// partial view of a 55 mm lower bowl fitted it within 4 sigma. Zero for
+// fewer than two values. v is overwritten.
+float RobustSpreadMm(std::vector<float>* v, float median) {
+  if (v->size() < 2) return 0.0f;
+  for (float& x : *v) x = std::fabs(x - median);
+  return 1.4826f * MedianOf(v);
+}
+
+// A stored view further than this many sigma from its object's median in
+// some dimension is an outlier of that object (the modified z-score bound of
+// Iglewicz and Hoaglin): the unknown-rejection thresholds are not taken from
+// such views (see Calibrate).
+constexpr float kOutlierSigmas = 3.5f;
+
+// Per object, the robust spread (RobustSpreadMm) of each dimension over its
+// stored views. Built once per model generation (BuildSpreadTable): a
+// median needs every value, which running sums cannot give.
+struct SpreadTable {
+  std::unordered_map<std::string, Spread> objects;
 };
 
 // Colour distance; nullopt when it cannot be measured (no colour on a side or
@@ -308,7 +347,6 @@ struct ModelSet::Impl {
   mutable std::shared_mutex mu;
   std::unordered_map<int64_t, View> views;
   std::map<std::string, std::vector<int64_t>> by_object;
-  std::map<std::string, Spread> spreads;
   VfhIndex index{kVfhBins};
   // Bumped by every change; calibrations of older generations are stale.
   uint64_t generation = 1;
@@ -338,47 +376,49 @@ struct ModelSet::Impl {
     return ColorTableLocked();
   }
 
-  // Running per-object sums of height/major/minor (mm) and their squares,
-  // so that Add and RemoveView update the spread in O(1): re-summing every
-  // view of the object made loading N views O(N^2) (68 s for 100k views).
-  struct GeometrySums {
-    double sum[3] = {0.0, 0.0, 0.0};
-    double sum2[3] = {0.0, 0.0, 0.0};
-  };
-  std::map<std::string, GeometrySums> geometry_sums;
+  // The spread table of `spread_generation` (guarded by cache_mu).
+  mutable std::shared_ptr<const SpreadTable> spread_table;
+  mutable uint64_t spread_generation = 0;
 
-  // sign +1 when the view joins its object, -1 when it leaves.
-  void UpdateSpread(const std::string& object, const Geometry& g,
-                    double sign) {
-    auto it = by_object.find(object);
-    if (it == by_object.end() || it->second.empty()) {
-      spreads.erase(object);
-      geometry_sums.erase(object);
-      return;
+  // Call with cache_mu held.
+  std::shared_ptr<const SpreadTable> SpreadTableLocked() const {
+    if (!spread_table || spread_generation != generation) {
+      spread_table = std::make_shared<const SpreadTable>(BuildSpreadTable());
+      spread_generation = generation;
     }
-    GeometrySums& sums = geometry_sums[object];
-    const double v[3] = {1000.0 * g.height_m, 1000.0 * g.major_m,
-                         1000.0 * g.minor_m};
-    for (int d = 0; d < 3; ++d) {
-      sums.sum[d] += sign * v[d];
-      sums.sum2[d] += sign * v[d] * v[d];
-    }
-    Spread s;
-    const std::size_t count = it->second.size();
-    if (count >= 2) {
-      const double n = static_cast<double>(count);
-      for (int d = 0; d < 3; ++d) {
-        const double var = std::max(
-            0.0, (sums.sum2[d] - sums.sum[d] * sums.sum[d] / n) / (n - 1.0));
-        s.mm[d] = static_cast<float>(std::sqrt(var));
+    return spread_table;
+  }
+
+  std::shared_ptr<const SpreadTable> GetSpreadTable() const {
+    std::lock_guard lock(cache_mu);
+    return SpreadTableLocked();
+  }
+
+  SpreadTable BuildSpreadTable() const {
+    SpreadTable t;
+    t.objects.reserve(by_object.size());
+    std::vector<float> v[3];
+    for (const auto& [object, ids] : by_object) {
+      for (auto& d : v) d.clear();
+      for (int64_t id : ids) {
+        const Geometry& g = views.at(id).descriptor.geometry;
+        v[0].push_back(1000.0f * g.height_m);
+        v[1].push_back(1000.0f * g.major_m);
+        v[2].push_back(1000.0f * g.minor_m);
       }
+      Spread sp;
+      for (int d = 0; d < 3; ++d) {
+        sp.median_mm[d] = MedianOf(&v[d]);
+        sp.mm[d] = RobustSpreadMm(&v[d], sp.median_mm[d]);
+      }
+      t.objects.emplace(object, sp);
     }
-    spreads[object] = s;
+    return t;
   }
 
   // Fills the geometry fields of c (query minus model).
   void FillGeometry(const ViewDescriptor& q, const View& m,
-                    Candidate* c) const {
+                    const SpreadTable& spreads, Candidate* c) const {
     const Geometry& gq = q.geometry;
     const Geometry& gm = m.descriptor.geometry;
     const float diff[3] = {1000.0f * (gq.height_m - gm.height_m),
@@ -394,7 +434,7 @@ struct ModelSet::Impl {
     }
     const float nq = NoiseMm(q.range_m);
     const float nm = NoiseMm(m.descriptor.range_m);
-    const Spread& sp = spreads.at(m.object);
+    const Spread& sp = spreads.objects.at(m.object);
     double num = 0.0, den = 0.0;
     for (int d = 0; d < 3; ++d) {
       const double var = nq * nq + nm * nm + sp.mm[d] * sp.mm[d];
@@ -404,11 +444,29 @@ struct ModelSet::Impl {
     c->geometry_distance = static_cast<float>(std::sqrt(num / den));
   }
 
+  // True when stored view m lies more than kOutlierSigmas from its object's
+  // median in some dimension; sigma^2 = its depth noise^2 + the spread^2.
+  bool IsGeometryOutlier(const View& m, const SpreadTable& spreads) const {
+    const Geometry& g = m.descriptor.geometry;
+    const Spread& sp = spreads.objects.at(m.object);
+    const float noise = NoiseMm(m.descriptor.range_m);
+    const float x[3] = {1000.0f * g.height_m, 1000.0f * g.major_m,
+                        1000.0f * g.minor_m};
+    for (int d = 0; d < 3; ++d) {
+      const float sigma = std::sqrt(noise * noise + sp.mm[d] * sp.mm[d]);
+      if (std::fabs(x[d] - sp.median_mm[d]) > kOutlierSigmas * sigma) {
+        return true;
+      }
+    }
+    return false;
+  }
+
   // Height sigma (mm) used in FillGeometry, for explanations.
-  float HeightSigmaMm(const ViewDescriptor& q, const View& m) const {
+  float HeightSigmaMm(const ViewDescriptor& q, const View& m,
+                      const SpreadTable& spreads) const {
     const float nq = NoiseMm(q.range_m);
     const float nm = NoiseMm(m.descriptor.range_m);
-    const float sp = spreads.at(m.object).mm[0];
+    const float sp = spreads.objects.at(m.object).mm[0];
     return std::sqrt(nq * nq + nm * nm + sp * sp);
   }
 
@@ -568,7 +626,7 @@ struct ModelSet::Impl {
   StatusOr<std::vector<Candidate>> Score(
       const ViewDescriptor& q, const ClassifyOptions& opt,
       const Calibration& cal, const int64_t* exclude,
-      const ColorTable* colors = nullptr,
+      const SpreadTable& spreads, const ColorTable* colors = nullptr,
       const std::vector<Neighbor>* known = nullptr) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
     const std::size_t pool = ShortlistSize(opt);
@@ -595,7 +653,7 @@ struct ModelSet::Impl {
       c.vfh_distance = n.distance;
       double score = n.distance / cal.s_vfh;
       if (UsesGeometry(opt.stages)) {
-        FillGeometry(q, m, &c);
+        FillGeometry(q, m, spreads, &c);
         score += cal.w_geo * c.geometry_distance / cal.s_geo;
       }
       if (UsesColor(opt.stages)) {
@@ -694,6 +752,8 @@ struct ModelSet::Impl {
     // Called with cache_mu held (GetCalibration).
     const std::shared_ptr<const ColorTable> color_ptr = ColorTableLocked();
     const ColorTable& colors = *color_ptr;
+    const std::shared_ptr<const SpreadTable> spread_ptr = SpreadTableLocked();
+    const SpreadTable& spreads = *spread_ptr;
 
     // Scales: for every view, its VFH-nearest same-object view.
     std::vector<double> dv, dg, dc, d_any, geo_votes, col_votes;
@@ -807,7 +867,7 @@ struct ModelSet::Impl {
             if (!best) continue;
             if (std::isfinite(best_d)) acc.dv.push_back(best_d);
             Candidate c;
-            FillGeometry(vd, *best, &c);
+            FillGeometry(vd, *best, spreads, &c);
             acc.dg.push_back(c.geometry_distance);
             // Object-level colour distance, as Score uses it.
             auto object_color = [&](const std::string& object) {
@@ -824,7 +884,7 @@ struct ModelSet::Impl {
             }
             if (!rival) continue;
             Candidate cr;
-            FillGeometry(vd, *rival, &cr);
+            FillGeometry(vd, *rival, spreads, &cr);
             acc.geo_votes.push_back(
                 Vote(c.geometry_distance, cr.geometry_distance));
             if (cd) {
@@ -879,7 +939,7 @@ struct ModelSet::Impl {
           for (std::size_t si = begin; si < end; ++si) {
             const int64_t id = ids[si];
             const ViewDescriptor& vd = sampled.at(id);
-            auto cands = Score(vd, opt, cal, &id, &colors,
+            auto cands = Score(vd, opt, cal, &id, spreads, &colors,
                                knn[si].empty() ? nullptr : &knn[si]);
             if (!cands.ok() || cands->empty()) continue;
             float min_vfh = std::numeric_limits<float>::infinity();
@@ -888,13 +948,22 @@ struct ModelSet::Impl {
             }
             const Candidate& best = cands->front();
             if (std::isfinite(min_vfh)) acc.lv.push_back(min_vfh);
-            if (UsesGeometry(opt.stages))
+            // A view the robust spread calls an outlier of its object (a
+            // cluster of something else, a merged or cut one) is many sigma
+            // from every other view by design; letting the few such views
+            // set the geometry and score thresholds would accept queries
+            // just as far off. Their VFH and colour still count.
+            const bool outlier = UsesGeometry(opt.stages) &&
+                                 IsGeometryOutlier(views.at(id), spreads);
+            if (UsesGeometry(opt.stages) && !outlier)
               acc.lg.push_back(best.geometry_distance);
             if (UsesColor(opt.stages) &&
                 ColorDistance(vd, views.at(best.view_id).descriptor)) {
               acc.lc.push_back(best.color_distance);
             }
-            if (std::isfinite(best.score)) acc.ls.push_back(best.score);
+            if (std::isfinite(best.score) && !outlier) {
+              acc.ls.push_back(best.score);
+            }
           }
         });
     for (const ThresholdFigures& part : threshold_parts) {
@@ -934,6 +1003,7 @@ struct ModelSet::Impl {
     std::lock_guard lock(cache_mu);
     cache.clear();
     color_table.reset();
+    spread_table.reset();
   }
 };
 
@@ -957,7 +1027,6 @@ Status ModelSet::Add(View view) {
   MUGSHOT_RETURN_IF_ERROR(im.index.Add(view.id, view.descriptor.vfh));
   const std::string object = view.object;
   const int64_t id = view.id;
-  const Geometry geometry = view.descriptor.geometry;
   // The index keeps the VFH (1.2 KB per view); a second copy here was a
   // quarter of the server's memory per view.
   std::vector<float>().swap(view.descriptor.vfh);
@@ -970,7 +1039,6 @@ Status ModelSet::Add(View view) {
   } else {
     ids.insert(std::lower_bound(ids.begin(), ids.end(), id), id);
   }
-  im.UpdateSpread(object, geometry, +1.0);
   im.Changed();
   return OkStatus();
 }
@@ -986,12 +1054,10 @@ Status ModelSet::RemoveView(int64_t id) {
   }
   MUGSHOT_RETURN_IF_ERROR(im.index.Remove(id));
   const std::string object = it->second.object;
-  const Geometry geometry = it->second.descriptor.geometry;
   im.views.erase(it);
   auto& ids = im.by_object[object];
   ids.erase(std::remove(ids.begin(), ids.end(), id), ids.end());
   if (ids.empty()) im.by_object.erase(object);
-  im.UpdateSpread(object, geometry, -1.0);
   im.Changed();
   return OkStatus();
 }
@@ -1010,8 +1076,6 @@ std::size_t ModelSet::RemoveObject(const std::string& object) {
     im.views.erase(id);
   }
   im.by_object.erase(object);
-  im.spreads.erase(object);
-  im.geometry_sums.erase(object);
   im.Changed();
   return ids.size();
 }
@@ -1026,6 +1090,7 @@ Status ModelSet::Prepare(const ClassifyOptions& options) const {
   // Calibration builds it too, unless the calibration came from a snapshot
   // (LoadPrepared): then the first Classify would (~0.15 s at 100k views).
   if (UsesColor(options.stages)) (void)impl_->GetColorTable();
+  (void)impl_->GetSpreadTable();
   return OkStatus();
 }
 
@@ -1309,7 +1374,8 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
   const Calibration cal = im.GetCalibration(options);
   const std::shared_ptr<const ColorTable> colors =
       UsesColor(options.stages) ? im.GetColorTable() : nullptr;
-  auto scored = im.Score(query, options, cal, nullptr, colors.get());
+  const std::shared_ptr<const SpreadTable> spreads = im.GetSpreadTable();
+  auto scored = im.Score(query, options, cal, nullptr, *spreads, colors.get());
   if (!scored.ok()) return scored.status();
   Recognition r;
   r.candidates = std::move(scored).value();
@@ -1356,7 +1422,8 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
     float min_dh = std::numeric_limits<float>::infinity();
     bool height_everywhere = true;
     for (const Candidate& c : r.candidates) {
-      const float sigma = im.HeightSigmaMm(query, im.views.at(c.view_id));
+      const float sigma =
+          im.HeightSigmaMm(query, im.views.at(c.view_id), *spreads);
       min_dh = std::min(min_dh, std::fabs(c.height_diff_mm));
       if (std::fabs(c.height_diff_mm) <= kMinGeometryThreshold * sigma) {
         height_everywhere = false;

@@ -287,6 +287,128 @@ TEST(ClassifierTest, KnownViewsAreNotRejected) {
   EXPECT_GE(rate, 0.9);
 }
 
+// The spread in a candidate's sigma is 1.4826 x the median absolute
+// deviation of its object's stored values: heights {100, 102, 104, 110, 200}
+// mm have median 104 and absolute deviations {4, 2, 0, 6, 96}, MAD 4 (their
+// standard deviation would be 43 mm); without the 110 mm view, {100, 102,
+// 104, 200} have median 103, deviations {3, 1, 1, 97}, MAD 2. At 0.4 m each
+// side's depth noise is 1.2 mm; major and minor are equal in every view
+// (spread 0) and in the query (diff 0), so d_geo = sqrt(2 (dh / sigma)^2 / 4).
+TEST(ClassifierTest, GeometrySigmaUsesTheRobustSpreadOfTheObject) {
+  for (const bool remove_one : {false, true}) {
+    ModelSet set;
+    std::mt19937 rng(21);
+    const float heights[] = {100, 102, 104, 110, 200};
+    int64_t id = 1;
+    for (float h : heights) {
+      ViewDescriptor d;
+      d.vfh = RandomHistogram(rng);
+      d.geometry = {h / 1000.0f, 0.12f, 0.08f, true};
+      d.range_m = 0.4f;
+      d.num_points = 1000;
+      ASSERT_TRUE(set.Add({id++, "obj", d}).ok());
+    }
+    if (remove_one) {
+      ASSERT_TRUE(set.RemoveView(4).ok());
+    }
+    const float mad = remove_one ? 2.0f : 4.0f;
+    ViewDescriptor q;
+    q.vfh = RandomHistogram(rng);
+    q.geometry = {0.110f, 0.12f, 0.08f, true};
+    q.range_m = 0.4f;
+    q.num_points = 1000;
+    ClassifyOptions opt;
+    opt.stages = Stages::kVfhGeometry;
+    opt.allow_unknown = false;
+    auto r = set.Classify(q, opt);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->candidates.size(), remove_one ? 4u : 5u);
+    const float spread = 1.4826f * mad;
+    const float var = 1.2f * 1.2f + 1.2f * 1.2f + spread * spread;
+    for (const Candidate& c : r->candidates) {
+      EXPECT_FLOAT_EQ(c.major_diff_mm, 0.0f);
+      const float dh = c.height_diff_mm;
+      EXPECT_NEAR(c.geometry_distance, std::sqrt(2.0f * dh * dh / var / 4.0f),
+                  1e-4f)
+          << "view " << c.view_id << " remove_one " << remove_one;
+    }
+  }
+}
+
+// A training view of something else filed under an object (vfh-kitchen has
+// two: a box next to a glass and next to a bowl) must not widen that
+// object's tolerance so far that a smaller object's views fit it. Here two
+// 160 mm views join mug_medium's twelve 100 mm ones; mug_small (80 mm) and
+// mug_medium share VFH and colour, so only height tells them apart.
+TEST(ClassifierTest, AFewMislabelledViewsDoNotWidenAnObjectsHeightTolerance) {
+  ModelSet set;
+  Generator gen(17);
+  Fill(&set, &gen, 12);
+  ObjectSpec box = Specs()[1];  // mug_medium's shape and colour
+  box.height_mm = 160;
+  for (int64_t id = 1000; id < 1002; ++id) {
+    ASSERT_TRUE(set.Add({id, "mug_medium", gen.View(box)}).ok());
+  }
+  ClassifyOptions opt;
+  opt.stages = Stages::kVfhGeometry;
+  opt.allow_unknown = false;
+  int small_right = 0;
+  constexpr int kQ = 20;
+  for (int q = 0; q < kQ; ++q) {
+    auto r = set.Classify(gen.View(Specs()[0]), opt);
+    ASSERT_TRUE(r.ok()) << r.status();
+    if (r->label == "mug_small") ++small_right;
+    // 20 mm below every regular mug_medium view: far outside its
+    // tolerance (noise ~2-3 mm, spread ~1.5 mm), whatever the two boxes do.
+    for (const Candidate& c : r->candidates) {
+      if (c.label == "mug_medium" && c.view_id < 1000) {
+        EXPECT_GT(c.geometry_distance, 3.0f) << c.height_diff_mm;
+      }
+    }
+  }
+  EXPECT_GE(small_right, kQ - 1);
+}
+
+// The rejection thresholds come from classifying the stored views against
+// each other; a mislabelled view is tens of sigma from its object by the
+// robust spread, and were it counted it alone would set the geometry
+// threshold (the 99th percentile of 61 views interpolates between the two
+// largest). A mug 20 mm taller than any real one must stay unknown.
+TEST(ClassifierTest, AMislabelledViewDoesNotLoosenTheUnknownThresholds) {
+  ModelSet set;
+  Generator gen(19);
+  Fill(&set, &gen, 12);
+  ObjectSpec box = Specs()[1];
+  box.height_mm = 170;
+  ASSERT_TRUE(set.Add({1000, "mug_medium", gen.View(box)}).ok());
+  ObjectSpec tall = Specs()[2];  // mug_large, 120 mm
+  tall.height_mm = 140;
+  ClassifyOptions opt;
+  opt.stages = Stages::kVfhGeometry;
+  int unknown = 0;
+  constexpr int kQ = 10;
+  for (int q = 0; q < kQ; ++q) {
+    auto r = set.Classify(gen.View(tall), opt);
+    ASSERT_TRUE(r.ok()) << r.status();
+    if (r->label == kUnknownLabel) {
+      ++unknown;
+      EXPECT_EQ(r->unknown_reason.rfind("height differs by", 0), 0u)
+          << r->unknown_reason;
+    }
+  }
+  EXPECT_EQ(unknown, kQ);
+  // ... while new views of the real objects are still accepted.
+  int accepted = 0, total = 0;
+  for (const auto& s : Specs()) {
+    for (int q = 0; q < 10; ++q, ++total) {
+      auto r = set.Classify(gen.View(s), opt);
+      ASSERT_TRUE(r.ok());
+      if (r->label != kUnknownLabel) ++accepted;
+    }
+  }
+  EXPECT_GE(accepted, total * 9 / 10);
+}
+
 TEST(ClassifierTest, ErrorsAndBookkeeping) {
   ModelSet set;
   Generator gen(13);

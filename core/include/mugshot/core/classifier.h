@@ -69,11 +69,17 @@ struct Recognition {
 // AUC = how often the stage puts that same-object view closer than the
 // VFH-nearest view of another object (so a stage that cannot separate the
 // stored objects, e.g. colour of grey objects, is switched off by the data).
+// Geometry sigmas include the object's spread: 1.4826 x the median absolute
+// deviation of that dimension over its stored views, so that a few views of
+// something else filed under it (a mis-segmented or mislabelled cluster) do
+// not widen its tolerance; such a view (> 3.5 sigma from the object's
+// median) is a geometry outlier of its object.
 // Thresholds, per (metric, stages, k), cached until the next change: every
 // stored view (at most 1000, drawn with a fixed seed) is classified against
 // all other views; over those runs we take the 99th percentile (linear
 // interpolation) of (a) the smallest VFH distance, (b) the best candidate's
-// geometry distance, (c) its colour distance, (d) its score, each times 1.5.
+// geometry distance, (c) its colour distance, (d) its score, each times 1.5;
+// (b) and (d) leave out the geometry outliers.
 // Floors: geometry 3 sigma. A query is "unknown" when, in this order, (a),
 // (b), (c) or (d) is exceeded; unknown_reason names the test and both
 // numbers. With fewer than two stored views nothing is rejected.
