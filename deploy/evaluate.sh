@@ -104,6 +104,17 @@ done
   echo "exact command is in docs/evaluation/<scenario>/COMMAND. Data: synthetic"
   echo "sets from \`mugshot synth\` (the virtual Kinect-class sensor), and"
   echo "../shared/data/vfh-kitchen (real clusters from PCL's VFH tutorial)."
+  echo
+  echo "About vfh-kitchen's labels: two of its 70 clusters,"
+  echo "000.580.67/1259010248333_cluster_1 (filed under a stemmed glass) and"
+  echo "463.156.00/1258715968333_cluster_1 (under a deep bowl), show neither"
+  echo "object: both are a flat, box-like surface about 0.3 m to the side of"
+  echo "where every other view of those objects stands (mean camera x about"
+  echo "0.30 m against 0.005-0.013 m; 0.13-0.16 m across and tall; 6,851 and"
+  echo "8,014 points against 3,484-4,477). Each is the other's nearest view in"
+  echo "VFH, so a classifier that labels a view by the training views it"
+  echo "resembles gets neither right:"
+  echo "68 of 70 (97.14 %) is the most it can score leave-one-view-out."
   if ls docs/evaluation/shift-*/report.json >/dev/null 2>&1; then
     echo
     echo "---"
