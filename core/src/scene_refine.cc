@@ -475,10 +475,35 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
         std::max(double(halves.top_tolerance_m), halves.top_share * top)) {
       return false;
     }
+    const double distance = ConvexDistance(hulls[i], hulls[j]);
+    // Both measured along and across the front wall's line of sight (which
+    // exists: it passed the concavity).
+    const Eigen::Vector3d& lateral = sights[front]->across;
+    const auto [lo_n, hi_n] = Extent(*objects[front].cloud, lateral);
+    const auto [lo_f, hi_f] = Extent(*objects[far].cloud, lateral);
+    // Coincident silhouettes: the narrower half lies across the sight line
+    // within the wider one (both walls end at the object's silhouette), the
+    // two together are at most max_depth_ratio times as deep along the
+    // sight line as they are wide, and they are closer than max_gap_ratio
+    // of that width.
+    const double wide = std::max(hi_n - lo_n, hi_f - lo_f);
+    if (halves.max_depth_ratio > 0.0f && wide > 0.0) {
+      const double across_union = std::max(hi_n, hi_f) - std::min(lo_n, lo_f);
+      const auto [da_n, db_n] =
+          Extent(*objects[front].cloud, sights[front]->ahead);
+      const auto [da_f, db_f] =
+          Extent(*objects[far].cloud, sights[front]->ahead);
+      const double depth = std::max(db_n, db_f) - std::min(da_n, da_f);
+      if (across_union <= (1.0 + halves.max_silhouette_excess) * wide &&
+          depth <= halves.max_depth_ratio * wide &&
+          distance <= halves.max_gap_ratio * wide) {
+        return true;
+      }
+    }
     const double gap =
         std::max(double(halves.touch_gap_m),
                  halves.gap_share * std::min(majors[i], majors[j]));
-    if (ConvexDistance(hulls[i], hulls[j]) > gap) return false;
+    if (distance > gap) return false;
     std::vector<Eigen::Vector2d> both = hulls[i];
     both.insert(both.end(), hulls[j].begin(), hulls[j].end());
     const double longest = std::max(majors[i], majors[j]);
@@ -487,11 +512,7 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       return false;
     }
     // The inside of the back wall lies between the ends of the front wall
-    // as the sensor sees them, but for a handle: both measured across the
-    // front wall's line of sight (which exists: it passed the concavity).
-    const Eigen::Vector3d& lateral = sights[front]->across;
-    const auto [lo_n, hi_n] = Extent(*objects[front].cloud, lateral);
-    const auto [lo_f, hi_f] = Extent(*objects[far].cloud, lateral);
+    // as the sensor sees them, but for a handle.
     const double shorter = std::min(hi_n - lo_n, hi_f - lo_f);
     const double shared = std::min(hi_n, hi_f) - std::max(lo_n, lo_f);
     return shorter > 0.0 && shared >= halves.min_across_overlap * shorter;

@@ -75,6 +75,22 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // side). Two objects side by side or one behind the other make a longer
 // union or extents side by side; a small object against a tall one fails
 // the tops. touch_gap_m = 0 turns the rule off.
+// Coincident silhouettes: two halves that pass the concavity and the tops
+// also merge, whatever their gap and growth, when across the front wall's
+// line of sight the union is at most (1 + max_silhouette_excess) x as wide
+// as the wider half (both walls end at the object's silhouette; a handle
+// widens the front one, not the union), along it the union is at most
+// max_depth_ratio x that width deep (a round object is as deep as it is
+// wide; a handle and the noise add up to about as much again), and their
+// hulls are within max_gap_ratio x that width. From 60-65 degrees above a
+// noisy sensor a small mug's front wall keeps only its middle (its union
+// with the inside was up to 1.96 x the longer half, its gap up to 0.74 x
+// its width); two objects one behind the other are about twice as deep as
+// wide or further apart (2.75 and 2.78 x, gaps 1.0-1.3 x), and side by
+// side they are twice as wide (development sets: `mugshot synth` seeds
+// 21-23 of the noisy and d435 sensors, and the kinect sensor's seed-8
+// paper and seed-9 three-per-scene sets).
+// max_depth_ratio = 0 turns this part off.
 struct HalvesRule {
   float touch_gap_m = 0.0f;
   float gap_share = 0.6f;
@@ -87,6 +103,9 @@ struct HalvesRule {
   float front_concavity = 0.01f;
   float min_contrast = 0.06f;
   float min_across_overlap = 0.8f;
+  float max_silhouette_excess = 0.1f;
+  float max_depth_ratio = 2.0f;
+  float max_gap_ratio = 0.75f;
 };
 
 // How hollow a cluster looks from the sensor (at the origin) over a plane

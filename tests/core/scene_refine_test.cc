@@ -178,8 +178,10 @@ TEST(MergeFootprintOverlapsTest, TouchingNeighboursStaySeparate) {
 // An arc of a vertical cylinder wall around (cx, cz) seen from the origin:
 // the front half (facing the sensor, convex) or the back half (its inside,
 // concave), heights [h0, h1] above the plane y = 0.5.
+// half_angle: how far around the wall it reaches each way (radians).
 ObjectCluster Arc(float cx, float cz, float rad, bool back, float h0, float h1,
-                  int first_index, int n, uint32_t seed) {
+                  int first_index, int n, uint32_t seed,
+                  float half_angle = 1.22f) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> unit(0.0f, 1.0f);
   ObjectCluster o;
@@ -187,7 +189,8 @@ ObjectCluster Arc(float cx, float cz, float rad, bool back, float h0, float h1,
   for (int i = 0; i < n; ++i) {
     // Angles of +-70 degrees around the direction towards (back) or away
     // from (front) the sensor: grazing-angle dropout takes the rest.
-    const float a = (unit(rng) - 0.5f) * 2.44f + (back ? 1.5708f : -1.5708f);
+    const float a =
+        (unit(rng) - 0.5f) * 2.0f * half_angle + (back ? 1.5708f : -1.5708f);
     Point p;
     p.x = cx + rad * std::cos(a);
     p.z = cz + rad * std::sin(a);
@@ -247,6 +250,40 @@ TEST(MergeFootprintOverlapsTest, HalvesMergeWithTheHandleOnTheBackHalf) {
   const auto out = MergeFootprintOverlaps(in, kPlane, 0.5f, rule);
   ASSERT_EQ(out.size(), 1u);
   EXPECT_EQ(out[0].indices.size(), 560u);
+}
+
+// From steeply above a noisy sensor both walls keep only +-55 degrees of
+// the circle: 4.4 cm apart on the plane, more than the gap rule allows
+// (0.6 x the shorter's 5.9 cm), but across the line of sight the inside's
+// 5.9 cm lie within the front wall's 6.5 cm and together they are 7.6 cm
+// deep: one object's silhouette.
+TEST(MergeFootprintOverlapsTest, HalvesWithCoincidentSilhouettesMerge) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  in.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 23, 0.96f));
+  in.push_back(Arc(0, 1, 0.036f, true, 0.03f, 0.10f, 1000, 200, 24, 0.96f));
+  auto out = MergeFootprintOverlaps(in, kPlane, 0.5f, rule);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices.size(), 500u);
+  // The gap rule alone keeps them apart: the silhouettes are what merges.
+  rule.max_depth_ratio = 0.0f;
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
+}
+
+// The same two walls a mug apart along the line of sight (a second mug's
+// inside behind the first one's front wall): as wide, but 2.5 x as deep
+// and 13 cm apart.
+TEST(MergeFootprintOverlapsTest, InsideOfAMugBehindAnotherStaysSeparate) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  in.push_back(Arc(0, 1, 0.04f, false, 0.005f, 0.10f, 0, 300, 25, 0.96f));
+  in.push_back(Arc(0, 1.09f, 0.036f, true, 0.03f, 0.10f, 1000, 200, 26, 0.96f));
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
+  // Even with a generous gap allowance the depth keeps them apart.
+  rule.max_gap_ratio = 10.0f;
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
 }
 
 // A box's flat front before the inside of a mug is not a mug's outer wall.
