@@ -125,7 +125,11 @@ done
     echo "model, seed 7; tested on seed 11 rendered by another sensor model"
     echo "(\`mugshot synth --sensor\`, core/sim/include/mugshot/sim/sensor.h) or from"
     echo "farther away. The noise-adaptive segmentation was developed looking at"
-    echo "seed-8 sets of these sensors; seed 11 was not looked at before this run."
+    echo "seed-8 sets of these sensors. Seed 11 is no longer unseen: its reports"
+    echo "showed mugs seen from steeply above split in two, and the halves rule's"
+    echo "coincident-silhouette test (2026-12-18) was then developed on seeds 21-23"
+    echo "of the noisy and d435 sensors and the seed-8 and seed-9 sets below"
+    echo "(core/src/scene_refine.h)."
     echo "Full reports below."
     echo
     python3 - docs/evaluation/shift-*/report.json <<'PY'
