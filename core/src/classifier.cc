@@ -113,6 +113,7 @@ Status ValidateDescriptor(const ViewDescriptor& d, const char* what) {
 struct Spread {
   float mm[3] = {0.0f, 0.0f, 0.0f};  // of height, major, minor
   float median_mm[3] = {0.0f, 0.0f, 0.0f};
+  std::size_t views = 0;
 };
 
 // Median of v (reordered); 0 for an empty v.
@@ -126,24 +127,35 @@ float MedianOf(std::vector<float>* v) {
   return 0.5f * (lower + upper);
 }
 
-// 1.4826 x the median absolute deviation from the median: the standard
-// deviation of a normal sample, but not inflated by a minority of views
-// measured on something else. Real training sets hold such views: two of
+// 1.4826 x b_n x the median absolute deviation from the median: the
+// standard deviation of a normal sample, but not inflated by a minority of
+// views measured on something else. Real training sets hold such views: two of
 // vfh-kitchen's 70 clusters are a box next to the object, and one of them
 // tripled the height spread of its object (15 mm against 3 mm), so that a
-// partial view of a 55 mm lower bowl fitted it within 4 sigma. Zero for
-// fewer than two values. v is overwritten.
+// partial view of a 55 mm lower bowl fitted it within 4 sigma. b_n is
+// the small-sample correction of Croux and Rousseeuw (1992): the MAD of a
+// few values underestimates (of three it is the smaller gap next to the
+// median), by 1.50 x at n = 3 and still 1.11 x at n = 9. Zero for fewer
+// than two values. v is overwritten.
 float RobustSpreadMm(std::vector<float>* v, float median) {
-  if (v->size() < 2) return 0.0f;
+  const std::size_t n = v->size();
+  if (n < 2) return 0.0f;
+  static constexpr float kSmallSample[] = {1.196f, 1.495f, 1.363f, 1.206f,
+                                           1.200f, 1.140f, 1.129f, 1.107f};
+  const float b = n <= 9
+                      ? kSmallSample[n - 2]
+                      : static_cast<float>(n) / (static_cast<float>(n) - 0.8f);
   for (float& x : *v) x = std::fabs(x - median);
-  return 1.4826f * MedianOf(v);
+  return 1.4826f * b * MedianOf(v);
 }
 
 // A stored view further than this many sigma from its object's median in
 // some dimension is an outlier of that object (the modified z-score bound of
 // Iglewicz and Hoaglin): the unknown-rejection thresholds are not taken from
-// such views (see Calibrate).
+// such views (see Calibrate). Only objects of at least kMinViewsForOutliers
+// views have outliers: the median of fewer does not say which one is off.
 constexpr float kOutlierSigmas = 3.5f;
+constexpr std::size_t kMinViewsForOutliers = 5;
 
 // Per object, the robust spread (RobustSpreadMm) of each dimension over its
 // stored views. Built once per model generation (BuildSpreadTable): a
@@ -407,6 +419,7 @@ struct ModelSet::Impl {
         v[2].push_back(1000.0f * g.minor_m);
       }
       Spread sp;
+      sp.views = ids.size();
       for (int d = 0; d < 3; ++d) {
         sp.median_mm[d] = MedianOf(&v[d]);
         sp.mm[d] = RobustSpreadMm(&v[d], sp.median_mm[d]);
@@ -449,6 +462,7 @@ struct ModelSet::Impl {
   bool IsGeometryOutlier(const View& m, const SpreadTable& spreads) const {
     const Geometry& g = m.descriptor.geometry;
     const Spread& sp = spreads.objects.at(m.object);
+    if (sp.views < kMinViewsForOutliers) return false;
     const float noise = NoiseMm(m.descriptor.range_m);
     const float x[3] = {1000.0f * g.height_m, 1000.0f * g.major_m,
                         1000.0f * g.minor_m};

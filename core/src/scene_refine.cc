@@ -482,10 +482,10 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
     const auto [lo_n, hi_n] = Extent(*objects[front].cloud, lateral);
     const auto [lo_f, hi_f] = Extent(*objects[far].cloud, lateral);
     // Coincident silhouettes: the narrower half lies across the sight line
-    // within the wider one (both walls end at the object's silhouette), the
-    // two together are at most max_depth_ratio times as deep along the
-    // sight line as they are wide, and they are closer than max_gap_ratio
-    // of that width.
+    // within the wider one (both walls end at the object's silhouette) and
+    // is not much narrower, their tops agree, the two together are at most
+    // max_depth_ratio times as deep along the sight line as they are wide,
+    // and they are closer than max_gap_ratio of that width.
     const double wide = std::max(hi_n - lo_n, hi_f - lo_f);
     if (halves.max_depth_ratio > 0.0f && wide > 0.0) {
       const double across_union = std::max(hi_n, hi_f) - std::min(lo_n, lo_f);
@@ -494,7 +494,11 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
       const auto [da_f, db_f] =
           Extent(*objects[far].cloud, sights[front]->ahead);
       const double depth = std::max(db_n, db_f) - std::min(da_n, da_f);
+      const double narrow = std::min(hi_n - lo_n, hi_f - lo_f);
+      const double taller = std::max(tops[i], tops[j]);
       if (across_union <= (1.0 + halves.max_silhouette_excess) * wide &&
+          narrow >= halves.min_silhouette_width_ratio * wide &&
+          std::abs(tops[i] - tops[j]) <= halves.silhouette_top_share * taller &&
           depth <= halves.max_depth_ratio * wide &&
           distance <= halves.max_gap_ratio * wide) {
         return true;

@@ -79,7 +79,11 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // also merge, whatever their gap and growth, when across the front wall's
 // line of sight the union is at most (1 + max_silhouette_excess) x as wide
 // as the wider half (both walls end at the object's silhouette; a handle
-// widens the front one, not the union), along it the union is at most
+// widens the front one, not the union) and the narrower half at least
+// min_silhouette_width_ratio x as wide (a can before a bowl's inside is
+// narrower: 0.44 x for 6.6 cm against 15 cm; split mugs were >= 0.55 x),
+// their tops differ by at most silhouette_top_share x the taller (split
+// mugs: <= 0.15 x), along it the union is at most
 // max_depth_ratio x that width deep (a round object is as deep as it is
 // wide; a handle and the noise add up to about as much again), and their
 // hulls are within max_gap_ratio x that width. From 60-65 degrees above a
@@ -104,6 +108,8 @@ struct HalvesRule {
   float min_contrast = 0.06f;
   float min_across_overlap = 0.8f;
   float max_silhouette_excess = 0.1f;
+  float min_silhouette_width_ratio = 0.5f;
+  float silhouette_top_share = 0.2f;
   float max_depth_ratio = 2.0f;
   float max_gap_ratio = 0.75f;
 };

@@ -287,8 +287,9 @@ TEST(ClassifierTest, KnownViewsAreNotRejected) {
   EXPECT_GE(rate, 0.9);
 }
 
-// The spread in a candidate's sigma is 1.4826 x the median absolute
-// deviation of its object's stored values: heights {100, 102, 104, 110, 200}
+// The spread in a candidate's sigma is 1.4826 x b_n x the median absolute
+// deviation of its object's stored values (b_5 = 1.206, b_4 = 1.363, the
+// small-sample corrections): heights {100, 102, 104, 110, 200}
 // mm have median 104 and absolute deviations {4, 2, 0, 6, 96}, MAD 4 (their
 // standard deviation would be 43 mm); without the 110 mm view, {100, 102,
 // 104, 200} have median 103, deviations {3, 1, 1, 97}, MAD 2. At 0.4 m each
@@ -312,6 +313,7 @@ TEST(ClassifierTest, GeometrySigmaUsesTheRobustSpreadOfTheObject) {
       ASSERT_TRUE(set.RemoveView(4).ok());
     }
     const float mad = remove_one ? 2.0f : 4.0f;
+    const float b = remove_one ? 1.363f : 1.206f;
     ViewDescriptor q;
     q.vfh = RandomHistogram(rng);
     q.geometry = {0.110f, 0.12f, 0.08f, true};
@@ -323,7 +325,7 @@ TEST(ClassifierTest, GeometrySigmaUsesTheRobustSpreadOfTheObject) {
     auto r = set.Classify(q, opt);
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->candidates.size(), remove_one ? 4u : 5u);
-    const float spread = 1.4826f * mad;
+    const float spread = 1.4826f * b * mad;
     const float var = 1.2f * 1.2f + 1.2f * 1.2f + spread * spread;
     for (const Candidate& c : r->candidates) {
       EXPECT_FLOAT_EQ(c.major_diff_mm, 0.0f);
@@ -352,19 +354,24 @@ TEST(ClassifierTest, AFewMislabelledViewsDoNotWidenAnObjectsHeightTolerance) {
   ClassifyOptions opt;
   opt.stages = Stages::kVfhGeometry;
   opt.allow_unknown = false;
+  opt.k = 60;  // every stored view is a candidate, mug_medium's too
   int small_right = 0;
   constexpr int kQ = 20;
   for (int q = 0; q < kQ; ++q) {
     auto r = set.Classify(gen.View(Specs()[0]), opt);
     ASSERT_TRUE(r.ok()) << r.status();
     if (r->label == "mug_small") ++small_right;
-    // 20 mm below every regular mug_medium view: far outside its
-    // tolerance (noise ~2-3 mm, spread ~1.5 mm), whatever the two boxes do.
+    // 20 mm below every regular mug_medium view: outside its tolerance
+    // (noise 1.6-2.7 mm a side, spread ~2 mm), whatever the two boxes do;
+    // with their 160 mm in a standard deviation it was ~1 sigma.
+    int checked = 0;
     for (const Candidate& c : r->candidates) {
       if (c.label == "mug_medium" && c.view_id < 1000) {
-        EXPECT_GT(c.geometry_distance, 3.0f) << c.height_diff_mm;
+        EXPECT_GT(c.geometry_distance, 2.0f) << c.height_diff_mm;
+        ++checked;
       }
     }
+    EXPECT_GT(checked, 0);
   }
   EXPECT_GE(small_right, kQ - 1);
 }

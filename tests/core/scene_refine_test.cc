@@ -187,8 +187,9 @@ ObjectCluster Arc(float cx, float cz, float rad, bool back, float h0, float h1,
   ObjectCluster o;
   o.cloud.reset(new Cloud);
   for (int i = 0; i < n; ++i) {
-    // Angles of +-70 degrees around the direction towards (back) or away
-    // from (front) the sensor: grazing-angle dropout takes the rest.
+    // Angles of +-half_angle (default 70 degrees) around the direction
+    // towards (back) or away from (front) the sensor: grazing-angle
+    // dropout takes the rest.
     const float a =
         (unit(rng) - 0.5f) * 2.0f * half_angle + (back ? 1.5708f : -1.5708f);
     Point p;
@@ -284,6 +285,25 @@ TEST(MergeFootprintOverlapsTest, InsideOfAMugBehindAnotherStaysSeparate) {
   // Even with a generous gap allowance the depth keeps them apart.
   rule.max_gap_ratio = 10.0f;
   EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
+}
+
+// The front wall of a can (3 cm radius, 12 cm tall) 6.4 cm before the
+// inside of a bowl's back wall (7.5 cm radius, 9 cm): across the line of
+// sight the can lies within the bowl, the gap is under 0.75 x the bowl's
+// width and the union not twice as deep, but the can is 0.46 x as wide
+// and its top 25 % higher: two objects. (The old gap rule, 0.6 x the can's
+// 5.6 cm, would not merge them either.)
+TEST(MergeFootprintOverlapsTest, ACanBeforeTheInsideOfABowlStaysSeparate) {
+  HalvesRule rule;
+  rule.touch_gap_m = 0.015f;
+  std::vector<ObjectCluster> in;
+  in.push_back(Arc(0, 0.99f, 0.03f, false, 0.005f, 0.12f, 0, 300, 27));
+  in.push_back(Arc(0, 1.0f, 0.075f, true, 0.01f, 0.09f, 1000, 400, 28, 0.96f));
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 2u);
+  // Without the width and top tests the silhouettes would merge them.
+  rule.min_silhouette_width_ratio = 0.0f;
+  rule.silhouette_top_share = 1.0f;
+  EXPECT_EQ(MergeFootprintOverlaps(in, kPlane, 0.5f, rule).size(), 1u);
 }
 
 // A box's flat front before the inside of a mug is not a mug's outer wall.

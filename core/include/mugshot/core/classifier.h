@@ -70,10 +70,11 @@ struct Recognition {
 // VFH-nearest view of another object (so a stage that cannot separate the
 // stored objects, e.g. colour of grey objects, is switched off by the data).
 // Geometry sigmas include the object's spread: 1.4826 x the median absolute
-// deviation of that dimension over its stored views, so that a few views of
-// something else filed under it (a mis-segmented or mislabelled cluster) do
-// not widen its tolerance; such a view (> 3.5 sigma from the object's
-// median) is a geometry outlier of its object.
+// deviation of that dimension over its stored views (with the small-sample
+// correction), so that a few views of something else filed under it (a
+// mis-segmented or mislabelled cluster) do not widen its tolerance; such a
+// view (> 3.5 sigma from the median of an object of >= 5 views) is a
+// geometry outlier of its object.
 // Thresholds, per (metric, stages, k), cached until the next change: every
 // stored view (at most 1000, drawn with a fixed seed) is classified against
 // all other views; over those runs we take the 99th percentile (linear
