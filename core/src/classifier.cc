@@ -24,6 +24,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -162,6 +163,33 @@ constexpr std::size_t kMinViewsForOutliers = 5;
 // median needs every value, which running sums cannot give.
 struct SpreadTable {
   std::unordered_map<std::string, Spread> objects;
+};
+
+// Height, major and minor of g in millimetres, the unit of Spread.
+std::array<float, 3> GeometryMm(const Geometry& g) {
+  return {1000.0f * g.height_m, 1000.0f * g.major_m, 1000.0f * g.minor_m};
+}
+
+// A table derived from the stored views (ColorTable, SpreadTable), built at
+// most once per model generation and then shared read-only by every reader
+// of that generation through the returned pointer, which stays valid after
+// a change. Not thread-safe itself: ModelSet::Impl guards it with cache_mu.
+template <typename T>
+class PerGeneration {
+ public:
+  template <typename Build>
+  std::shared_ptr<const T> Get(uint64_t generation, Build&& build) {
+    if (!table_ || generation_ != generation) {
+      table_ = std::make_shared<const T>(build());
+      generation_ = generation;
+    }
+    return table_;
+  }
+  void Reset() { table_.reset(); }
+
+ private:
+  std::shared_ptr<const T> table_;
+  uint64_t generation_ = 0;
 };
 
 // Colour distance; nullopt when it cannot be measured (no colour on a side or
@@ -368,19 +396,16 @@ struct ModelSet::Impl {
   // lock order is always mu -> cache_mu.
   mutable std::mutex cache_mu;
   mutable std::map<std::tuple<int, int, int>, Calibration> cache;
-  // The colour table of `color_generation` (guarded by cache_mu), shared by
-  // calibration and every Classify until the next change: without it each
-  // Classify's ObjectColor scanned every view of each candidate object.
-  mutable std::shared_ptr<const ColorTable> color_table;
-  mutable uint64_t color_generation = 0;
+  // The colour table (guarded by cache_mu), shared by calibration and every
+  // Classify until the next change: without it each Classify's ObjectColor
+  // scanned every view of each candidate object.
+  mutable PerGeneration<ColorTable> color_table;
+  // The robust geometry spreads (guarded by cache_mu).
+  mutable PerGeneration<SpreadTable> spread_table;
 
   // Call with cache_mu held.
   std::shared_ptr<const ColorTable> ColorTableLocked() const {
-    if (!color_table || color_generation != generation) {
-      color_table = std::make_shared<const ColorTable>(BuildColorTable());
-      color_generation = generation;
-    }
-    return color_table;
+    return color_table.Get(generation, [this] { return BuildColorTable(); });
   }
 
   std::shared_ptr<const ColorTable> GetColorTable() const {
@@ -388,17 +413,9 @@ struct ModelSet::Impl {
     return ColorTableLocked();
   }
 
-  // The spread table of `spread_generation` (guarded by cache_mu).
-  mutable std::shared_ptr<const SpreadTable> spread_table;
-  mutable uint64_t spread_generation = 0;
-
   // Call with cache_mu held.
   std::shared_ptr<const SpreadTable> SpreadTableLocked() const {
-    if (!spread_table || spread_generation != generation) {
-      spread_table = std::make_shared<const SpreadTable>(BuildSpreadTable());
-      spread_generation = generation;
-    }
-    return spread_table;
+    return spread_table.Get(generation, [this] { return BuildSpreadTable(); });
   }
 
   std::shared_ptr<const SpreadTable> GetSpreadTable() const {
@@ -413,10 +430,9 @@ struct ModelSet::Impl {
     for (const auto& [object, ids] : by_object) {
       for (auto& d : v) d.clear();
       for (int64_t id : ids) {
-        const Geometry& g = views.at(id).descriptor.geometry;
-        v[0].push_back(1000.0f * g.height_m);
-        v[1].push_back(1000.0f * g.major_m);
-        v[2].push_back(1000.0f * g.minor_m);
+        const std::array<float, 3> mm =
+            GeometryMm(views.at(id).descriptor.geometry);
+        for (int d = 0; d < 3; ++d) v[d].push_back(mm[d]);
       }
       Spread sp;
       sp.views = ids.size();
@@ -460,12 +476,10 @@ struct ModelSet::Impl {
   // True when stored view m lies more than kOutlierSigmas from its object's
   // median in some dimension; sigma^2 = its depth noise^2 + the spread^2.
   bool IsGeometryOutlier(const View& m, const SpreadTable& spreads) const {
-    const Geometry& g = m.descriptor.geometry;
     const Spread& sp = spreads.objects.at(m.object);
     if (sp.views < kMinViewsForOutliers) return false;
     const float noise = NoiseMm(m.descriptor.range_m);
-    const float x[3] = {1000.0f * g.height_m, 1000.0f * g.major_m,
-                        1000.0f * g.minor_m};
+    const std::array<float, 3> x = GeometryMm(m.descriptor.geometry);
     for (int d = 0; d < 3; ++d) {
       const float sigma = std::sqrt(noise * noise + sp.mm[d] * sp.mm[d]);
       if (std::fabs(x[d] - sp.median_mm[d]) > kOutlierSigmas * sigma) {
@@ -636,11 +650,12 @@ struct ModelSet::Impl {
 
   // Candidates for q (best score first), all stage distances filled.
   // exclude: a view id left out (leave-one-out), or -1... any id not stored.
-  // colors: optional precomputed colour table (see ColorTable).
+  // spreads: the spread table (SpreadTable), required when opt.stages use
+  // geometry. colors: optional precomputed colour table (see ColorTable).
   StatusOr<std::vector<Candidate>> Score(
       const ViewDescriptor& q, const ClassifyOptions& opt,
       const Calibration& cal, const int64_t* exclude,
-      const SpreadTable& spreads, const ColorTable* colors = nullptr,
+      const SpreadTable* spreads, const ColorTable* colors = nullptr,
       const std::vector<Neighbor>* known = nullptr) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
     const std::size_t pool = ShortlistSize(opt);
@@ -667,7 +682,7 @@ struct ModelSet::Impl {
       c.vfh_distance = n.distance;
       double score = n.distance / cal.s_vfh;
       if (UsesGeometry(opt.stages)) {
-        FillGeometry(q, m, spreads, &c);
+        FillGeometry(q, m, *spreads, &c);
         score += cal.w_geo * c.geometry_distance / cal.s_geo;
       }
       if (UsesColor(opt.stages)) {
@@ -953,7 +968,7 @@ struct ModelSet::Impl {
           for (std::size_t si = begin; si < end; ++si) {
             const int64_t id = ids[si];
             const ViewDescriptor& vd = sampled.at(id);
-            auto cands = Score(vd, opt, cal, &id, spreads, &colors,
+            auto cands = Score(vd, opt, cal, &id, &spreads, &colors,
                                knn[si].empty() ? nullptr : &knn[si]);
             if (!cands.ok() || cands->empty()) continue;
             float min_vfh = std::numeric_limits<float>::infinity();
@@ -1016,8 +1031,8 @@ struct ModelSet::Impl {
     ++generation;
     std::lock_guard lock(cache_mu);
     cache.clear();
-    color_table.reset();
-    spread_table.reset();
+    color_table.Reset();
+    spread_table.Reset();
   }
 };
 
@@ -1104,7 +1119,7 @@ Status ModelSet::Prepare(const ClassifyOptions& options) const {
   // Calibration builds it too, unless the calibration came from a snapshot
   // (LoadPrepared): then the first Classify would (~0.15 s at 100k views).
   if (UsesColor(options.stages)) (void)impl_->GetColorTable();
-  (void)impl_->GetSpreadTable();
+  if (UsesGeometry(options.stages)) (void)impl_->GetSpreadTable();
   return OkStatus();
 }
 
@@ -1388,8 +1403,10 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
   const Calibration cal = im.GetCalibration(options);
   const std::shared_ptr<const ColorTable> colors =
       UsesColor(options.stages) ? im.GetColorTable() : nullptr;
-  const std::shared_ptr<const SpreadTable> spreads = im.GetSpreadTable();
-  auto scored = im.Score(query, options, cal, nullptr, *spreads, colors.get());
+  const std::shared_ptr<const SpreadTable> spreads =
+      UsesGeometry(options.stages) ? im.GetSpreadTable() : nullptr;
+  auto scored =
+      im.Score(query, options, cal, nullptr, spreads.get(), colors.get());
   if (!scored.ok()) return scored.status();
   Recognition r;
   r.candidates = std::move(scored).value();
