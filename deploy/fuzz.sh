@@ -10,7 +10,10 @@
 # Environment: MUGSHOT_FUZZ_BUILD_DIR (default build-fuzz), MUGSHOT_FUZZ_JOBS
 # (ninja -j, default 2), MUGSHOT_DATA_DIR (the shared sensor data, default
 # ../shared/data; without it only the committed seeds are used),
-# MUGSHOT_FUZZERS (space-separated subset to run).
+# MUGSHOT_FUZZERS (space-separated subset to run), MUGSHOT_FUZZ_SEED
+# (libFuzzer's -seed; default: from the checked-out commit, so a run repeats
+# on the same commit and a new commit explores new mutations; never the
+# clock).
 # The grown corpus stays in $BUILD/fuzz/corpus/<fuzzer> and is reused by the
 # next run; a summary table goes to $BUILD/fuzz/summary.md.
 set -euo pipefail
@@ -32,6 +35,15 @@ fuzz_wire_cluster fuzz_server_request fuzz_cli_pcd fuzz_cli_ply}"
 declare -A max_len=(
   [fuzz_wire_depth]=98304 [fuzz_wire_color]=65536 [fuzz_wire_cluster]=32768
   [fuzz_server_request]=65536 [fuzz_cli_pcd]=65536 [fuzz_cli_ply]=65536)
+seed="${MUGSHOT_FUZZ_SEED:-}"
+if [ -z "$seed" ]; then
+  head_hex="$(git rev-parse --short=7 HEAD 2>/dev/null || echo 1)"
+  seed=$(( 16#$head_hex % 2147483647 + 1 ))
+fi
+if ! [[ "$seed" =~ ^[0-9]+$ ]] || [ "$seed" -lt 1 ]; then
+  echo "fuzz: MUGSHOT_FUZZ_SEED must be a positive integer" >&2
+  exit 2
+fi
 rss_limit_mb=1536   # ASan roughly doubles memory; malloc_limit follows it
 timeout_s=25        # one input; ASan+UBSan builds are ~3x slower
 
@@ -88,9 +100,9 @@ for f in "${fuzzers[@]}"; do
   # seeds stay untouched.
   dirs=("$corpus" "$seeds/$f")
   [ -d "tests/fuzz/corpus/$f" ] && dirs+=("tests/fuzz/corpus/$f")
-  echo "fuzz: $f for ${secs}s"
+  echo "fuzz: $f for ${secs}s, seed $seed"
   set +e
-  "$bin" -max_total_time="$secs" -rss_limit_mb="$rss_limit_mb" \
+  "$bin" -seed="$seed" -max_total_time="$secs" -rss_limit_mb="$rss_limit_mb" \
     -max_len="${max_len[$f]:-65536}" -timeout="$timeout_s" \
     -print_final_stats=1 -artifact_prefix="$art/" \
     "${dirs[@]}" >"$log" 2>&1
@@ -112,8 +124,18 @@ for f in "${fuzzers[@]}"; do
   echo "| $f | $secs | ${execs:-?} | ${eps:-?} | ${cov:-?} | ${ft:-?} | ${corp:-?} | ${#found[@]} |" >>"$summary"
   if [ "$rc" -ne 0 ] || [ ${#found[@]} -gt 0 ]; then
     echo "fuzz: $f FAILED (exit $rc); inputs copied to $regress/, log $log" >&2
-    grep -m1 -E 'ERROR: (AddressSanitizer|LeakSanitizer|libFuzzer)|runtime error|fuzz invariant' \
-      "$log" >&2 || true
+    # CI runs in a throw-away clone: the report and the input have to be in
+    # its log, or the finding is lost.
+    sed -n '/ERROR: \(AddressSanitizer\|LeakSanitizer\|libFuzzer\)\|runtime error\|fuzz invariant\|Assertion/,/^SUMMARY/p' \
+      "$log" | head -n 60 >&2 || true
+    for c in "${found[@]}"; do
+      if [ "$(stat -c %s "$c")" -le 98304 ]; then
+        echo "fuzz: input $(basename "$c"), to recover: base64 -d > $regress/$(basename "$c") <<'EOF'" >&2
+        base64 -w 76 "$c" >&2
+        echo "EOF" >&2
+      fi
+    done
+    echo "fuzz: to repeat: MUGSHOT_FUZZERS=$f MUGSHOT_FUZZ_SEED=$seed deploy/fuzz.sh $secs" >&2
     failed+=("$f")
   fi
 done

@@ -47,15 +47,17 @@ bool HasField(const pcl::PCLPointCloud2& c, const char* name) {
                      [&](const pcl::PCLPointField& f) { return f.name == name; });
 }
 
-
 // --- Hostile-file guards (tests/fuzz, docs/RELIABILITY.md "Fuzzing") -------
 // PCL 1.13's readers trust their headers: a PCD header without FIELDS (even
 // an empty file) dereferences null in PCDReader::read (PCL issue #5854), a
 // tiny file may declare billions of points and make the reader or
 // fromPCLPointCloud2 allocate them, and a PLY camera element's viewport sets
 // width x height independently of the vertices read, so the conversion
-// reads past the data. The header is therefore checked before PCL sees the
-// file and the blob before it is converted.
+// reads past the data. PCL's PLY reader also lays a vertex out from its
+// property names (uchar red/green/blue/alpha pack into one rgb field,
+// obj_info num_cols/num_rows size the cloud) and only asserts when the
+// layout and the bytes written disagree. The header is therefore checked
+// before PCL sees the file and the blob before it is converted.
 
 // More than a 4096x3072 frame (wire::Limits::max_pixels) is never sent.
 constexpr uint64_t kMaxFilePoints = 4096ull * 3072ull;
@@ -123,9 +125,7 @@ bool HeaderLines(const std::string& head, const std::string& last,
     if (line.find('\0') != std::string::npos) return false;
     std::vector<std::string> t = Tokens(line, pcd);
     if (t.empty() || t[0].empty()) return false;
-    if (pcd ? t[0][0] == '#' : (t[0] == "comment" || t[0] == "obj_info")) {
-      continue;
-    }
+    if (pcd ? t[0][0] == '#' : t[0] == "comment") continue;
     if (std::find(keys.begin(), keys.end(), t[0]) == keys.end()) return false;
     lines->push_back(t);
     if (t[0] == last) {
@@ -309,8 +309,8 @@ Status CheckPlyHeader(const std::string& path) {
   if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
     return InvalidArgumentError("not a PLY file (no 'ply' magic)");
   }
-  static const std::vector<std::string> kKeys = {"ply", "format", "element",
-                                                 "property", "end_header"};
+  static const std::vector<std::string> kKeys = {
+      "ply", "format", "element", "property", "obj_info", "end_header"};
   if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body)) {
     return InvalidArgumentError(
         "not a PLY file (header has an unknown line or no end_header)");
@@ -318,9 +318,52 @@ Status CheckPlyHeader(const std::string& path) {
   for (size_t i = 1; i < lines.size(); ++i) {
     if (lines[i][0] == "ply") return InvalidArgumentError("PLY header: bad line");
   }
+  // The raw lines: PCL's obj_info handler splits them itself, on runs of
+  // ' ' and '\t' (boost::split), reads the values with atoi, and asserts
+  // that the first token is "obj_info", which fails on an indented line.
+  uint64_t cols = 0, rows = 0;  // obj_info num_cols / num_rows; 0 = not given
+  for (size_t pos = 0; pos < body;) {
+    const size_t nl = head.find('\n', pos);
+    std::string line = head.substr(pos, nl - pos);
+    pos = nl + 1;
+    if (!line.empty() && line.back() == '\r')
+      line.pop_back();  // atoi stops there
+    if (line.empty() || line[0] == ' ' || line[0] == '\t' || line[0] == '\r' ||
+        line[0] == '\v' || line[0] == '\f') {
+      return InvalidArgumentError("PLY header: a line starts with whitespace");
+    }
+    std::vector<std::string> st;
+    for (size_t p = 0; p <= line.size();) {
+      const size_t end = std::min(line.find_first_of(" \t", p), line.size());
+      st.push_back(line.substr(p, end - p));
+      p = line.find_first_not_of(" \t", end);
+      if (p == std::string::npos) break;
+    }
+    if (st[0] != "obj_info" || st.size() < 3 ||
+        (st[1] != "num_cols" && st[1] != "num_rows")) {
+      continue;
+    }
+    uint64_t v = 0;
+    if (!ParseCount(st[2], &v) || v == 0 || v > kMaxFilePoints) {
+      return InvalidArgumentError("PLY header: bad obj_info " + st[1]);
+    }
+    (st[1] == "num_cols" ? cols : rows) = v;
+  }
   bool ascii = false, have_format = false;
   uint64_t need = 0, count = 0, record = 0;
   bool in_element = false, vertex = false;
+  int vertex_elements = 0;
+  uint64_t vertex_count = 0;
+  // PCL's colour handling of uchar vertex properties: red appends the rgb
+  // field, blue writes it and moves on, alpha renames it to rgba. Anything
+  // but red, green, blue[, alpha] in that order writes past a point.
+  enum class Colour {
+    kNone,
+    kRed,
+    kGreen,
+    kBlue,
+    kAlpha
+  } colour = Colour::kNone;
   auto close_element = [&]() -> bool {
     if (in_element) {
       if (record != 0 && count > (kMaxFileBytes * 8) / record) return false;
@@ -349,6 +392,13 @@ Status CheckPlyHeader(const std::string& path) {
       in_element = true;
       vertex = t[1] == "vertex";
       record = 0;
+      if (vertex) {
+        if (++vertex_elements > 1) {
+          return InvalidArgumentError(
+              "PLY header: more than one vertex element");
+        }
+        vertex_count = count;
+      }
     } else if (key == "property") {
       if (!in_element) {
         return InvalidArgumentError("PLY header: property before element");
@@ -366,11 +416,56 @@ Status CheckPlyHeader(const std::string& path) {
       if (size == 0 || (list && PlyTypeSize(t[3]) == 0)) {
         return InvalidArgumentError("PLY header: unknown property type");
       }
+      if (vertex && !list && (t[1] == "uchar" || t[1] == "uint8")) {
+        const std::string& n = t[2];
+        Colour next = Colour::kNone;
+        if (n == "red" || n == "diffuse_red") next = Colour::kRed;
+        if (n == "green" || n == "diffuse_green") next = Colour::kGreen;
+        if (n == "blue" || n == "diffuse_blue") next = Colour::kBlue;
+        if (n == "alpha") next = Colour::kAlpha;
+        const bool in_order =
+            next == Colour::kNone
+                ? colour != Colour::kRed && colour != Colour::kGreen
+                : (next == Colour::kRed && colour == Colour::kNone) ||
+                      (next == Colour::kGreen && colour == Colour::kRed) ||
+                      (next == Colour::kBlue && colour == Colour::kGreen) ||
+                      (next == Colour::kAlpha && colour == Colour::kBlue);
+        if (!in_order) {
+          return InvalidArgumentError(
+              "PLY header: vertex colour must be uchar red, green, blue "
+              "[, alpha] in that order, once ('" +
+              n + "' is out of place)");
+        }
+        if (next != Colour::kNone) colour = next;
+      } else if (vertex &&
+                 (colour == Colour::kRed || colour == Colour::kGreen)) {
+        return InvalidArgumentError(
+            "PLY header: vertex colour must be uchar red, green, blue "
+            "[, alpha] in that order, once ('" +
+            t.back() + "' is out of place)");
+      }
       // ASCII: a digit and a separator; binary: the scalar or list count.
       record += ascii ? 2 : static_cast<uint64_t>(size);
     }
   }
   if (!have_format) return InvalidArgumentError("PLY header: no format");
+  if (colour == Colour::kRed || colour == Colour::kGreen) {
+    return InvalidArgumentError("PLY header: vertex colour has no blue");
+  }
+  // PCL sizes the cloud by num_cols x num_rows when both are given (one
+  // alone replaces the width but not the height): fewer cells than vertices
+  // writes past the cloud, more is a grid with holes.
+  if ((cols != 0) != (rows != 0)) {
+    return InvalidArgumentError(
+        "PLY header: obj_info num_cols and num_rows come together");
+  }
+  if (cols != 0 &&
+      (cols * rows > kMaxFilePoints || cols * rows < vertex_count)) {
+    return InvalidArgumentError("PLY header: obj_info num_cols x num_rows (" +
+                                std::to_string(cols) + "x" +
+                                std::to_string(rows) + ") does not hold the " +
+                                std::to_string(vertex_count) + " vertices");
+  }
   if (!close_element()) {
     return InvalidArgumentError("PLY header: declared data is too large");
   }

@@ -194,12 +194,15 @@ void SavePcd(const fs::path& dir, const std::string& name, const CloudT& c,
   ++g_written;
 }
 
+// use_camera = false is PCL's other layout: obj_info num_cols / num_rows and
+// a range_grid element instead of the camera element.
 template <typename CloudT>
 void SavePly(const fs::path& dir, const std::string& name, const CloudT& c,
-             bool binary) {
+             bool binary, bool use_camera = true) {
   fs::create_directories(dir);
   const std::string path = (dir / name).string();
-  if (pcl::io::savePLYFile(path, c, binary) != 0) Die("cannot write " + path);
+  pcl::PLYWriter w;
+  if (w.write(path, c, binary, use_camera) != 0) Die("cannot write " + path);
   ++g_written;
 }
 
@@ -362,6 +365,8 @@ int main(int argc, char** argv) {
     SavePly(ply, "milk_xyz_ascii.ply", small_xyz, false);
     SavePly(ply, "milk_rgb_binary.ply", small_rgb, true);
     SavePly(ply, "milk_rgb_ascii.ply", small_rgb, false);
+    SavePly(ply, "frame32x24_range_grid_ascii.ply", c32, false, false);
+    SavePly(ply, "frame32x24_range_grid_binary.ply", c32, true, false);
   }
   std::printf("[figure] fuzz seed corpus: %d files from real frames in %s\n",
               g_written, out.c_str());

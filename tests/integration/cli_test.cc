@@ -54,6 +54,51 @@ std::vector<fs::path> KitchenViews(const std::string& object) {
   return out;
 }
 
+// The layouts a .ply of a point cloud comes in: PCL's writer with a camera
+// element (ascii or binary, with alpha), and PCL's use_camera = false
+// layout, whose obj_info num_cols / num_rows and range_grid place the
+// vertices on a grid (here one row, every cell filled).
+enum class PlyLayout { kAscii, kBinaryRgba, kRangeGridAscii };
+
+bool WritePly(const std::string& path, const wire::Points& p,
+              PlyLayout layout) {
+  std::ofstream f(path, std::ios::binary);
+  const size_t n = p.size();
+  const bool binary = layout == PlyLayout::kBinaryRgba;
+  f << "ply\nformat " << (binary ? "binary_little_endian" : "ascii")
+    << " 1.0\ncomment written by cli_test\n";
+  if (layout == PlyLayout::kRangeGridAscii) {
+    f << "obj_info is_mesh 0\nobj_info num_cols " << n
+      << "\nobj_info num_rows 1\n";
+  }
+  f << "element vertex " << n << "\nproperty float x\nproperty float y\n"
+    << "property float z\nproperty uchar red\nproperty uchar green\n"
+    << "property uchar blue\n";
+  if (binary) f << "property uchar alpha\n";
+  if (layout == PlyLayout::kRangeGridAscii) {
+    f << "element range_grid " << n
+      << "\nproperty list uchar int vertex_indices\n";
+  }
+  f << "end_header\n";
+  for (size_t i = 0; i < n; ++i) {
+    if (binary) {
+      f.write(reinterpret_cast<const char*>(&p.xyz[3 * i]), 12);
+      const uint8_t rgba[4] = {p.rgb[3 * i], p.rgb[3 * i + 1], p.rgb[3 * i + 2],
+                               255};
+      f.write(reinterpret_cast<const char*>(rgba), 4);
+    } else {
+      f << p.xyz[3 * i] << ' ' << p.xyz[3 * i + 1] << ' ' << p.xyz[3 * i + 2]
+        << ' ' << int{p.rgb[3 * i]} << ' ' << int{p.rgb[3 * i + 1]} << ' '
+        << int{p.rgb[3 * i + 2]} << '\n';
+    }
+  }
+  if (layout == PlyLayout::kRangeGridAscii) {
+    for (size_t i = 0; i < n; ++i) f << "1 " << i << '\n';
+  }
+  f.close();
+  return f.good();
+}
+
 class CliTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -141,6 +186,84 @@ TEST_F(CliTest, AddViewListDelete) {
   r = Cli({"delete", "can"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_TRUE(Contains(r.err, "NOT_FOUND")) << r.err;
+}
+
+TEST_F(CliTest, ClassifiesPlyFilesAndRefusesLayoutsPclWouldCrashOn) {
+  for (uint32_t seed = 30; seed < 33; ++seed) {
+    for (Shape s : {Shape::kCylinder, Shape::kBox, Shape::kSphere}) {
+      const std::string name =
+          std::string(ShapeName(s)) + std::to_string(seed) + ".pcd";
+      ProcessResult r =
+          Cli({"add-view", "--object", ShapeName(s), WriteView(name, s, seed)});
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+    }
+  }
+  const std::map<std::string, int> trained = ListCounts();
+  struct Probe {
+    Shape shape;
+    PlyLayout layout;
+    std::string file;
+  };
+  std::vector<Probe> probes = {
+      {Shape::kCylinder, PlyLayout::kAscii, "can.ply"},
+      {Shape::kBox, PlyLayout::kBinaryRgba, "box.ply"},
+      {Shape::kSphere, PlyLayout::kRangeGridAscii, "ball.ply"}};
+  std::vector<std::string> args = {"classify", "--json", "--kind", "cluster"};
+  for (Probe& p : probes) {
+    p.file = (tmp_.path() / p.file).string();
+    ASSERT_TRUE(WritePly(p.file, SyntheticView(p.shape, 99), p.layout));
+    args.push_back(p.file);
+  }
+  // The same views as .pcd: a .ply must give the same points.
+  const std::string can_pcd = WriteView("can99.pcd", Shape::kCylinder, 99);
+  args.push_back(can_pcd);
+  ProcessResult r = Cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), probes.size() + 1) << r.out;
+  std::vector<int> points;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    json j = json::parse(lines[i], nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << lines[i];
+    ASSERT_EQ(j.at("objects").size(), 1u) << lines[i];
+    const json& o = j.at("objects")[0];
+    points.push_back(o.at("points").get<int>());
+    const Shape truth = i < probes.size() ? probes[i].shape : Shape::kCylinder;
+    EXPECT_EQ(o.at("best_label").get<std::string>(), ShapeName(truth))
+        << lines[i];
+  }
+  EXPECT_EQ(points[0], points[3]) << "can.ply and can99.pcd differ";
+  EXPECT_GT(points[0], 0);
+
+  // Headers whose layout makes PCL 1.13's PLY reader write past the cloud
+  // (it asserts, so the CLI would abort): refused with the reason.
+  const auto write = [&](const std::string& name, const std::string& text) {
+    const std::string path = (tmp_.path() / name).string();
+    std::ofstream(path, std::ios::binary) << text;
+    return path;
+  };
+  const std::string vertex =
+      "element vertex 2\nproperty float x\nproperty float y\n"
+      "property float z\n";
+  const std::string head = "ply\nformat ascii 1.0\n" + vertex;
+  const std::string blue_alone =
+      write("blue_alone.ply", head +
+                                  "property uchar green\nproperty uchar blue\n"
+                                  "property uchar w\nend_header\n"
+                                  "1 2 3 4 5 6\n1 2 3 4 5 6\n");
+  const std::string cols_alone =
+      write("cols_alone.ply", "ply\nformat ascii 1.0\nobj_info num_cols 1\n" +
+                                  vertex + "end_header\n1 2 3\n4 5 6\n");
+  for (const auto& [path, reason] :
+       std::vector<std::pair<std::string, std::string>>{
+           {blue_alone, "vertex colour must be uchar red, green, blue"},
+           {cols_alone, "num_cols and num_rows come together"}}) {
+    r = Cli({"add-view", "--object", "cylinder", path});
+    EXPECT_EQ(r.exit_code, 2) << path << ": " << r.err;
+    EXPECT_TRUE(Contains(r.err, path)) << r.err;
+    EXPECT_TRUE(Contains(r.err, reason)) << r.err;
+  }
+  EXPECT_EQ(ListCounts(), trained);
 }
 
 TEST_F(CliTest, ServerFromEnvironment) {
