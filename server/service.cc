@@ -24,9 +24,14 @@
 namespace mugshot::server {
 namespace {
 
+// Read once: glibc answers hardware_concurrency() by opening and parsing
+// /sys/devices/system/cpu/online, which showed in the 8-client profile.
 std::size_t HardwareThreads() {
-  const unsigned hw = std::thread::hardware_concurrency();
-  return hw == 0 ? 1 : hw;
+  static const std::size_t hw = [] {
+    const unsigned n = std::thread::hardware_concurrency();
+    return n == 0 ? std::size_t{1} : std::size_t{n};
+  }();
+  return hw;
 }
 
 using Clock = std::chrono::steady_clock;

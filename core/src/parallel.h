@@ -41,7 +41,8 @@ inline std::atomic<std::size_t>& BulkThreadsOverride() {
 inline std::size_t BulkThreads() {
   const std::size_t pinned = BulkThreadsOverride().load();
   if (pinned > 0) return pinned;
-  const unsigned hw = std::thread::hardware_concurrency();
+  // Read once (glibc parses /sys/devices/system/cpu/online per call).
+  static const unsigned hw = std::thread::hardware_concurrency();
   return std::clamp<std::size_t>(hw == 0 ? 1 : hw, 1, 4);
 }
 
