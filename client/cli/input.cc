@@ -64,23 +64,28 @@ constexpr uint64_t kMaxFilePoints = 4096ull * 3072ull;
 constexpr uint64_t kMaxFileBytes = 1ull << 30;  // decoded body
 constexpr size_t kMaxHeaderBytes = 64 * 1024;
 
-// Splits like PCL's readers: PCD on runs of ' ', '\t', '\r' (boost::split
-// with token_compress_on), PLY on any whitespace (istream >>).
-std::vector<std::string> Tokens(const std::string& line, bool pcd) {
+// boost::split(..., is_any_of(seps), token_compress_on), as PCL calls it: a
+// line that starts with a separator gives an empty first token.
+std::vector<std::string> SplitCompressed(const std::string& line,
+                                         const char* seps) {
   std::vector<std::string> t;
-  if (!pcd) {
-    std::istringstream in(line);
-    for (std::string w; in >> w;) t.push_back(w);
-    return t;
-  }
-  const char* kSep = " \t\r";
   size_t pos = 0;
   while (pos <= line.size()) {
-    const size_t end = std::min(line.find_first_of(kSep, pos), line.size());
+    const size_t end = std::min(line.find_first_of(seps, pos), line.size());
     t.push_back(line.substr(pos, end - pos));
-    pos = line.find_first_not_of(kSep, end);
+    pos = line.find_first_not_of(seps, end);
     if (pos == std::string::npos) break;
   }
+  return t;
+}
+
+// Splits like PCL's readers: PCD on runs of ' ', '\t', '\r', PLY on any
+// whitespace (istream >>).
+std::vector<std::string> Tokens(const std::string& line, bool pcd) {
+  if (pcd) return SplitCompressed(line, " \t\r");
+  std::vector<std::string> t;
+  std::istringstream in(line);
+  for (std::string w; in >> w;) t.push_back(w);
   return t;
 }
 
@@ -112,10 +117,13 @@ std::string ReadPrefix(const std::string& path, uint64_t* file_size) {
 // keyword is `last`; *body is the offset of the first byte after it. Any
 // line that is not a comment or one of `keys` is refused: PCL's PCD reader
 // silently ends the header at such a line (and then crashes on the missing
-// FIELDS), and its PLY parser misreads the elements around it.
+// FIELDS), and its PLY parser misreads the elements around it. raw, if
+// given, receives every header line (comments too) untokenized, without its
+// '\n'.
 bool HeaderLines(const std::string& head, const std::string& last,
                  const std::vector<std::string>& keys, bool pcd,
-                 std::vector<std::vector<std::string>>* lines, size_t* body) {
+                 std::vector<std::vector<std::string>>* lines, size_t* body,
+                 std::vector<std::string>* raw = nullptr) {
   size_t pos = 0;
   while (pos < head.size()) {
     const size_t nl = head.find('\n', pos);
@@ -123,6 +131,7 @@ bool HeaderLines(const std::string& head, const std::string& last,
     std::string line = head.substr(pos, nl - pos);
     pos = nl + 1;
     if (line.find('\0') != std::string::npos) return false;
+    if (raw != nullptr) raw->push_back(line);
     std::vector<std::string> t = Tokens(line, pcd);
     if (t.empty() || t[0].empty()) return false;
     if (pcd ? t[0][0] == '#' : t[0] == "comment") continue;
@@ -305,13 +314,15 @@ Status CheckPlyHeader(const std::string& path) {
   uint64_t file_size = 0;
   const std::string head = ReadPrefix(path, &file_size);
   std::vector<std::vector<std::string>> lines;
+  std::vector<std::string> raw;
   size_t body = 0;
   if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
     return InvalidArgumentError("not a PLY file (no 'ply' magic)");
   }
   static const std::vector<std::string> kKeys = {
       "ply", "format", "element", "property", "obj_info", "end_header"};
-  if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body)) {
+  if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body,
+                   &raw)) {
     return InvalidArgumentError(
         "not a PLY file (header has an unknown line or no end_header)");
   }
@@ -322,23 +333,15 @@ Status CheckPlyHeader(const std::string& path) {
   // ' ' and '\t' (boost::split), reads the values with atoi, and asserts
   // that the first token is "obj_info", which fails on an indented line.
   uint64_t cols = 0, rows = 0;  // obj_info num_cols / num_rows; 0 = not given
-  for (size_t pos = 0; pos < body;) {
-    const size_t nl = head.find('\n', pos);
-    std::string line = head.substr(pos, nl - pos);
-    pos = nl + 1;
-    if (!line.empty() && line.back() == '\r')
+  for (std::string line : raw) {
+    if (!line.empty() && line.back() == '\r') {
       line.pop_back();  // atoi stops there
+    }
     if (line.empty() || line[0] == ' ' || line[0] == '\t' || line[0] == '\r' ||
         line[0] == '\v' || line[0] == '\f') {
       return InvalidArgumentError("PLY header: a line starts with whitespace");
     }
-    std::vector<std::string> st;
-    for (size_t p = 0; p <= line.size();) {
-      const size_t end = std::min(line.find_first_of(" \t", p), line.size());
-      st.push_back(line.substr(p, end - p));
-      p = line.find_first_not_of(" \t", end);
-      if (p == std::string::npos) break;
-    }
+    const std::vector<std::string> st = SplitCompressed(line, " \t");
     if (st[0] != "obj_info" || st.size() < 3 ||
         (st[1] != "num_cols" && st[1] != "num_rows")) {
       continue;
@@ -356,7 +359,8 @@ Status CheckPlyHeader(const std::string& path) {
   uint64_t vertex_count = 0;
   // PCL's colour handling of uchar vertex properties: red appends the rgb
   // field, blue writes it and moves on, alpha renames it to rgba. Anything
-  // but red, green, blue[, alpha] in that order writes past a point.
+  // but red, green, blue[, alpha] in that order writes past a point. The
+  // enumerators are in that order: the check below relies on it.
   enum class Colour {
     kNone,
     kRed,
@@ -416,20 +420,21 @@ Status CheckPlyHeader(const std::string& path) {
       if (size == 0 || (list && PlyTypeSize(t[3]) == 0)) {
         return InvalidArgumentError("PLY header: unknown property type");
       }
-      if (vertex && !list && (t[1] == "uchar" || t[1] == "uint8")) {
-        const std::string& n = t[2];
+      if (vertex) {
+        // Any other property may not come between red and blue; each colour
+        // property must follow the one before it in the enum.
+        const std::string& n = t.back();
         Colour next = Colour::kNone;
-        if (n == "red" || n == "diffuse_red") next = Colour::kRed;
-        if (n == "green" || n == "diffuse_green") next = Colour::kGreen;
-        if (n == "blue" || n == "diffuse_blue") next = Colour::kBlue;
-        if (n == "alpha") next = Colour::kAlpha;
+        if (!list && (t[1] == "uchar" || t[1] == "uint8")) {
+          if (n == "red" || n == "diffuse_red") next = Colour::kRed;
+          if (n == "green" || n == "diffuse_green") next = Colour::kGreen;
+          if (n == "blue" || n == "diffuse_blue") next = Colour::kBlue;
+          if (n == "alpha") next = Colour::kAlpha;
+        }
         const bool in_order =
             next == Colour::kNone
                 ? colour != Colour::kRed && colour != Colour::kGreen
-                : (next == Colour::kRed && colour == Colour::kNone) ||
-                      (next == Colour::kGreen && colour == Colour::kRed) ||
-                      (next == Colour::kBlue && colour == Colour::kGreen) ||
-                      (next == Colour::kAlpha && colour == Colour::kBlue);
+                : static_cast<int>(colour) == static_cast<int>(next) - 1;
         if (!in_order) {
           return InvalidArgumentError(
               "PLY header: vertex colour must be uchar red, green, blue "
@@ -437,12 +442,6 @@ Status CheckPlyHeader(const std::string& path) {
               n + "' is out of place)");
         }
         if (next != Colour::kNone) colour = next;
-      } else if (vertex &&
-                 (colour == Colour::kRed || colour == Colour::kGreen)) {
-        return InvalidArgumentError(
-            "PLY header: vertex colour must be uchar red, green, blue "
-            "[, alpha] in that order, once ('" +
-            t.back() + "' is out of place)");
       }
       // ASCII: a digit and a separator; binary: the scalar or list count.
       record += ascii ? 2 : static_cast<uint64_t>(size);
