@@ -1,5 +1,6 @@
-// Recognition accuracy on PCL's VFH kitchen data (12 objects, 70
-// pre-segmented clusters) with leave-one-view-out cross-validation.
+// Recognition accuracy on PCL's VFH kitchen data (12 objects and the box
+// beside them, 70 pre-segmented clusters) with leave-one-view-out
+// cross-validation.
 #include <gtest/gtest.h>
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/conversions.h>
@@ -169,7 +170,10 @@ TEST(KitchenRecognitionTest, LeaveOneViewOutBeatsThePclBaseline) {
   ASSERT_EQ(views.size(), 70u);
   std::map<std::string, int> per_label;
   for (const auto& v : views) ++per_label[v.label];
-  ASSERT_EQ(per_label.size(), 12u);
+  // 12 kitchen objects and `box/`: the two clusters that show the box beside
+  // the turntable (../shared/data/README.md).
+  ASSERT_EQ(per_label.size(), 13u);
+  ASSERT_EQ(per_label.at("box"), 2);
 
   const double baseline = BaselineAccuracy(views);
   std::printf("[figure] kitchen LOO baseline (PCL *_vfh.pcd, chi2, 1-NN): "
