@@ -3,6 +3,7 @@
 add_executable(mugshot
   main.cc
   input.cc
+  crop_input.cc
   image_io.cc
   synth.cc
   eval.cc

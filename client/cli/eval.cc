@@ -12,6 +12,7 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <string>
@@ -95,7 +96,10 @@ double ChiSquare(const std::vector<float>& a, const std::vector<float>& b) {
 }
 
 // Reads a dataset folder (see eval.h); errors go to `error`.
+// views: a regular expression searched in each labelled-tree file name
+// (nullptr = every file); synth folders ignore it.
 std::optional<std::vector<Sample>> LoadDataset(const std::string& dir,
+                                               const std::regex* views,
                                                std::string* error) {
   std::vector<Sample> samples;
   const fs::path root(dir);
@@ -142,7 +146,9 @@ std::optional<std::vector<Sample>> LoadDataset(const std::string& dir,
       if (name.size() > 8 && name.substr(name.size() - 8) == "_vfh.pcd") {
         continue;
       }
-      if (IsCloudFile(e.path().string())) files.push_back(e.path());
+      if (!IsCloudFile(e.path().string())) continue;
+      if (views && !std::regex_search(name, *views)) continue;
+      files.push_back(e.path());
     }
     std::sort(files.begin(), files.end());
     for (const fs::path& f : files) {
@@ -153,7 +159,9 @@ std::optional<std::vector<Sample>> LoadDataset(const std::string& dir,
     }
   }
   if (samples.empty()) {
-    *error = dir + ": no manifest.json and no <object>/<view>.pcd|.ply files";
+    *error = dir + ": no manifest.json and no <object>/<view> files (.pcd, "
+                   ".ply, _crop.png)" +
+             (views ? " matching the view filter" : "");
     return std::nullopt;
   }
   return samples;
@@ -333,21 +341,27 @@ int RunEval(const EvalFlags& flags) {
     std::cerr << "mugshot: eval: give --train DIR, or --leave-one-out\n";
     return kExitUsage;
   }
-  const std::set<std::string> holdout(flags.holdout.begin(),
-                                      flags.holdout.end());
-  bool unknown_on = !holdout.empty();
-  if (flags.unknown == "on") unknown_on = true;
-  if (flags.unknown == "off") unknown_on = false;
+  std::set<std::string> holdout(flags.holdout.begin(), flags.holdout.end());
 
+  std::optional<std::regex> train_re, test_re;
+  try {
+    if (!flags.train_views.empty()) train_re.emplace(flags.train_views);
+    if (!flags.test_views.empty()) test_re.emplace(flags.test_views);
+  } catch (const std::regex_error& e) {
+    std::cerr << "mugshot: eval: --train-views/--test-views: " << e.what()
+              << "\n";
+    return kExitUsage;
+  }
   std::string error;
-  auto test = LoadDataset(flags.test_dir, &error);
+  auto test = LoadDataset(flags.test_dir, test_re ? &*test_re : nullptr, &error);
   if (!test) {
     std::cerr << "mugshot: eval: " << error << "\n";
     return kExitUsage;
   }
   std::vector<Sample> train;
   if (!flags.leave_one_out) {
-    auto t = LoadDataset(flags.train_dir, &error);
+    auto t = LoadDataset(flags.train_dir, train_re ? &*train_re : nullptr,
+                         &error);
     if (!t) {
       std::cerr << "mugshot: eval: " << error << "\n";
       return kExitUsage;
@@ -356,6 +370,27 @@ int RunEval(const EvalFlags& flags) {
   } else {
     train = *test;
   }
+  // An object the test set has and the training set lacks (a sequence only
+  // one elevation has) is unknown to the server: "unknown" is its right
+  // answer, as for --holdout.
+  if (!flags.leave_one_out) {
+    std::set<std::string> trained;
+    for (const Sample& t : train) {
+      if (t.single_object()) trained.insert(t.objects[0].label);
+    }
+    for (const Sample& t : *test) {
+      for (const GroundTruth& gt : t.objects) {
+        if (gt.distractor || trained.count(gt.label) || holdout.count(gt.label))
+          continue;
+        std::cerr << "eval: " << gt.label
+                  << " has no training views: counted as held out\n";
+        holdout.insert(gt.label);
+      }
+    }
+  }
+  bool unknown_on = !holdout.empty();
+  if (flags.unknown == "on") unknown_on = true;
+  if (flags.unknown == "off") unknown_on = false;
   if (flags.max_samples > 0 && test->size() > size_t(flags.max_samples)) {
     test->resize(flags.max_samples);
   }
@@ -384,6 +419,9 @@ int RunEval(const EvalFlags& flags) {
 
   mc::PclAdapterOptions load_opts;
   load_opts.color_encoding = mc::ColorEncoding::kPng;  // lossless for eval
+  load_opts.kind = flags.kind == "scene"     ? mc::CloudKind::kScene
+                   : flags.kind == "cluster" ? mc::CloudKind::kCluster
+                                             : mc::CloudKind::kAuto;
 
   // --- Training: single-object samples of objects not held out.
   std::vector<int> train_index;  // positions in `train` that were uploaded

@@ -9,7 +9,8 @@
 //   * a `mugshot synth` folder (manifest.json with per-object pixel ground
 //     truth; multi-object scenes are scored per object by pixel overlap), or
 //   * a labelled tree DIR/<object name>/<view files>, one object per file
-//     (the largest returned object is the prediction).
+//     (the largest returned object is the prediction). A view file is a
+//     .pcd, a .ply or an object crop's <view>_crop.png (crop_input.h).
 #pragma once
 
 #include <string>
@@ -42,6 +43,12 @@ struct EvalFlags {
   // "unknown>=0.95", "known>=0.97", "order" (vfh < +geometry < +color).
   std::vector<std::string> checks;
   int max_samples = 0;  // 0 = all
+  // ECMAScript regular expressions searched in each view file's name of a
+  // labelled tree (empty = every view): train on one sequence, test on
+  // another. With leave_one_out, test_views selects the folder's views.
+  std::string train_views;
+  std::string test_views;
+  std::string kind = "auto";  // auto | scene | cluster, as --kind
 };
 
 // Returns the process exit code: 0 ok, 1 server error, 2 usage/data error,

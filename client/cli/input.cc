@@ -1,5 +1,7 @@
 #include "input.h"
 
+#include "crop_input.h"
+
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/common/io.h>
 #include <pcl/console/print.h>
@@ -506,15 +508,18 @@ Status CheckBlob(const pcl::PCLPointCloud2& c) {
 
 bool IsCloudFile(const std::string& path) {
   const std::string e = LowerExtension(path);
-  return e == "pcd" || e == "ply";
+  return e == "pcd" || e == "ply" || IsCropFile(path);
 }
 
 StatusOr<client::CloudInput> LoadCloudFile(
     const std::string& path, const client::PclAdapterOptions& options) {
   MUGSHOT_RETURN_IF_ERROR(CheckReadable(path));
+  if (IsCropFile(path)) {
+    return LoadCropView(path, kCropDatasetIntrinsics, options);
+  }
   const std::string ext = LowerExtension(path);
   if (ext != "pcd" && ext != "ply") {
-    return InvalidArgumentError("not a .pcd or .ply file");
+    return InvalidArgumentError("not a .pcd, .ply or <view>_crop.png file");
   }
   // Our own messages name the file and the reason; PCL's console would only
   // repeat them less clearly.

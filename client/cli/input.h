@@ -12,10 +12,12 @@
 
 namespace mugshot::cli {
 
-// True for names the loader accepts (.pcd, .ply; any case).
+// True for names the loader accepts (.pcd, .ply, <view>_crop.png; any case).
 bool IsCloudFile(const std::string& path);
 
-// Loads x y z and, when present, rgb/rgba. Extra fields are ignored.
+// Loads x y z and, when present, rgb/rgba. Extra fields are ignored. A
+// <view>_crop.png is an object crop (crop_input.h) with the Washington RGB-D
+// dataset's intrinsics: a cluster, or with options.kind kScene the crop.
 StatusOr<client::CloudInput> LoadCloudFile(
     const std::string& path, const client::PclAdapterOptions& options);
 

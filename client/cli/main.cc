@@ -49,6 +49,12 @@ constexpr const char* kFooter = R"(Inputs:
   as a compressed RGB-D frame and read as a scene; an unorganized cloud is sent
   as a packed cluster and the server decides whether it is a scene or a single
   object (override with --kind). Extra PCD fields (normals, ...) are ignored.
+  FILE may also be an object crop, <view>_crop.png beside <view>_depthcrop.png
+  (16-bit, mm), <view>_maskcrop.png and <view>_loc.txt ("x0,y0", the crop's
+  corner in the 640x480 frame), as the Washington RGB-D Object Dataset keeps
+  its views (intrinsics: its Kinect's, f = 570.3, centre 320,240): the masked
+  object is sent as a cluster, or with --kind scene the whole crop as a frame
+  that the server segments.
   An RGB-D image pair is given with
     --depth-image D.png|D.tiff   16-bit depth counts (0 = no return)
     --color-image C.png|.tiff|.jpg  registered colour, same size (optional)
@@ -57,8 +63,8 @@ constexpr const char* kFooter = R"(Inputs:
   e.g. mugshot classify --depth-image d.tiff --color-image c.tiff \
          --intrinsics 525,525,320,240
 
-bulk-upload DIR expects DIR/<object name>/<view>.pcd|.ply; other files are
-ignored. Re-running it is safe: views the server already stores (same
+bulk-upload DIR expects DIR/<object name>/<view>.pcd|.ply|_crop.png; other
+files are ignored. Re-running it is safe: views the server already stores (same
 content) are skipped and counted as such.
 
 Security: --tls-ca CA.pem talks TLS to a mugshotd started with --tls-cert
@@ -178,8 +184,8 @@ bool CollectInputs(const std::vector<std::string>& files, const InputFlags& f,
       return false;
     }
     if (!mugshot::cli::IsCloudFile(file)) {
-      PrintError(file, "not a .pcd or .ply file (use --depth-image for "
-                       "RGB-D images)");
+      PrintError(file, "not a .pcd, .ply or <view>_crop.png file (use "
+                       "--depth-image for RGB-D images)");
       return false;
     }
     out->push_back({file, "", false});
@@ -971,6 +977,19 @@ int main(int argc, char** argv) {
                    "method, when the data has PCL's *_vfh.pcd)");
   eval->add_option("--max-samples", ef.max_samples,
                    "Classify at most this many test samples (0 = all)");
+  eval->add_option("--train-views", ef.train_views,
+                   "Train only on view files whose name matches this "
+                   "regular expression (ECMAScript, searched), e.g. "
+                   "'_1_[0-9]+_crop' for one wrgbd sequence");
+  eval->add_option("--test-views", ef.test_views,
+                   "Classify only view files whose name matches this "
+                   "regular expression");
+  eval->add_option("--kind", ef.kind,
+                   "How the server reads each view: auto|scene|cluster "
+                   "(object crops: cluster = the masked object, scene = the "
+                   "whole crop)")
+      ->check(CLI::IsMember({"auto", "scene", "cluster"}))
+      ->capture_default_str();
 
   // CLI11 reports an unknown command as "a subcommand is required"; name it.
   for (int i = 1; i < argc; ++i) {

@@ -72,7 +72,8 @@ mugshot_fuzz_target(fuzz_server_request
 set(_cli ${CMAKE_SOURCE_DIR}/client/cli)
 foreach(_ext pcd ply)
   mugshot_fuzz_target(fuzz_cli_${_ext}
-    SOURCES fuzz_cli_cloud.cc ${_cli}/input.cc ${_cli}/image_io.cc
+    SOURCES fuzz_cli_cloud.cc ${_cli}/input.cc ${_cli}/crop_input.cc
+            ${_cli}/image_io.cc
     INCLUDES ${_cli} ${CMAKE_SOURCE_DIR}/client/include
     DEFINES MUGSHOT_FUZZ_EXT="${_ext}"
     LIBS mugshot::wire pcl_io pcl_common PkgConfig::PNG PkgConfig::TIFF

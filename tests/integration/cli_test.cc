@@ -488,3 +488,87 @@ TEST_F(CliTest, ClassifiesAnRgbdImagePair) {
 
 }  // namespace
 }  // namespace mugshot::testing
+
+namespace mugshot::testing {
+namespace {
+
+// The Washington RGB-D crops of one sequence of an object, sorted.
+std::vector<fs::path> CropViews(const std::string& object, int sequence) {
+  std::vector<fs::path> out;
+  const std::string prefix = object + "_" + std::to_string(sequence) + "_";
+  for (const auto& e : fs::directory_iterator(DataPath("wrgbd") / object)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) == 0 && name.size() > 9 &&
+        name.substr(name.size() - 9) == "_crop.png") {
+      out.push_back(e.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// Object crops (colour, depth, mask, corner) are read as they come: as the
+// masked cluster, and with --kind scene as the crop the server segments.
+TEST_F(CliTest, ClassifiesObjectCropsAsClustersAndAsScenes) {
+  MUGSHOT_REQUIRE_DATA("wrgbd");
+  // A red apple and a white ball: different in colour and size.
+  const std::vector<std::string> objects = {"apple_2", "ball_2"};
+  std::vector<std::pair<std::string, std::string>> held_out;  // file, object
+  for (const std::string& obj : objects) {
+    std::vector<fs::path> views = CropViews(obj, 1);
+    ASSERT_GE(views.size(), 20u) << obj;
+    std::vector<std::string> args = {"add-view", "--object", obj};
+    for (size_t i = 0; i < 20; i += 2) args.push_back(views[i].string());
+    ProcessResult r = Cli(args);
+    ASSERT_EQ(r.exit_code, 0) << r.out << r.err << server_.log();
+    held_out.emplace_back(views[11].string(), obj);  // between two trained
+  }
+  EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"apple_2", 10},
+                                                      {"ball_2", 10}}));
+  for (const std::string kind : {"cluster", "scene"}) {
+    std::vector<std::string> args = {"classify", "--json", "--kind", kind};
+    // The views were trained as masks; the server's own segmentation of the
+    // crop keeps other pixels than the mask, so the unknown test (calibrated
+    // on masks) is not what this checks.
+    if (kind == "scene") args.push_back("--disable-unknown");
+    for (const auto& [file, obj] : held_out) args.push_back(file);
+    ProcessResult r = Cli(args);
+    ASSERT_EQ(r.exit_code, 0) << kind << ": " << r.err;
+    const std::vector<std::string> lines = Lines(r.out);
+    ASSERT_EQ(lines.size(), held_out.size()) << r.out;
+    for (size_t i = 0; i < lines.size(); ++i) {
+      json j = json::parse(lines[i], nullptr, false);
+      ASSERT_FALSE(j.is_discarded()) << lines[i];
+      const json& objs = j.at("objects");
+      ASSERT_FALSE(objs.empty()) << kind << ": " << lines[i];
+      EXPECT_EQ(objs[0].at("label").get<std::string>(), held_out[i].second)
+          << kind << ": " << lines[i];
+      // An apple is 7-9 cm across, the ball 5-6 cm: the crop's background
+      // (0.4 m behind) is not part of either.
+      const double height = objs[0].at("geometry").at("height_m").get<double>();
+      EXPECT_GT(height, 0.03) << kind << ": " << lines[i];
+      EXPECT_LT(height, 0.11) << kind << ": " << lines[i];
+    }
+  }
+
+  // A crop without its corner file: exit 2, naming the missing file, and
+  // nothing stored.
+  const fs::path broken = tmp_.path() / "lone";
+  fs::create_directories(broken);
+  const std::string stem = held_out[0].first.substr(
+      0, held_out[0].first.size() - std::string("_crop.png").size());
+  for (const char* suffix : {"_crop.png", "_depthcrop.png", "_maskcrop.png"}) {
+    fs::copy_file(stem + suffix,
+                  broken / (fs::path(stem).filename().string() + suffix));
+  }
+  const std::string lone =
+      (broken / (fs::path(stem).filename().string() + "_crop.png")).string();
+  ProcessResult r = Cli({"add-view", "--object", "apple_2", lone});
+  EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+  EXPECT_TRUE(Contains(r.err, "_loc.txt")) << r.err;
+  EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"apple_2", 10},
+                                                      {"ball_2", 10}}));
+}
+
+}  // namespace
+}  // namespace mugshot::testing
