@@ -11,6 +11,7 @@ add_library(mugshot_core
   src/index_kernels.cc
   src/classifier.cc
   src/pipeline.cc
+  src/cluster_filter.cc
 )
 add_library(mugshot::core ALIAS mugshot_core)
 target_include_directories(mugshot_core PUBLIC
@@ -23,9 +24,9 @@ target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 # ModelSet::SavePrepared snapshots (the index's lists and the calibrations,
 # persisted by mugshotd) are valid only for the code that computed them: they
 # carry a hash of that code, and a snapshot of other code is recomputed.
-# CMAKE_CONFIGURE_DEPENDS re-runs the hash when either file changes.
+# CMAKE_CONFIGURE_DEPENDS re-runs the hash when one of the files changes.
 set(_mugshot_prepared_sources src/classifier.cc src/index.cc
-  src/index_kernels.cc)
+  src/index_kernels.cc src/index_kernels.h src/metrics.cc)
 set(_mugshot_prepared_hash "")
 foreach(_f IN LISTS _mugshot_prepared_sources)
   file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/${_f}" _h)

@@ -641,7 +641,8 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
   MUGSHOT_ASSIGN_OR_RETURN(DecodedCloud in,
                            DecodeCloud(req.cloud(), config_.limits));
 
-  // The view is the largest object of a scene, or the cluster as given.
+  // The view is the largest object of a scene, or the cluster without the
+  // background behind it.
   Cloud::Ptr cluster = in.cloud;
   std::optional<Eigen::Vector4f> plane = in.plane;
   float quantum_m = 0.001f;
@@ -660,6 +661,9 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
     }
     cluster = seg->objects.front().cloud;
     plane = seg->plane.coefficients;
+  } else {
+    // What RecognizeCluster classifies is what is stored (and reindexed).
+    cluster = DropBackground(*in.cloud, config_.defaults.segmentation);
   }
 
   // Descriptors are computed from the canonical stored blob, not from the

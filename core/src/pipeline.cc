@@ -258,12 +258,12 @@ StatusOr<SceneResult> RecognizeCluster(
   const auto start = Clock::now();
   SceneResult result;
   ObjectResult obj;
+  std::vector<int> kept;
+  const Cloud::Ptr main = DropBackground(cluster, options.segmentation, &kept);
+  result.timings.segmentation_ms = Ms(start, Clock::now());
   MUGSHOT_RETURN_IF_ERROR(
-      RecognizeOne(cluster, plane, models, options, &obj, &result.timings));
-  obj.indices.reserve(cluster.size());
-  for (std::size_t i = 0; i < cluster.size(); ++i) {
-    if (IsFinite(cluster[i])) obj.indices.push_back(static_cast<int>(i));
-  }
+      RecognizeOne(*main, plane, models, options, &obj, &result.timings));
+  obj.indices = std::move(kept);
   result.objects.push_back(std::move(obj));
   if (plane) {
     Plane p;
@@ -279,7 +279,8 @@ StatusOr<ViewDescriptor> DescribeView(
     const std::optional<Eigen::Vector4f>& plane,
     const PipelineOptions& options) {
   if (kind == InputKind::kCluster) {
-    return ComputeDescriptors(cloud, plane, options.descriptors);
+    return ComputeDescriptors(*DropBackground(cloud, options.segmentation),
+                              plane, options.descriptors);
   }
   auto seg = SegmentScene(cloud, options.segmentation);
   if (!seg.ok()) return seg.status();

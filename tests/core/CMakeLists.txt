@@ -26,3 +26,9 @@ mugshot_add_test(index_kernels_test SOURCES index_kernels_test.cc
   LIBS mugshot::core)
 target_include_directories(index_kernels_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
+# Pre-segmented clusters without their background (core/src/cluster_filter.h,
+# internal).
+mugshot_add_test(cluster_filter_test SOURCES cluster_filter_test.cc
+  LIBS mugshot::core)
+target_include_directories(cluster_filter_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)

@@ -86,11 +86,16 @@ StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
                                      const PipelineOptions& options);
 
 // Classifies one pre-segmented cluster; plane optional (see descriptors.h).
+// The cluster without the background behind it (DropBackground,
+// segmentation.h) is the object: its points are the result's indices and
+// its descriptors are classified; mask bleed onto the background is left
+// out.
 StatusOr<SceneResult> RecognizeCluster(
     const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
     const ModelSet& models, const PipelineOptions& options);
 
-// Descriptors of a training view. A scene contributes its largest object.
+// Descriptors of a training view. A scene contributes its largest object,
+// a cluster its points without the background (as RecognizeCluster).
 // kNotFound when a scene holds no object.
 StatusOr<ViewDescriptor> DescribeView(
     const Cloud& cloud, InputKind kind,

@@ -71,4 +71,18 @@ struct SceneSegmentation {
 StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene,
                                          const SegmentationOptions& options);
 
+// A pre-segmented cluster (a mask, a crop, another program's segmentation)
+// without the background behind it: the points of its connected
+// components (joined within options.cluster_tolerance_m, the scene
+// segmentation's own join distance) but those lying wholly behind its
+// largest one (internal::WithoutBackground in cluster_filter.h). Real masks
+// bleed across the silhouette onto the wall or table behind it, and those
+// points would otherwise set the object's size and shape. Returns the kept
+// points (finite, input order) and, when `indices` is given, their
+// positions in `cluster`. Empty or all-NaN input gives an empty cloud. Cost
+// O(points) whatever their distribution. Thread-safe.
+Cloud::Ptr DropBackground(const Cloud& cluster,
+                         const SegmentationOptions& options,
+                         std::vector<int>* indices = nullptr);
+
 }  // namespace mugshot
