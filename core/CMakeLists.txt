@@ -12,6 +12,7 @@ add_library(mugshot_core
   src/classifier.cc
   src/pipeline.cc
   src/cluster_filter.cc
+  src/view_folds.cc
 )
 add_library(mugshot::core ALIAS mugshot_core)
 target_include_directories(mugshot_core PUBLIC
@@ -26,7 +27,8 @@ target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 # carry a hash of that code, and a snapshot of other code is recomputed.
 # CMAKE_CONFIGURE_DEPENDS re-runs the hash when one of the files changes.
 set(_mugshot_prepared_sources src/classifier.cc src/index.cc
-  src/index_kernels.cc src/index_kernels.h src/metrics.cc)
+  src/index_kernels.cc src/index_kernels.h src/metrics.cc src/view_folds.cc
+  src/view_folds.h)
 set(_mugshot_prepared_hash "")
 foreach(_f IN LISTS _mugshot_prepared_sources)
   file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/${_f}" _h)

@@ -45,6 +45,7 @@
 #include "index_kernels.h"
 #include "mugshot/core/index.h"
 #include "parallel.h"
+#include "view_folds.h"
 
 namespace mugshot {
 namespace {
@@ -163,6 +164,13 @@ constexpr std::size_t kMinViewsForOutliers = 5;
 // median needs every value, which running sums cannot give.
 struct SpreadTable {
   std::unordered_map<std::string, Spread> objects;
+};
+
+// The viewpoint fold (internal::TwoFolds) of every stored view of an object
+// that has folds; views of other objects are absent. Built once per model
+// generation, like SpreadTable.
+struct FoldTable {
+  std::unordered_map<int64_t, uint8_t> fold;
 };
 
 // Height, major and minor of g in millimetres, the unit of Spread.
@@ -402,6 +410,38 @@ struct ModelSet::Impl {
   mutable PerGeneration<ColorTable> color_table;
   // The robust geometry spreads (guarded by cache_mu).
   mutable PerGeneration<SpreadTable> spread_table;
+  // The views' viewpoint folds (guarded by cache_mu).
+  mutable PerGeneration<FoldTable> fold_table;
+
+  // Call with cache_mu held.
+  std::shared_ptr<const FoldTable> FoldTableLocked() const {
+    return fold_table.Get(generation, [this] { return BuildFoldTable(); });
+  }
+
+  FoldTable BuildFoldTable() const {
+    FoldTable t;
+    std::vector<float> rows;
+    for (const auto& [object, ids] : by_object) {
+      if (ids.size() < internal::kMinViewsForFolds) continue;
+      rows.clear();
+      rows.reserve(ids.size() * kVfhBins);
+      bool complete = true;
+      for (int64_t id : ids) {
+        auto vfh = index.Descriptor(id);
+        if (!vfh.ok()) {
+          complete = false;
+          break;
+        }
+        rows.insert(rows.end(), vfh->begin(), vfh->end());
+      }
+      if (!complete) continue;
+      const std::vector<uint8_t> folds = internal::TwoFolds(rows, kVfhBins);
+      for (std::size_t i = 0; i < folds.size(); ++i) {
+        t.fold.emplace(ids[i], folds[i]);
+      }
+    }
+    return t;
+  }
 
   // Call with cache_mu held.
   std::shared_ptr<const ColorTable> ColorTableLocked() const {
@@ -520,7 +560,8 @@ struct ModelSet::Impl {
     return t;
   }
 
-  // min over the views of `object` (but *exclude) of ColorDistance(q, view);
+  // min over the views of `object` that `visible` accepts (all when null) of
+  // ColorDistance(q, view);
   // nullopt when none can be measured. With a table: for views whose three
   // block coefficients BC_b are all inside (2e-3, 0.9999), ColorDistance is
   // -ln(BC_0 BC_1 BC_2) / 3 (no cap, no clamp), so among them the minimum is
@@ -532,7 +573,7 @@ struct ModelSet::Impl {
   // in near ties.
   std::optional<float> ObjectColor(const ViewDescriptor& q,
                                    const std::string& object,
-                                   const int64_t* exclude,
+                                   const VfhIndex::Filter* visible,
                                    const ColorTable* table) const {
     std::optional<float> best;
     auto consider = [&](int64_t other) {
@@ -546,7 +587,7 @@ struct ModelSet::Impl {
     }
     if (!o) {
       for (int64_t other : by_object.at(object)) {
-        if (exclude && other == *exclude) continue;
+        if (visible && !(*visible)(other)) continue;
         consider(other);
       }
       return best;
@@ -595,7 +636,7 @@ struct ModelSet::Impl {
       if (lb >= best_d - kColorBoundSlack) break;
       for (std::size_t r = o->begin[g]; r < o->begin[g + 1]; ++r) {
         if (lb >= best_d - kColorBoundSlack) break;
-        if (exclude && o->ids[r] == *exclude) continue;
+        if (visible && !(*visible)(o->ids[r])) continue;
         const float* x = o->sqrt_rows.data() + r * row;
         double bc[3];
         double prod = 1.0;
@@ -649,23 +690,31 @@ struct ModelSet::Impl {
   }
 
   // Candidates for q (best score first), all stage distances filled.
-  // exclude: a view id left out (leave-one-out), or -1... any id not stored.
+  // visible: the stored views q may be matched with (null = all); the
+  // calibration leaves out q itself and its neighbours (see Calibrate).
   // spreads: the spread table (SpreadTable), required when opt.stages use
   // geometry. colors: optional precomputed colour table (see ColorTable).
   StatusOr<std::vector<Candidate>> Score(
       const ViewDescriptor& q, const ClassifyOptions& opt,
-      const Calibration& cal, const int64_t* exclude,
+      const Calibration& cal, const VfhIndex::Filter* visible,
       const SpreadTable* spreads, const ColorTable* colors = nullptr,
       const std::vector<Neighbor>* known = nullptr) const {
     const std::size_t k = static_cast<std::size_t>(opt.k);
     const std::size_t pool = ShortlistSize(opt);
-    // `known`: the caller's kNN of q, at least as long as this search's
-    // (Calibrate's, which has one already). Its first `pool` views other
-    // than *exclude are the ones a search of pool + 1 returns: the exact
-    // path orders by (distance, id) whatever k is asked.
+    // `known`: the caller's kNN of q (Calibrate's). The exact path orders
+    // by (distance, id) whatever k is asked, so its first `pool` visible
+    // views are the ones a filtered search of `pool` returns; when it holds
+    // fewer (the calibration hides q's neighbours), that search is made.
     StatusOr<std::vector<Neighbor>> searched = std::vector<Neighbor>();
+    if (known != nullptr && visible != nullptr &&
+        known->size() < views.size()) {
+      std::size_t shown = 0;
+      for (const Neighbor& n : *known) shown += (*visible)(n.id) ? 1 : 0;
+      if (shown < pool) known = nullptr;
+    }
     if (known == nullptr) {
-      searched = index.Search(q.vfh, exclude ? pool + 1 : pool, opt.metric);
+      searched = visible ? index.Search(q.vfh, pool, opt.metric, *visible)
+                         : index.Search(q.vfh, pool, opt.metric);
       if (!searched.ok()) return searched.status();
       known = &*searched;
     }
@@ -673,7 +722,7 @@ struct ModelSet::Impl {
     out.reserve(known->size());
     std::unordered_map<std::string, std::optional<float>> color_memo;
     for (const Neighbor& n : *known) {
-      if (exclude && n.id == *exclude) continue;
+      if (visible && !(*visible)(n.id)) continue;
       if (out.size() == pool) break;
       const View& m = views.at(n.id);
       Candidate c;
@@ -692,7 +741,7 @@ struct ModelSet::Impl {
         auto memo = color_memo.find(m.object);
         if (memo == color_memo.end()) {
           memo = color_memo
-                     .emplace(m.object, ObjectColor(q, m.object, exclude,
+                     .emplace(m.object, ObjectColor(q, m.object, visible,
                                                     colors))
                      .first;
         }
@@ -750,26 +799,51 @@ struct ModelSet::Impl {
     } else {
       object_sparse.reserve(ids.size());
     }
+    // Called with cache_mu held (GetCalibration).
+    const std::shared_ptr<const FoldTable> fold_ptr = FoldTableLocked();
+    // Each entry is 4 x object + (fold + 1), fold + 1 = 0 for an object
+    // without folds: one look-up answers "same object?" and "same fold?".
     {
       int32_t next = 0;
       for (const auto& [object, members] : by_object) {
         for (int64_t id : members) {
+          auto f = fold_ptr->fold.find(id);
+          const int32_t code =
+              4 * next + (f == fold_ptr->fold.end() ? 0 : 1 + f->second);
           if (dense_ids) {
-            object_dense[static_cast<std::size_t>(id - lo_id)] = next;
+            object_dense[static_cast<std::size_t>(id - lo_id)] = code;
           } else {
-            object_sparse.emplace(id, next);
+            object_sparse.emplace(id, code);
           }
         }
         ++next;
       }
     }
-    auto object_of = [&](int64_t id) -> int32_t {
+    auto code_of = [&](int64_t id) -> int32_t {
       if (dense_ids) {
         const uint64_t k = static_cast<uint64_t>(id - lo_id);
         return k < object_dense.size() ? object_dense[k] : -1;
       }
       auto it = object_sparse.find(id);
       return it == object_sparse.end() ? -1 : it->second;
+    };
+    auto object_of = [&](int64_t id) -> int32_t {
+      const int32_t code = code_of(id);
+      return code < 0 ? -1 : code / 4;
+    };
+    // What a calibration query `id` may be matched with: every other view
+    // but, when its object has folds, those of its own fold. Consecutive
+    // frames of a sequence are near copies of each other; calibrating on
+    // them says how far the next frame lies, not how far a new viewpoint
+    // of the object does, and every threshold came out too tight for the
+    // latter (on the wrgbd look-alikes trained at one elevation, 130 of
+    // 164 views of the other were "unknown").
+    auto visible_for = [&](int64_t id) -> VfhIndex::Filter {
+      const int32_t own = code_of(id);
+      const bool folded = own >= 0 && own % 4 != 0;
+      return [&code_of, id, own, folded](int64_t other) {
+        return other != id && !(folded && code_of(other) == own);
+      };
     };
     if (ids.size() > kMaxCalibrationViews) {
       std::mt19937 rng(0x6d756773);  // fixed: calibration is reproducible
@@ -852,11 +926,12 @@ struct ModelSet::Impl {
             // the filtered searches below (growing k instead re-ranked up to
             // 4 x 2048 rows exactly per sampled view, ~40 s at 100k views
             // under load).
+            const VfhIndex::Filter visible = visible_for(id);
             auto nn = index.Search(vd.vfh, std::min(first_k, views.size()),
                                    opt.metric);
             if (nn.ok()) {
               for (const Neighbor& n : *nn) {
-                if (n.id == id) continue;
+                if (!visible(n.id)) continue;
                 const View& o = views.at(n.id);
                 if (o.object == v.object) {
                   if (!best) {
@@ -889,7 +964,7 @@ struct ModelSet::Impl {
             if (!best && want_same) {
               best = nearest_where(
                   [&](int64_t other) {
-                    return other != id && object_of(other) == own;
+                    return object_of(other) == own && visible(other);
                   },
                   &best_d);
             }
@@ -900,7 +975,7 @@ struct ModelSet::Impl {
             acc.dg.push_back(c.geometry_distance);
             // Object-level colour distance, as Score uses it.
             auto object_color = [&](const std::string& object) {
-              return ObjectColor(vd, object, &id, &colors);
+              return ObjectColor(vd, object, &visible, &colors);
             };
             const auto cd = object_color(v.object);
             if (cd) acc.dc.push_back(*cd);
@@ -968,7 +1043,8 @@ struct ModelSet::Impl {
           for (std::size_t si = begin; si < end; ++si) {
             const int64_t id = ids[si];
             const ViewDescriptor& vd = sampled.at(id);
-            auto cands = Score(vd, opt, cal, &id, &spreads, &colors,
+            const VfhIndex::Filter visible = visible_for(id);
+            auto cands = Score(vd, opt, cal, &visible, &spreads, &colors,
                                knn[si].empty() ? nullptr : &knn[si]);
             if (!cands.ok() || cands->empty()) continue;
             float min_vfh = std::numeric_limits<float>::infinity();
@@ -1033,6 +1109,7 @@ struct ModelSet::Impl {
     cache.clear();
     color_table.Reset();
     spread_table.Reset();
+    fold_table.Reset();
   }
 };
 

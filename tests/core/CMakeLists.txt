@@ -26,9 +26,12 @@ mugshot_add_test(index_kernels_test SOURCES index_kernels_test.cc
   LIBS mugshot::core)
 target_include_directories(index_kernels_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
-# Pre-segmented clusters without their background (core/src/cluster_filter.h,
-# internal).
+# Pre-segmented clusters without their background, and the calibration's viewpoint
+# folds (core/src/cluster_filter.h, view_folds.h, internal).
 mugshot_add_test(cluster_filter_test SOURCES cluster_filter_test.cc
   LIBS mugshot::core)
 target_include_directories(cluster_filter_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)
+mugshot_add_test(view_folds_test SOURCES view_folds_test.cc LIBS mugshot::core)
+target_include_directories(view_folds_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)

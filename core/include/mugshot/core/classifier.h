@@ -60,12 +60,19 @@ struct Recognition {
 // shared lock for its whole run, Add/Remove an exclusive one: a Classify sees
 // the model set wholly before or wholly after a change, never torn.
 // Unknown-rejection thresholds are derived from the stored views themselves
-// (leave-one-out distances) and recomputed lazily after a change.
+// (leave-one-out, or leave-fold-out, distances) and recomputed lazily after
+// a change.
 //
 // Scoring (details in classifier.cc): score = d_vfh/s_vfh + w_geo d_geo/s_geo
 // + w_col d_col/s_col over the stages enabled. Each scale s is the median,
 // over the stored views, of that stage's distance between a view and its
-// VFH-nearest view of the same object; each weight w in [0, 1] is 2 AUC - 1,
+// VFH-nearest *visible* view of the same object. Visible: every other view,
+// except that an object of >= 10 views is split into two viewpoint folds
+// (two-means of its VFH, view_folds.h) and a view does not see its own
+// fold. Consecutive frames of a sequence are near copies; calibrating a view
+// against them says how far the next frame lies, not how far a new viewpoint
+// does, and thresholds made so reject new viewpoints of known objects. Each
+// weight w in [0, 1] is 2 AUC - 1,
 // AUC = how often the stage puts that same-object view closer than the
 // VFH-nearest view of another object (so a stage that cannot separate the
 // stored objects, e.g. colour of grey objects, is switched off by the data).
@@ -77,7 +84,7 @@ struct Recognition {
 // geometry outlier of its object.
 // Thresholds, per (metric, stages, k), cached until the next change: every
 // stored view (at most 1000, drawn with a fixed seed) is classified against
-// all other views; over those runs we take the 99th percentile (linear
+// the views visible to it; over those runs we take the 99th percentile (linear
 // interpolation) of (a) the smallest VFH distance, (b) the best candidate's
 // geometry distance, (c) its colour distance, (d) its score, each times 1.5;
 // (b) and (d) leave out the geometry outliers.
