@@ -44,10 +44,14 @@ enum class ColorSpace {
 //  - vfh_size_component = true: the published VFH (and the reference data)
 //    fills the 45-bin shape-distribution block; without it those bins are
 //    constant and carry nothing.
-//  - vfh_normalize_distances = true: distances over the farthest point's, so
-//    the block describes shape, not size (the geometry stage measures size,
-//    with range-aware tolerances). The tutorial data used a bounding-box
-//    corner instead, which is not roll-invariant; we do not copy that.
+//  - vfh_normalize_distances = false (PCL's default too): the block holds
+//    centimetre bins of each point's distance from the centroid, so VFH
+//    sees size as well as shape. Distances over the farthest point's make
+//    the block scale-invariant, and the VFH stage then cannot tell apart
+//    the sizes of one shape that the service exists to separate (measured
+//    on vfh-kitchen by KitchenRecognitionTest.DescriptorOptionSweep, and
+//    on the wrgbd look-alikes, docs/EVALUATION.md). The tutorial data
+//    normalised by a bounding-box corner, which is not roll-invariant.
 //  - normalize_bins stays true (each block sums to ~100, as PCL does);
 //    after renormalisation it only matters for renormalize=false.
 //  Centroid and mean normal are always computed from the cloud (PCL's
@@ -68,7 +72,7 @@ struct DescriptorOptions {
   float normal_support_leaf_m = 0.005f;
   // VFH options with PCL's meaning (see above for the defaults).
   bool vfh_normalize_bins = true;
-  bool vfh_normalize_distances = true;
+  bool vfh_normalize_distances = false;
   bool vfh_size_component = true;
   // Added to every VFH bin before renormalising to sum 1 so that KL and
   // Bhattacharyya stay finite: v_i = (h_i + eps) / sum(h + eps), where h is
