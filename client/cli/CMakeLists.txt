@@ -8,11 +8,14 @@ add_executable(mugshot
   synth.cc
   eval.cc
   report.cc
+  baselines.cc
 )
 target_link_libraries(mugshot PRIVATE
   mugshot::client_pcl
   mugshot::sim
   pcl_io
+  pcl_features
+  pcl_search
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::PNG

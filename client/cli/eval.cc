@@ -19,6 +19,7 @@
 #include <unordered_set>
 #include <vector>
 
+#include "baselines.h"
 #include "input.h"
 #include "mugshot/client/client.h"
 #include "report.h"
@@ -83,16 +84,6 @@ std::optional<std::vector<float>> ReadPclVfh(const std::string& cluster) {
   while (h.size() < 308 && in >> v) h.push_back(v);
   if (h.size() != 308) return std::nullopt;
   return h;
-}
-
-// PCL's tutorial distance (FLANN ChiSquareDistance): sum (a-b)^2 / (a+b).
-double ChiSquare(const std::vector<float>& a, const std::vector<float>& b) {
-  double d = 0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    const double s = double(a[i]) + b[i];
-    if (s > 0) d += (double(a[i]) - b[i]) * (double(a[i]) - b[i]) / s;
-  }
-  return d;
 }
 
 // Reads a dataset folder (see eval.h); errors go to `error`.
@@ -183,6 +174,8 @@ struct Tally {
   std::vector<double> latency_ms;         // client wall time per request
   std::vector<double> server_latency_ms;  // server total_ms
   std::vector<ReportError> errors;
+  // (confidence, right) of every returned label, for the calibration error.
+  std::vector<std::pair<double, bool>> confidences;
 
   void Add(const std::string& truth, const std::string& pred, bool holdout,
            bool distractor) {
@@ -246,6 +239,7 @@ double Quantile(std::vector<double> v, double q) {
 struct Prediction {
   std::string label;
   double overlap = 0;  // share of the truth's pixels the match covers
+  double confidence = 0;  // the server's, of `label`
 };
 
 std::vector<Prediction> Predictions(const Sample& s,
@@ -253,8 +247,10 @@ std::vector<Prediction> Predictions(const Sample& s,
   std::vector<Prediction> out;
   for (const GroundTruth& gt : s.objects) {
     if (gt.pixels.empty()) {
-      out.push_back(r.objects.empty() ? Prediction{kMissed, 0}
-                                      : Prediction{r.objects.front().label, 1});
+      out.push_back(r.objects.empty()
+                        ? Prediction{kMissed, 0, 0}
+                        : Prediction{r.objects.front().label, 1,
+                                     r.objects.front().confidence});
       continue;
     }
     size_t best_overlap = 0;
@@ -274,9 +270,9 @@ std::vector<Prediction> Predictions(const Sample& s,
     }
     const double share = double(best_overlap) / gt.pixels.size();
     if (best && 2 * best_overlap >= gt.pixels.size()) {
-      out.push_back({best->label, share});
+      out.push_back({best->label, share, best->confidence});
     } else {
-      out.push_back({kMissed, share});
+      out.push_back({kMissed, share, 0});
     }
   }
   return out;
@@ -425,6 +421,9 @@ int RunEval(const EvalFlags& flags) {
 
   // --- Training: single-object samples of objects not held out.
   std::vector<int> train_index;  // positions in `train` that were uploaded
+  // The baselines' descriptors of each uploaded sample (same order), and of
+  // each test sample.
+  std::vector<BaselineFeatures> train_features, test_features;
   std::vector<int64_t> view_ids;
   {
     std::vector<int> wanted;
@@ -447,6 +446,7 @@ int RunEval(const EvalFlags& flags) {
         return false;
       }
       out->object = s.objects[0].label;
+      train_features.push_back(ComputeBaselineFeatures(*cloud));
       out->cloud = std::move(*cloud);
       out->metadata = {{"file", fs::path(s.file).filename().string()}};
       return true;
@@ -524,6 +524,7 @@ int RunEval(const EvalFlags& flags) {
         removed_id = it->second;
       }
     }
+    test_features.push_back(ComputeBaselineFeatures(*cloud));
     // Compressed once for all settings (lossless PNG colour is slow to
     // encode); an input the client cannot encode fails every setting alike.
     const StatusOr<mc::EncodedCloud> encoded = mc::Client::Encode(*cloud);
@@ -549,7 +550,7 @@ int RunEval(const EvalFlags& flags) {
             r.status().code() == StatusCode::kDeadlineExceeded) {
           return kExitServer;
         }
-        preds.assign(s.objects.size(), Prediction{kMissed, 0});
+        preds.assign(s.objects.size(), Prediction{kMissed, 0, 0});
       } else {
         preds = Predictions(s, *r);
         t.server_latency_ms.push_back(r->timings.total_ms);
@@ -560,6 +561,10 @@ int RunEval(const EvalFlags& flags) {
         const bool held = holdout.count(gt.label) > 0;
         t.Add(gt.label, preds[k].label, held, gt.distractor);
         const std::string& want = held ? std::string(kUnknown) : gt.label;
+        if (!gt.distractor && preds[k].label != kMissed) {
+          t.confidences.emplace_back(preds[k].confidence,
+                                     preds[k].label == want);
+        }
         if (!gt.distractor && preds[k].label != want) {
           t.errors.push_back(
               {s.file, gt.label, preds[k].label, preds[k].overlap});
@@ -625,6 +630,51 @@ int RunEval(const EvalFlags& flags) {
     }
   }
 
+  // --- The plain baselines on the same split: PCL's VFH computed here, and
+  // a colour histogram, each chi2 1-NN (baselines.h).
+  std::vector<BaselineEntry> plain_baselines;
+  {
+    struct Kind {
+      const char* method;
+      const std::vector<float> BaselineFeatures::*field;
+    };
+    for (const Kind& kind :
+         {Kind{"PCL's VFH (pcl::VFHEstimation, 3 cm normals), chi2, 1-NN",
+               &BaselineFeatures::pcl_vfh},
+          Kind{"RGB histogram (16 bins per channel), chi2, 1-NN",
+               &BaselineFeatures::color}}) {
+      Tally t;
+      int n = 0;
+      for (size_t si = 0; si < test->size() && si < test_features.size(); ++si) {
+        const Sample& s = (*test)[si];
+        if (!s.single_object() || s.objects[0].distractor) continue;
+        const std::vector<float>& q = test_features[si].*kind.field;
+        if (q.empty()) continue;
+        double best = std::numeric_limits<double>::infinity();
+        std::string pred = kMissed;
+        for (size_t j = 0; j < train_features.size(); ++j) {
+          if (flags.leave_one_out && train_index[j] == static_cast<int>(si)) {
+            continue;
+          }
+          const std::vector<float>& m = train_features[j].*kind.field;
+          if (m.size() != q.size()) continue;
+          const double d = ChiSquare(q, m);
+          if (d < best) {
+            best = d;
+            pred = train[train_index[j]].objects[0].label;
+          }
+        }
+        t.Add(s.objects[0].label, pred, holdout.count(s.objects[0].label) > 0,
+              false);
+        ++n;
+      }
+      if (n > 0) {
+        plain_baselines.push_back(BaselineEntry{
+            kind.method, n, t.accuracy(), t.mean_recognition(holdout)});
+      }
+    }
+  }
+
   // --- Report
   Report report;
   report.title = flags.title.empty() ? "mugshot evaluation" : flags.title;
@@ -637,6 +687,8 @@ int RunEval(const EvalFlags& flags) {
   report.holdout.assign(holdout.begin(), holdout.end());
   report.matrix_metric = flags.matrix_metric;
   if (baseline) report.baselines.push_back(*baseline);
+  report.baselines.insert(report.baselines.end(), plain_baselines.begin(),
+                          plain_baselines.end());
   report.stages = stages;
   report.metrics = metrics;
   std::vector<std::string> cols(labels.begin(), labels.end());
@@ -663,6 +715,23 @@ int RunEval(const EvalFlags& flags) {
     e.server_p95_ms = Quantile(t.server_latency_ms, 0.95);
     e.confusion = t.confusion;
     e.errors = t.errors;
+    // Expected calibration error over ten equal-width confidence bins.
+    e.reliability.assign(kReliabilityBins, ReliabilityBin{});
+    for (const auto& [conf, right] : t.confidences) {
+      const int b = std::clamp(static_cast<int>(conf * kReliabilityBins), 0,
+                               kReliabilityBins - 1);
+      ReliabilityBin& bin = e.reliability[b];
+      bin.confidence += conf;
+      bin.accuracy += right ? 1.0 : 0.0;
+      ++bin.count;
+    }
+    for (ReliabilityBin& bin : e.reliability) {
+      if (bin.count == 0) continue;
+      bin.confidence /= bin.count;
+      bin.accuracy /= bin.count;
+      e.ece += std::fabs(bin.accuracy - bin.confidence) * bin.count /
+               double(t.confidences.size());
+    }
     report.entries[key] = std::move(e);
   }
 

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 namespace mugshot::cli {
@@ -25,10 +26,11 @@ std::string Fixed(double v, int digits) {
   return buf;
 }
 
-std::string SvgName(const std::string& stages) {
+std::string SvgName(const std::string& stages,
+                    const std::string& kind = "confusion") {
   std::string s = stages;
   std::replace(s.begin(), s.end(), '+', '_');
-  return "confusion_" + s + ".svg";
+  return kind + "_" + s + ".svg";
 }
 
 std::string XmlEscape(const std::string& s) {
@@ -72,20 +74,31 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
 
   md << "## Recognition per stage setting (metric " << r.matrix_metric
      << ")\n\n";
-  md << "| stages | mean recognition | accuracy | known objects | unknown "
-        "rate | p50 ms | p95 ms | server p50 ms |\n";
-  md << "|---|---|---|---|---|---|---|---|\n";
+  md << "| stages | mean recognition | accuracy | known objects | known as "
+        "unknown | unknown rate | ECE | p50 ms | p95 ms | server p50 ms |\n";
+  md << "|---|---|---|---|---|---|---|---|---|---|\n";
+  const std::set<std::string> held(r.holdout.begin(), r.holdout.end());
   for (const auto& st : r.stages) {
     auto it = r.entries.find(st + "/" + r.matrix_metric);
     if (it == r.entries.end()) continue;
     const ReportEntry& e = it->second;
+    int known_unknown = 0;
+    for (const auto& [truth, row] : e.confusion) {
+      if (held.count(truth)) continue;
+      auto u = row.find("unknown");
+      if (u != row.end()) known_unknown += u->second;
+    }
     md << "| " << st << " | " << Pct(e.mean_recognition) << " | "
        << Pct(e.accuracy) << " | " << Pct(e.known_accuracy) << " ("
        << e.known_total << ") | "
+       << (e.known_total ? Pct(double(known_unknown) / e.known_total)
+                         : std::string("-"))
+       << " | "
        << (e.unknown_total ? Pct(e.unknown_rate) + " (" +
                                  std::to_string(e.unknown_total) + ")"
                            : std::string("-"))
-       << " | " << Fixed(e.latency_p50_ms, 1) << " | "
+       << " | " << Fixed(e.ece, 3) << " | " << Fixed(e.latency_p50_ms, 1)
+       << " | "
        << Fixed(e.latency_p95_ms, 1) << " | " << Fixed(e.server_p50_ms, 1)
        << " |\n";
   }
@@ -93,7 +106,7 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
         "encoded (`Client::Encode`, once for all settings); server p50 ms: "
         "the server's own time for it.\n";
   if (!r.baselines.empty()) {
-    md << "\n## Baseline in the same run\n\n";
+    md << "\n## Baselines in the same run\n\n";
     md << "| method | samples | mean recognition | accuracy |\n";
     md << "|---|---|---|---|\n";
     for (const BaselineEntry& b : r.baselines) {
@@ -139,6 +152,27 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
     if (e.distractor_total) {
       md << "\nDistractors rejected (unknown or not segmented): "
          << e.distractor_rejected << "/" << e.distractor_total << "\n";
+    }
+    int returned = 0;
+    for (const ReliabilityBin& b : e.reliability) returned += b.count;
+    if (returned > 0) {
+      md << "\nConfidence calibration: expected calibration error (ECE) "
+         << Fixed(e.ece, 3) << " over " << returned
+         << " returned labels (10 equal-width bins).\n\n";
+      if (with_images) {
+        md << "![reliability " << st << "](" << SvgName(st, "reliability")
+           << ")\n\n";
+      }
+      md << "| confidence | labels | mean confidence | right |\n";
+      md << "|---|---|---|---|\n";
+      for (size_t b = 0; b < e.reliability.size(); ++b) {
+        const ReliabilityBin& bin = e.reliability[b];
+        if (bin.count == 0) continue;
+        md << "| " << Fixed(double(b) / e.reliability.size(), 1) << "-"
+           << Fixed(double(b + 1) / e.reliability.size(), 1) << " | "
+           << bin.count << " | " << Fixed(bin.confidence, 3) << " | "
+           << Pct(bin.accuracy) << " |\n";
+      }
     }
   }
   // The errors of the full meta-classifier (the last stage setting), so a
@@ -227,6 +261,45 @@ std::string RenderSvg(const Report& r, const std::string& key) {
   return s.str();
 }
 
+std::string RenderReliabilitySvg(const Report& r, const std::string& key) {
+  auto it = r.entries.find(key);
+  if (it == r.entries.end()) return "";
+  const ReportEntry& e = it->second;
+  int returned = 0;
+  for (const ReliabilityBin& b : e.reliability) returned += b.count;
+  if (returned == 0) return "";
+  constexpr int kSize = 300, kPad = 40;
+  auto x = [&](double v) { return kPad + v * kSize; };
+  auto y = [&](double v) { return kPad + (1.0 - v) * kSize; };
+  std::ostringstream s;
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << kSize + 2 * kPad
+    << "\" height=\"" << kSize + 2 * kPad << "\" font-family=\"sans-serif\" "
+    << "font-size=\"11\">\n";
+  s << "<rect x=\"" << kPad << "\" y=\"" << kPad << "\" width=\"" << kSize
+    << "\" height=\"" << kSize << "\" fill=\"none\" stroke=\"#888\"/>\n";
+  const double w = 1.0 / e.reliability.size();
+  for (size_t b = 0; b < e.reliability.size(); ++b) {
+    const ReliabilityBin& bin = e.reliability[b];
+    if (bin.count == 0) continue;
+    s << "<rect x=\"" << x(b * w) + 1 << "\" y=\"" << y(bin.accuracy)
+      << "\" width=\"" << w * kSize - 2 << "\" height=\""
+      << bin.accuracy * kSize << "\" fill=\"#4a7ebb\"><title>" << bin.count
+      << " labels, mean confidence " << Fixed(bin.confidence, 3) << ", "
+      << Pct(bin.accuracy) << " right</title></rect>\n";
+  }
+  s << "<line x1=\"" << x(0) << "\" y1=\"" << y(0) << "\" x2=\"" << x(1)
+    << "\" y2=\"" << y(1) << "\" stroke=\"#c33\" stroke-dasharray=\"4\"/>\n";
+  s << "<text x=\"" << kPad + kSize / 2 << "\" y=\"" << kSize + 2 * kPad - 10
+    << "\" text-anchor=\"middle\">confidence</text>\n";
+  s << "<text x=\"12\" y=\"" << kPad + kSize / 2
+    << "\" transform=\"rotate(-90 12 " << kPad + kSize / 2
+    << ")\" text-anchor=\"middle\">share right</text>\n";
+  s << "<text x=\"" << kPad << "\" y=\"" << kPad - 10 << "\">"
+    << XmlEscape(key) << ": ECE " << Fixed(e.ece, 3) << "</text>\n";
+  s << "</svg>\n";
+  return s.str();
+}
+
 Status WriteReport(const Report& r, const std::string& dir) {
   std::error_code ec;
   fs::create_directories(dir, ec);
@@ -242,6 +315,12 @@ Status WriteReport(const Report& r, const std::string& dir) {
     std::ofstream f(fs::path(dir) / SvgName(st));
     f << svg;
     if (!f) return InternalError("cannot write " + SvgName(st));
+    const std::string rel =
+        RenderReliabilitySvg(r, st + "/" + r.matrix_metric);
+    if (rel.empty()) continue;
+    std::ofstream g(fs::path(dir) / SvgName(st, "reliability"));
+    g << rel;
+    if (!g) return InternalError("cannot write " + SvgName(st, "reliability"));
   }
   nlohmann::json j;
   j["title"] = r.title;
@@ -273,6 +352,13 @@ Status WriteReport(const Report& r, const std::string& dir) {
     je["server_p50_ms"] = e.server_p50_ms;
     je["server_p95_ms"] = e.server_p95_ms;
     je["confusion"] = e.confusion;
+    je["ece"] = e.ece;
+    je["reliability"] = nlohmann::json::array();
+    for (const ReliabilityBin& b : e.reliability) {
+      je["reliability"].push_back({{"count", b.count},
+                                   {"confidence", b.confidence},
+                                   {"accuracy", b.accuracy}});
+    }
     je["errors"] = nlohmann::json::array();
     for (const ReportError& er : e.errors) {
       je["errors"].push_back({{"file", er.file},

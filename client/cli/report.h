@@ -19,6 +19,15 @@ struct ReportError {
   double overlap = 0;
 };
 
+// One bin of a reliability diagram: the returned labels whose confidence
+// fell in [b / kReliabilityBins, (b + 1) / kReliabilityBins).
+inline constexpr int kReliabilityBins = 10;
+struct ReliabilityBin {
+  int count = 0;
+  double confidence = 0;  // mean confidence of the bin
+  double accuracy = 0;    // share of them that were right
+};
+
 struct ReportEntry {
   double accuracy = 0;          // correct / all non-distractor objects
   double mean_recognition = 0;  // mean of per-class rates (paper's mean)
@@ -30,6 +39,11 @@ struct ReportEntry {
   double server_p50_ms = 0, server_p95_ms = 0;    // server-side total
   std::map<std::string, std::map<std::string, int>> confusion;
   std::vector<ReportError> errors;  // in test-sample order
+  // Expected calibration error: sum over the bins of |accuracy - confidence|
+  // weighted by the bin's share of the returned labels ("unknown" counts
+  // as a label; missed objects have none).
+  double ece = 0;
+  std::vector<ReliabilityBin> reliability;  // kReliabilityBins bins
 };
 
 struct ReportCheck {
@@ -38,10 +52,11 @@ struct ReportCheck {
   std::string detail;
 };
 
-// PCL's tutorial recogniser on the same samples, run by `mugshot eval`
-// itself (no server): the descriptors PCL computed (`<cluster>_vfh.pcd`
-// beside each cluster), chi2, 1-nearest neighbour, the same train/test
-// split (leave-one-out when eval runs leave-one-out).
+// A plain recogniser on the same samples and split, run by `mugshot eval`
+// itself (no server; leave-one-out when eval runs leave-one-out): PCL's
+// tutorial method (the descriptors PCL computed, `<cluster>_vfh.pcd`
+// beside each cluster, chi2, 1-nearest neighbour) where the data has them,
+// and the baselines of baselines.h on every cluster sample.
 struct BaselineEntry {
   std::string method;
   int samples = 0;  // test samples that had a PCL descriptor
@@ -65,7 +80,11 @@ struct Report {
 std::string RenderMarkdown(const Report& report, bool with_images);
 // Confusion matrix as an SVG heatmap (rows truth, columns prediction, %).
 std::string RenderSvg(const Report& report, const std::string& key);
-// Writes report.md, report.json and confusion_<stages>.svg into dir.
+// Reliability diagram (accuracy against confidence per bin, the diagonal
+// for reference) as SVG; empty when the setting returned no label.
+std::string RenderReliabilitySvg(const Report& report, const std::string& key);
+// Writes report.md, report.json, confusion_<stages>.svg and
+// reliability_<stages>.svg into dir.
 Status WriteReport(const Report& report, const std::string& dir);
 
 }  // namespace mugshot::cli
