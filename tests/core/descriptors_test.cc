@@ -480,7 +480,9 @@ TEST(FingerprintTest, CanonicalAndSensitiveToEveryField) {
   changed[4].vfh_size_component = !a.vfh_size_component;
   changed[5].vfh_epsilon = 1e-5f;
   changed[6].color_bins = 8;
-  changed[7].color_space = ColorSpace::kChromaticity;
+  changed[7].color_space = a.color_space == ColorSpace::kRgb
+                               ? ColorSpace::kChromaticity
+                               : ColorSpace::kRgb;
   changed[8].normal_support_leaf_m = 0.0f;
   for (std::size_t i = 0; i < changed.size(); ++i) {
     EXPECT_NE(changed[i].Fingerprint(), f) << "field " << i;

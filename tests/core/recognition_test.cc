@@ -409,8 +409,7 @@ TEST(KitchenRecognitionTest, DescriptorOptionSweep) {
   add("size_component", [](DescriptorOptions& o) { o.vfh_size_component = true; });
   add("normalize_distances",
       [](DescriptorOptions& o) { o.vfh_normalize_distances = true; });
-  add("chromaticity",
-      [](DescriptorOptions& o) { o.color_space = ColorSpace::kChromaticity; });
+  add("rgb", [](DescriptorOptions& o) { o.color_space = ColorSpace::kRgb; });
   for (const Setting& s : settings) {
     auto desc = Describe(views, s.o);
     ASSERT_TRUE(desc.ok()) << s.name << ": " << desc.status();

@@ -80,7 +80,11 @@ struct DescriptorOptions {
   // total mass whatever normalize_bins and the point count are.
   float vfh_epsilon = 1e-6f;
   int color_bins = 16;
-  ColorSpace color_space = ColorSpace::kRgb;
+  // Chromaticity by default: the light on an object changes with the
+  // camera's elevation and the room (a real apple is 20 % brighter seen
+  // from 60 degrees than from 30), and in RGB that moves all three blocks,
+  // in chromaticity only the intensity one.
+  ColorSpace color_space = ColorSpace::kChromaticity;
 
   // Canonical JSON of every field above; equal strings mean compatible views.
   std::string Fingerprint() const;
