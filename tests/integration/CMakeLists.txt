@@ -68,12 +68,13 @@ endforeach()
 # --- eval tests ---
 # The evaluation bars of issue 4 on a small synthetic set, through the real
 # server and CLI (mugshot synth + mugshot eval --check ...).
-foreach(scenario paper multi unknown far)
+foreach(scenario paper multi unknown far wrgbd)
   add_test(NAME eval_small_${scenario}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_small.sh
       $<TARGET_FILE:mugshotd> $<TARGET_FILE:mugshot> ${scenario})
   set_tests_properties(eval_small_${scenario} PROPERTIES
-    TIMEOUT 900 LABELS "integration;eval")
+    TIMEOUT 900 LABELS "integration;eval" SKIP_RETURN_CODE 77
+    ENVIRONMENT "MUGSHOT_DATA_DIR=${MUGSHOT_DATA_DIR}")
 endforeach()
 
 # --- reliability tests (issue 6: crash safety, concurrency, overload) ---
