@@ -167,7 +167,8 @@ struct SpreadTable {
 };
 
 // The viewpoint fold (internal::TwoFolds) of every stored view of an object
-// that has folds; views of other objects are absent. Built once per model
+// that has folds (>= kMinViewsForFolds views uploaded as a sequence,
+// internal::LooksLikeSequence); views of other objects are absent. Built once per model
 // generation, like SpreadTable.
 struct FoldTable {
   std::unordered_map<int64_t, uint8_t> fold;
@@ -420,21 +421,33 @@ struct ModelSet::Impl {
 
   FoldTable BuildFoldTable() const {
     FoldTable t;
-    std::vector<float> rows;
+    std::vector<float> rows, shown;
     for (const auto& [object, ids] : by_object) {
       if (ids.size() < internal::kMinViewsForFolds) continue;
       rows.clear();
+      shown.clear();
       rows.reserve(ids.size() * kVfhBins);
+      // The sequence test looks at everything a view shows (VFH and, when
+      // every view has it, colour): a turntable of near-spheres changes
+      // little in VFH from frame to frame or side to side, but its colour
+      // follows the side in view.
+      const std::size_t color = views.at(ids.front()).descriptor.color.size();
       bool complete = true;
       for (int64_t id : ids) {
         auto vfh = index.Descriptor(id);
-        if (!vfh.ok()) {
+        const std::vector<float>& c = views.at(id).descriptor.color;
+        if (!vfh.ok() || c.size() != color) {
           complete = false;
           break;
         }
         rows.insert(rows.end(), vfh->begin(), vfh->end());
+        shown.insert(shown.end(), vfh->begin(), vfh->end());
+        shown.insert(shown.end(), c.begin(), c.end());
       }
-      if (!complete) continue;
+      if (!complete ||
+          !internal::LooksLikeSequence(shown, kVfhBins + color)) {
+        continue;
+      }
       const std::vector<uint8_t> folds = internal::TwoFolds(rows, kVfhBins);
       for (std::size_t i = 0; i < folds.size(); ++i) {
         t.fold.emplace(ids[i], folds[i]);

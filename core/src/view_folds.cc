@@ -1,5 +1,6 @@
 #include "view_folds.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace mugshot::internal {
@@ -63,6 +64,30 @@ std::vector<uint8_t> TwoFolds(const std::vector<float>& rows, std::size_t dim) {
   for (uint8_t f : fold) ones += f;
   if (ones < kMinFoldViews || n - ones < kMinFoldViews) return {};
   return fold;
+}
+
+bool LooksLikeSequence(const std::vector<float>& rows, std::size_t dim) {
+  if (dim == 0) return false;
+  const std::size_t n = rows.size() / dim;
+  if (n < kMinViewsForFolds) return false;
+  auto dist = [&](std::size_t a, std::size_t b) {
+    double d = 0.0;
+    for (std::size_t j = 0; j < dim; ++j) {
+      const float x = rows[a * dim + j], y = rows[b * dim + j];
+      const double sx = std::isfinite(x) && x > 0.0f ? std::sqrt(x) : 0.0;
+      const double sy = std::isfinite(y) && y > 0.0f ? std::sqrt(y) : 0.0;
+      d += (sx - sy) * (sx - sy);
+    }
+    return std::sqrt(d);
+  };
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<double> next, far;
+  for (std::size_t i = 0; i + 1 < n; ++i) next.push_back(dist(i, i + 1));
+  for (std::size_t i = 0; i < n; ++i) far.push_back(dist(i, (i + n / 2) % n));
+  return median(next) < kSequenceRatio * median(far);
 }
 
 }  // namespace mugshot::internal

@@ -25,4 +25,14 @@ inline constexpr std::size_t kMinFoldViews = 3;
 // Deterministic (no seed), O(n dim); thread-safe. NaN rows count as zero.
 std::vector<uint8_t> TwoFolds(const std::vector<float>& rows, std::size_t dim);
 
+// True when `rows` (in upload order, same layout and distance as TwoFolds)
+// are frames of a sequence: the median distance between consecutive rows is
+// below kSequenceRatio x the median distance between rows half the set
+// apart. A turntable or a robot's approach uploads near copies one after
+// another; views taken at random poses are as far from the next as from any
+// other, and leave-one-out already calibrates them for a new viewpoint.
+// False for fewer than kMinViewsForFolds rows. O(n dim); thread-safe.
+inline constexpr double kSequenceRatio = 0.5;
+bool LooksLikeSequence(const std::vector<float>& rows, std::size_t dim);
+
 }  // namespace mugshot::internal

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -48,6 +49,35 @@ TEST(ViewFoldsTest, DeterministicAndOrderFollowsTheRows) {
   std::mt19937 rng(9);
   const std::vector<float> rows = TwoSequences(15, 15, 8, &rng);
   EXPECT_EQ(TwoFolds(rows, 8), TwoFolds(rows, 8));
+}
+
+}  // namespace
+}  // namespace mugshot::internal
+
+namespace mugshot::internal {
+namespace {
+
+// Rows on a closed loop (a turntable): row i sits at angle 2 pi i / n on a
+// circle in two bins; rows at random angles have no order.
+std::vector<float> Loop(int n, bool in_order, std::mt19937* rng) {
+  std::uniform_real_distribution<float> u(0.0f, 6.2831853f);
+  std::vector<float> rows;
+  for (int i = 0; i < n; ++i) {
+    const float a = in_order ? 6.2831853f * i / n : u(*rng);
+    rows.push_back(1.0f + std::cos(a));
+    rows.push_back(1.0f + std::sin(a));
+    rows.push_back(0.5f);
+  }
+  return rows;
+}
+
+TEST(ViewFoldsTest, TellsASequenceFromRandomPoses) {
+  std::mt19937 rng(11);
+  EXPECT_TRUE(LooksLikeSequence(Loop(40, true, &rng), 3));
+  EXPECT_FALSE(LooksLikeSequence(Loop(40, false, &rng), 3));
+  // Too few views, or no dimension: never a sequence.
+  EXPECT_FALSE(LooksLikeSequence(Loop(9, true, &rng), 3));
+  EXPECT_FALSE(LooksLikeSequence(Loop(40, true, &rng), 0));
 }
 
 }  // namespace

@@ -67,11 +67,15 @@ struct Recognition {
 // + w_col d_col/s_col over the stages enabled. Each scale s is the median,
 // over the stored views, of that stage's distance between a view and its
 // VFH-nearest *visible* view of the same object. Visible: every other view,
-// except that an object of >= 10 views is split into two viewpoint folds
+// except that an object of >= 10 views uploaded as a sequence (consecutive
+// views much nearer each other than to views half the set apart, in VFH and
+// colour: internal::LooksLikeSequence) is split into two viewpoint folds
 // (two-means of its VFH, view_folds.h) and a view does not see its own
 // fold. Consecutive frames of a sequence are near copies; calibrating a view
 // against them says how far the next frame lies, not how far a new viewpoint
-// does, and thresholds made so reject new viewpoints of known objects. Each
+// does, and thresholds made so reject new viewpoints of known objects. Views
+// taken at random poses keep leave-one-out, which already measures that.
+// Each
 // weight w in [0, 1] is 2 AUC - 1,
 // AUC = how often the stage puts that same-object view closer than the
 // VFH-nearest view of another object (so a stage that cannot separate the
