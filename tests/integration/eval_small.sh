@@ -59,14 +59,16 @@ case "$scenario" in
       --check "vfh+geometry+color>=${MUGSHOT_EVAL_FAR_BAR:-0.92}"
     ;;
   wrgbd)
-    # Real look-alikes (issue 19): every 10th frame of the Washington RGB-D
-    # apples and balls, trained on the 30-degree sequence, tested on the
-    # 60-degree one, as masked clusters. The bars sit below what the code
-    # reaches on this subset (docs/EVALUATION.md has the full protocol);
-    # they are a regression guard, not the issue's targets.
+    # Real look-alikes (issue 19): the Washington RGB-D apples and balls,
+    # trained on the whole 30-degree sequence, tested on every 10th frame
+    # of the 60-degree one, as masked clusters, rejection on (0.79 here at
+    # 0598050). The bars sit below what the code reaches on this subset
+    # (docs/EVALUATION.md has the full protocol); they are a regression
+    # guard, not the issue's targets. The training sequence stays whole: a
+    # thinned one is no longer a sequence of near copies (view_folds.h).
     data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}/wrgbd"
     if [ ! -d "$data" ]; then echo "SKIP: sensor data not found: $data"; exit 77; fi
-    "$mugshot" eval --train "$data" --train-views '_1_[0-9]*1_crop' \
+    "$mugshot" eval --train "$data" --train-views '_1_[0-9]+_crop' \
       --test "$data" --test-views '_4_[0-9]*1_crop' --kind cluster \
       --metrics chi2 --stages vfh+geometry+color --unknown on \
       --report "$work/report" \
