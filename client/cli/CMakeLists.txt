@@ -9,6 +9,9 @@ add_executable(mugshot
   eval.cc
   report.cc
   baselines.cc
+  seg_eval.cc
+  seg_score.cc
+  seg_baselines.cc
 )
 target_link_libraries(mugshot PRIVATE
   mugshot::client_pcl
@@ -16,6 +19,11 @@ target_link_libraries(mugshot PRIVATE
   pcl_io
   pcl_features
   pcl_search
+  pcl_segmentation
+  pcl_filters
+  pcl_sample_consensus
+  pcl_kdtree
+  pcl_octree
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::PNG

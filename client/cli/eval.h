@@ -49,6 +49,10 @@ struct EvalFlags {
   std::string train_views;
   std::string test_views;
   std::string kind = "auto";  // auto | scene | cluster, as --kind
+  // Score the server's scene segmentation on labelled frames instead
+  // (seg_eval.h); seg_baselines "on" also runs PCL's segmenters.
+  bool segmentation = false;
+  std::string seg_baselines = "on";
 };
 
 // Returns the process exit code: 0 ok, 1 server error, 2 usage/data error,

@@ -266,4 +266,36 @@ StatusOr<wire::ColorImage> ReadColorImage(const std::string& path) {
   }
 }
 
+Status WriteRgbPng(const std::string& path, int width, int height,
+                   const std::vector<uint8_t>& rgb) {
+  if (width <= 0 || height <= 0 ||
+      rgb.size() != static_cast<size_t>(width) * height * 3) {
+    return InvalidArgumentError("image size does not match its pixels");
+  }
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(
+      std::fopen(path.c_str(), "wb"), &std::fclose);
+  if (!f) return InternalError(path + ": " + std::strerror(errno));
+  std::string error;
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error,
+                                            PngError, PngWarning);
+  if (png == nullptr) return InternalError("png_create_write_struct failed");
+  png_infop info = png_create_info_struct(png);
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return InternalError(path + ": " + error);
+  }
+  png_init_io(png, f.get());
+  png_set_IHDR(png, info, static_cast<png_uint_32>(width),
+               static_cast<png_uint_32>(height), 8, PNG_COLOR_TYPE_RGB,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (int y = 0; y < height; ++y) {
+    png_write_row(png, const_cast<png_bytep>(rgb.data() + 3 * static_cast<size_t>(width) * y));
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return OkStatus();
+}
+
 }  // namespace mugshot::cli

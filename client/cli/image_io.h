@@ -4,7 +4,9 @@
 // that does not repeat the path (the caller prefixes it).
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "mugshot/core/status.h"
 #include "mugshot/wire/codec.h"
@@ -15,5 +17,11 @@ namespace mugshot::cli {
 StatusOr<wire::DepthImage> ReadDepthImage(const std::string& path);
 // Grey, RGB or RGBA (alpha dropped), 8 or 16 bits (16 reduced to 8).
 StatusOr<wire::ColorImage> ReadColorImage(const std::string& path);
+
+// Writes 8-bit RGB (3 bytes per pixel, row-major) as a PNG file.
+// kInvalidArgument if the sizes disagree, kInternal if the file cannot be
+// written.
+Status WriteRgbPng(const std::string& path, int width, int height,
+                   const std::vector<uint8_t>& rgb);
 
 }  // namespace mugshot::cli

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "eval.h"
+#include "seg_eval.h"
 #include "input.h"
 #include "synth.h"
 #include "mugshot/client/client.h"
@@ -990,6 +991,16 @@ int main(int argc, char** argv) {
                    "whole crop)")
       ->check(CLI::IsMember({"auto", "scene", "cluster"}))
       ->capture_default_str();
+  eval->add_flag("--segmentation", ef.segmentation,
+                 "Score the server's scene segmentation on labelled .pcd "
+                 "frames under --test (a per-point 'label' field, as the "
+                 "Object Segmentation Database's): coverage at IoU >= 0.5, "
+                 "mean IoU, over-/under-segmentation, a PNG per frame");
+  eval->add_option("--seg-baselines", ef.seg_baselines,
+                   "With --segmentation: also run PCL's segmenters on the "
+                   "same frames (on|off)")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
 
   // CLI11 reports an unknown command as "a subcommand is required"; name it.
   for (int i = 1; i < argc; ++i) {
@@ -1034,7 +1045,8 @@ int main(int argc, char** argv) {
     ef.server = g.server;
     ef.timeout_s = g.timeout_s;
     ef.client_options = ClientOptionsOf(g);
-    return mugshot::cli::RunEval(ef);
+    return ef.segmentation ? mugshot::cli::RunSegmentationEval(ef)
+                           : mugshot::cli::RunEval(ef);
   }
   return kExitUsage;
 }
