@@ -12,6 +12,7 @@ add_library(mugshot_core
   src/classifier.cc
   src/pipeline.cc
   src/cluster_filter.cc
+  src/crease_split.cc
   src/view_folds.cc
 )
 add_library(mugshot::core ALIAS mugshot_core)

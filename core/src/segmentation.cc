@@ -31,6 +31,7 @@
 
 #include "parallel.h"
 #include "planar.h"
+#include "crease_split.h"
 #include "scene_refine.h"
 
 namespace mugshot {
@@ -2084,6 +2085,10 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
           std::move(r->objects), r->plane.coefficients, kFootprintMergeOverlap,
           Halves(options), f,
           static_cast<std::size_t>(std::max(1, options.threads)));
+      internal::CreaseRule creases;
+      creases.min_points = scaled.min_cluster_points;
+      r->objects = internal::SplitAtCreases(scene, std::move(r->objects),
+                                            r->plane.coefficients, creases);
       if (!r->objects.empty()) return r;
     }
     // The image path's table extent comes from a strided sample; on a far

@@ -35,3 +35,9 @@ target_include_directories(cluster_filter_test PRIVATE
 mugshot_add_test(view_folds_test SOURCES view_folds_test.cc LIBS mugshot::core)
 target_include_directories(view_folds_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)
+# Touching and stacked objects split along concave creases
+# (core/src/crease_split.h, internal).
+mugshot_add_test(crease_split_test SOURCES crease_split_test.cc
+  LIBS mugshot::core)
+target_include_directories(crease_split_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)

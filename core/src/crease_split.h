@@ -1,0 +1,83 @@
+// Splitting one segmented cluster of an organized frame into the objects
+// that touch inside it, along concave creases: a box standing on a box, two
+// boxes side by side, a can against a box. Where two solid objects meet, the
+// visible surface folds inwards (the upper box's side meets the lower box's
+// top at a concave edge); one object's own surface folds outwards (convex
+// edges) or bends smoothly. This is the local-convexity criterion of
+// LCCP (Stein et al., CVPR 2014) on image cells instead of supervoxels.
+// Private to mugshot_core.
+//
+// Contract: pure, no state, safe to call concurrently. Lengths in metres,
+// angles in degrees. Non-finite points are skipped. A scene that is not
+// organized (height 1) returns the objects unchanged. Cost: linear in the
+// clusters' points (one pass to fill the cells, one 3x3 eigen problem per
+// cell, one pass to label the points).
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "mugshot/core/cloud.h"
+#include "mugshot/core/segmentation.h"
+
+namespace mugshot {
+namespace internal {
+
+struct CreaseRule {
+  // Cells are cell_px x cell_px pixels: at a Kinect's 525 px focal length
+  // and 1 m, 8 px are 1.5 cm, enough points for a normal through its noise.
+  int cell_px = 8;
+  // A cell with fewer points, or flatter-than-this curvature failed
+  // (lambda0 / sum of eigenvalues above it: the cell straddles an edge or
+  // is noise), takes the piece of its nearest good cell and joins nothing.
+  int min_cell_points = 16;
+  float max_curvature = 0.02f;
+  // Two neighbouring cells are cut apart when their surfaces meet concavely
+  // at more than this angle between their normals. A bowl's or a mug's
+  // inside bends concavely by well under 30 degrees from one 1.5 cm cell
+  // to the next; the crease between two boxes is near 90 degrees.
+  float concave_deg = 35.0f;
+  // Cells that straddle an edge (too curved) part the good cells on their
+  // two sides; across a band of such cells the good cells are judged as
+  // neighbours, except that two nearly parallel surfaces (within
+  // parallel_deg) each more than step_m off the other's plane give no
+  // evidence: the top of a box and the top of the box it stands on, or a
+  // mug's front wall and the inside of its back wall seen over the rim.
+  float parallel_deg = 25.0f;
+  float step_m = 0.01f;
+  // A piece is an object of its own only with at least this share of its
+  // connected part of the cluster and min_points points; smaller pieces (a
+  // mug's handle, a noisy fold) rejoin the neighbour they share the most
+  // cell edges with.
+  float min_piece_share = 0.2f;
+  int min_points = 150;
+  // A large piece is still part of the same object unless the two are
+  // physically apart: side by side (their footprints on the plane overlap
+  // by less than max_footprint_overlap of the smaller) and both standing on
+  // the table (their 5th height percentiles below min_stack_height_m), or
+  // one stacked on
+  // the other (its base, the 5th height percentile, at least
+  // min_stack_height_m above the table, sits within support_band_m of
+  // up-facing cells, within support_deg of the plane's normal, that hold
+  // min_support_share of the other's points: the top of the box below).
+  float max_footprint_overlap = 0.5f;
+  float min_stack_height_m = 0.02f;
+  float support_deg = 20.0f;
+  float support_band_m = 0.02f;
+  float min_support_share = 0.1f;
+};
+
+// Returns the clusters with every one split along its creases (each piece
+// with its input indices, sorted, and its finite points), largest first.
+// Parts of a cluster that are not connected on the image (the two halves a
+// footprint merge joined) stay one object: only a connected part is split,
+// and its largest piece stays with the cluster.
+// plane: the supporting plane (segmentation.h's orientation); a zero
+// normal returns the objects unchanged.
+std::vector<ObjectCluster> SplitAtCreases(const Cloud& scene,
+                                          std::vector<ObjectCluster> objects,
+                                          const Eigen::Vector4f& plane,
+                                          const CreaseRule& rule);
+
+}  // namespace internal
+}  // namespace mugshot

@@ -1,0 +1,122 @@
+// Tests of internal::SplitAtCreases on ray-cast frames
+// (tests/support/pinhole_frame.h) of boxes that touch or stand on each
+// other, whose every pixel is known to belong to one box: the cluster given
+// is every box pixel at least 8 mm above the table (what the segmentation
+// joins into one cluster when boxes touch).
+#include "crease_split.h"
+
+#include <gtest/gtest.h>
+#include <pcl/common/io.h>
+#include <pcl/io/pcd_io.h>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <set>
+#include <vector>
+
+#include "mugshot/core/segmentation.h"
+#include "pinhole_frame.h"
+#include "test_data.h"
+
+namespace mugshot {
+namespace {
+
+using testing::PinholeFrame;
+
+// The camera looks along +z, 0.3 m above the table (y down): about 20
+// degrees from above at 0.8 m, so the top of a lower box shows in front of
+// an upper one.
+constexpr float kTableY = 0.3f;
+
+// Every box pixel 8 mm or more above the table, as one cluster, split.
+SceneSegmentation SplitBoxes(const PinholeFrame& frame) {
+  ObjectCluster all;
+  all.cloud.reset(new Cloud);
+  for (std::size_t i = 0; i < frame.box_of.size(); ++i) {
+    if (frame.box_of[i] < 0 || frame.box_height[i] < 0.008f) continue;
+    all.indices.push_back(static_cast<int>(i));
+    all.cloud->push_back(frame.cloud[i]);
+  }
+  SceneSegmentation seg;
+  seg.plane.coefficients = Eigen::Vector4f(0, -1, 0, kTableY);
+  seg.objects = internal::SplitAtCreases(frame.cloud, {all},
+                                         seg.plane.coefficients,
+                                         internal::CreaseRule{});
+  return seg;
+}
+
+// mOSD learn17: a box standing on a box, on a real Kinect frame with
+// per-point ground truth (label / 10 = object). The organized path joins
+// them in one component; the crease between the lower top and the upper
+// box's sides parts them. Each object's best IoU with a returned object.
+TEST(CreaseSplitDataTest, StackedBoxesOnARealFrameAreTwoObjects) {
+  MUGSHOT_REQUIRE_DATA("mosd/learn17.pcd");
+  pcl::PointCloud<pcl::PointXYZRGBL> labelled;
+  ASSERT_EQ(pcl::io::loadPCDFile(
+                testing::DataPath("mosd/learn17.pcd").string(), labelled),
+            0);
+  Cloud scene;
+  pcl::copyPointCloud(labelled, scene);
+  auto seg = SegmentScene(scene, SegmentationOptions{});
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  std::map<int, std::set<int>> truth;
+  for (std::size_t i = 0; i < labelled.size(); ++i) {
+    const auto& p = labelled[i];
+    if (std::isfinite(p.z) && p.label >= 20) {
+      truth[p.label / 10].insert(static_cast<int>(i));
+    }
+  }
+  ASSERT_EQ(truth.size(), 2u);
+  std::set<int> matched;
+  for (const auto& [id, points] : truth) {
+    double best = 0;
+    int best_object = -1;
+    for (std::size_t o = 0; o < seg->objects.size(); ++o) {
+      int inter = 0;
+      for (int i : seg->objects[o].indices) inter += points.count(i);
+      const double iou = double(inter) / (points.size() +
+                                          seg->objects[o].indices.size() - inter);
+      if (iou > best) {
+        best = iou;
+        best_object = static_cast<int>(o);
+      }
+    }
+    std::printf("[figure] learn17 object %d: best IoU %.3f\n", id, best);
+    EXPECT_GE(best, 0.85) << "object " << id;
+    matched.insert(best_object);
+  }
+  EXPECT_EQ(matched.size(), 2u) << "both boxes matched the same object";
+}
+
+TEST(CreaseSplitTest, ConvexObjectsAreNeverSplit) {
+  // One box at a time, at several places and sizes: its edges are convex.
+  int frames = 0;
+  for (float x : {-0.15f, 0.0f, 0.12f}) {
+    for (float h : {0.05f, 0.12f, 0.25f}) {
+      const std::vector<PinholeFrame::Box> boxes = {
+          {x - 0.07f, x + 0.07f, 0.78f, 0.9f, h}};
+      const PinholeFrame frame(640, 480, kTableY, boxes);
+      EXPECT_EQ(SplitBoxes(frame).objects.size(), 1u)
+          << "x " << x << " h " << h;
+      ++frames;
+    }
+  }
+  EXPECT_EQ(frames, 9);
+}
+
+TEST(CreaseSplitTest, UnorganizedInputIsUnchanged) {
+  Cloud scene;  // height 1
+  scene.resize(10);
+  ObjectCluster c;
+  c.indices = {1, 2, 3};
+  c.cloud.reset(new Cloud);
+  std::vector<ObjectCluster> in{c};
+  const auto out = internal::SplitAtCreases(scene, in, Eigen::Vector4f(0, -1, 0, 0.6f),
+                                            internal::CreaseRule{});
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].indices, c.indices);
+}
+
+}  // namespace
+}  // namespace mugshot
