@@ -68,7 +68,7 @@ endforeach()
 # --- eval tests ---
 # The evaluation bars of issue 4 on a small synthetic set, through the real
 # server and CLI (mugshot synth + mugshot eval --check ...).
-foreach(scenario paper multi unknown far wrgbd)
+foreach(scenario paper multi unknown far wrgbd mosd)
   add_test(NAME eval_small_${scenario}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/eval_small.sh
       $<TARGET_FILE:mugshotd> $<TARGET_FILE:mugshot> ${scenario})
