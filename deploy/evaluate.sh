@@ -14,7 +14,10 @@
 # sequence, so in 4-1 it is an object the server never saw),
 # wrgbd-1-4-off / wrgbd-4-1-off (the same with rejection off),
 # wrgbd-unknown (apple_1 and ball_1, the first of each kind, never
-# uploaded) and wrgbd-scene-1-4 (the whole crop sent, the server segments).
+# uploaded) and wrgbd-scene-1-4 (the whole crop sent, the server segments);
+# mosd: the segmentation of the 45 labelled mOSD learn frames (mosd/ and
+# mosd/more/) beside PCL's segmenters (the per-frame pictures stay in
+# docs/evaluation/mosd/frames/, not committed: they show the data).
 # Default: all. MUGSHOT_DATA_DIR overrides the data path.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +25,7 @@ root="$PWD"
 views=40
 if [ "${1:-}" = "--views" ]; then views="$2"; shift 2; fi
 scenarios=("$@")
-[ ${#scenarios[@]} -gt 0 ] || scenarios=(paper kitchen multi unknown shift wrgbd)
+[ ${#scenarios[@]} -gt 0 ] || scenarios=(paper kitchen multi unknown shift wrgbd mosd)
 shifts=(shift-noisy shift-qvga shift-d435 shift-far)
 wrgbds=(wrgbd-1-4 wrgbd-4-1 wrgbd-1-4-off wrgbd-4-1-off wrgbd-unknown wrgbd-scene-1-4)
 expanded=()
@@ -61,6 +64,7 @@ synth() {  # synth NAME ARGS...
   [ -f "$work/$name/manifest.json" ] || "$mugshot" synth "$@" --overwrite "$work/$name"
 }
 
+pre=()
 for s in "${scenarios[@]}"; do
   out="docs/evaluation/$s"
   case "$s" in
@@ -117,9 +121,18 @@ for s in "${scenarios[@]}"; do
            --test "$data/wrgbd" --test-views "_${te}_[0-9]+_crop" --kind "$kind"
            --metrics chi2 --unknown "$unknown" "${extra[@]}" --title "$title")
       ;;
+    mosd)
+      # Classify needs an object in the database; which one does not matter.
+      synth paper-train --objects paper --views "$views" --seed 7
+      pre=(add-view --object any "$work/paper-train/frame_000000.pcd")
+      cmd=(eval --segmentation --test "$data/mosd"
+           --title "mOSD learn (real Kinect tabletop clutter), all 45 frames: segmentation")
+      ;;
     *) echo "unknown scenario $s" >&2; exit 2 ;;
   esac
   start_server
+  if [ ${#pre[@]} -gt 0 ]; then "$mugshot" "${pre[@]}" >/dev/null; fi
+  pre=()
   "$mugshot" --timeout 120 "${cmd[@]}" --report "$out" >/dev/null
   stop_server
   { printf 'mugshot'; printf ' %q' "${cmd[@]}" --report "$out"; printf '\n'; } > "$out/COMMAND"
@@ -135,7 +148,10 @@ done
   echo "../shared/data/vfh-kitchen (real clusters from PCL's VFH tutorial; 12"
   echo "objects and \`box/\`, the box that stands beside them in two clusters)"
   echo "and ../shared/data/wrgbd (5 apples and 3 balls of the Washington RGB-D"
-  echo "Object Dataset, real Kinect crops at two camera elevations)."
+  echo "Object Dataset, real Kinect crops at two camera elevations) and"
+  echo "../shared/data/mosd (the 45 learn frames of the Object Segmentation"
+  echo "Database, real Kinect tabletop frames with per-point ground truth). The"
+  echo "mOSD frame pictures (png links) are written by the command, not committed."
   if ls docs/evaluation/wrgbd-*/report.json >/dev/null 2>&1; then
     echo
     echo "---"
@@ -211,14 +227,14 @@ for path in sys.argv[1:]:
     print("| %s | %s | %d / %d |" % (name, " | ".join(cells), missed, total))
 PY
   fi
-  for s in paper kitchen multi unknown "${shifts[@]}" "${wrgbds[@]}"; do
+  for s in mosd paper kitchen multi unknown "${shifts[@]}" "${wrgbds[@]}"; do
     [ -f "docs/evaluation/$s/report.md" ] || continue
     echo
     echo "---"
     echo
     echo "Command: \`$(cat "docs/evaluation/$s/COMMAND")\`"
     echo
-    sed -e "s#](confusion_#](evaluation/$s/confusion_#" -e 's/^## /### /' -e 's/^# /## /' \
+    sed -e "s#](confusion_#](evaluation/$s/confusion_#" -e "s#](frames/#](evaluation/$s/frames/#" -e 's/^## /### /' -e 's/^# /## /' \
       "docs/evaluation/$s/report.md"
   done
 } > docs/EVALUATION.md
