@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "planar.h"
+#include "scene_refine.h"
 
 namespace mugshot {
 namespace internal {
@@ -48,13 +49,18 @@ bool Finite(const Point& p) {
 }
 
 // Whether neighbouring good cells a and b belong to different objects.
-bool Cut(const Cell& a, const Cell& b, const CreaseRule& rule) {
+// cells_apart: 1 for neighbours, k across a band of k - 1 edge cells.
+bool Cut(const Cell& a, const Cell& b, int cells_apart, const CreaseRule& rule) {
   const float cos_ab = std::clamp(a.normal.dot(b.normal), -1.0f, 1.0f);
   const float angle = std::acos(cos_ab) * 180.0f / static_cast<float>(M_PI);
   const Eigen::Vector3f d = a.centroid - b.centroid;
   const float len = d.norm();
   if (len <= 0.0f) return false;
-  if (angle <= rule.concave_deg) return false;
+  // A smooth concave surface (a bowl's inside) bends by about concave_deg
+  // per cell at most: across k cells it may bend k times as much.
+  if (angle <= std::min(rule.concave_deg * cells_apart, rule.max_concave_deg)) {
+    return false;
+  }
   // Concave when a's normal leans less along a - b than b's: the surfaces
   // fold towards each other (LCCP's criterion).
   return (a.normal - b.normal).dot(d / len) < 0.0f;
@@ -172,6 +178,32 @@ bool RestsOn(const Cloud& scene, const std::vector<int>& upper,
   return support >= rule.min_support_share * lower_points;
 }
 
+Cloud::Ptr PointsOf(const Cloud& scene, const std::vector<int>& idx) {
+  Cloud::Ptr c(new Cloud);
+  c->reserve(idx.size());
+  for (int i : idx) {
+    if (Finite(scene[i])) c->push_back(scene[i]);
+  }
+  return c;
+}
+
+double MeanRange(const Cloud& c) {
+  double sum = 0;
+  for (const Point& p : c) sum += p.getVector3fMap().norm();
+  return c.empty() ? 0.0 : sum / static_cast<double>(c.size());
+}
+
+// Whether two pieces look like the front wall and the inside of one hollow
+// object.
+bool Halves(const Cloud& scene, const std::vector<int>& a,
+            const std::vector<int>& b, const PlaneFrame2D& plane,
+            const CreaseRule& rule) {
+  Cloud::Ptr ca = PointsOf(scene, a), cb = PointsOf(scene, b);
+  if (MeanRange(*ca) > MeanRange(*cb)) std::swap(ca, cb);  // ca nearer
+  return ConcavityTowardSensor(*cb, plane.n) >= rule.min_hollow &&
+         ConcavityTowardSensor(*ca, plane.n) <= rule.max_front_concavity;
+}
+
 // Whether piece p (points idx) is an object apart from its part's largest
 // piece `host`: their footprints on the plane hardly overlap (side by
 // side), or one rests on a face of the other (stacked). One object's
@@ -188,9 +220,15 @@ bool Separate(const Cloud& scene, const std::vector<int>& idx,
   if (!(smaller > 0)) return false;
   if (Area(Clip(a, b)) < rule.max_footprint_overlap * smaller) {
     // Side by side, each standing on the table: a handle or a teddy's arm
-    // beside its body does not reach down to it.
-    return HeightQuantile(scene, idx, plane, 0.05) < rule.min_stack_height_m &&
-           HeightQuantile(scene, host_idx, plane, 0.05) < rule.min_stack_height_m;
+    // beside its body does not reach down to it. Nor are they a hollow
+    // object's two walls: the nearer convex (its outer front wall), the
+    // farther hollow towards the sensor (the inside of its back wall), as
+    // a mug or a bowl seen from above (scene_refine.h's halves rule).
+    if (HeightQuantile(scene, idx, plane, 0.05) >= rule.min_stack_height_m ||
+        HeightQuantile(scene, host_idx, plane, 0.05) >= rule.min_stack_height_m) {
+      return false;
+    }
+    return !Halves(scene, idx, host_idx, plane, rule);
   }
   return RestsOn(scene, idx, cells, host, static_cast<int>(host_idx.size()),
                  plane, rule) ||
@@ -239,6 +277,7 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
     c.centroid = mean.cast<float>();
     c.normal = es.eigenvectors().col(0).cast<float>().normalized();
     if (c.normal.dot(c.centroid) > 0.0f) c.normal = -c.normal;  // to the sensor
+
     c.good = true;
   }
 
@@ -255,7 +294,7 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       for (const int b : {x + 1 < cw ? a + 1 : -1, y + 1 < ch ? a + cw : -1}) {
         if (b < 0 || cells[b].points == 0) continue;
         Join(part, a, b);
-        if (cells[a].good && cells[b].good && !Cut(cells[a], cells[b], rule)) {
+        if (cells[a].good && cells[b].good && !Cut(cells[a], cells[b], 1, rule)) {
           Join(piece, a, b);
         }
       }
@@ -271,7 +310,7 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
           const int b = a + k * step;
           if (cells[b].points == 0) break;
           if (!cells[b].good) continue;
-          if (!Cut(cells[a], cells[b], rule) && !Step(cells[a], cells[b], rule)) {
+          if (!Cut(cells[a], cells[b], k, rule) && !Step(cells[a], cells[b], rule)) {
             Join(piece, a, b);
           }
           break;

@@ -35,8 +35,12 @@ struct CreaseRule {
   // Two neighbouring cells are cut apart when their surfaces meet concavely
   // at more than this angle between their normals. A bowl's or a mug's
   // inside bends concavely by well under 30 degrees from one 1.5 cm cell
-  // to the next; the crease between two boxes is near 90 degrees.
+  // to the next; the crease between two boxes is near 90 degrees. Good
+  // cells k apart across a band of edge cells are cut at k x concave_deg,
+  // at most max_concave_deg: a smooth concave surface bends k times as much
+  // over k cells, a crease does not.
   float concave_deg = 35.0f;
+  float max_concave_deg = 60.0f;
   // Cells that straddle an edge (too curved) part the good cells on their
   // two sides; across a band of such cells the good cells are judged as
   // neighbours, except that two nearly parallel surfaces (within
@@ -65,6 +69,12 @@ struct CreaseRule {
   float support_deg = 20.0f;
   float support_band_m = 0.02f;
   float min_support_share = 0.1f;
+  // Side-by-side pieces that are a hollow object's walls stay one object:
+  // the farther hollow towards the sensor (internal::ConcavityTowardSensor
+  // at least min_hollow, scene_refine.h's HalvesRule::min_concavity), the
+  // nearer not (at most max_front_concavity).
+  float min_hollow = 0.03f;
+  float max_front_concavity = 0.01f;
 };
 
 // Returns the clusters with every one split along its creases (each piece
