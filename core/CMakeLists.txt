@@ -13,6 +13,7 @@ add_library(mugshot_core
   src/pipeline.cc
   src/cluster_filter.cc
   src/crease_split.cc
+  src/occlusion_join.cc
   src/view_folds.cc
 )
 add_library(mugshot::core ALIAS mugshot_core)

@@ -32,6 +32,7 @@
 #include "parallel.h"
 #include "planar.h"
 #include "crease_split.h"
+#include "occlusion_join.h"
 #include "scene_refine.h"
 
 namespace mugshot {
@@ -2089,6 +2090,8 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
       creases.min_points = scaled.min_cluster_points;
       r->objects = internal::SplitAtCreases(scene, std::move(r->objects),
                                             r->plane.coefficients, creases);
+      r->objects = internal::JoinOccludedParts(scene, std::move(r->objects),
+                                               internal::OcclusionRule{});
       if (!r->objects.empty()) return r;
     }
     // The image path's table extent comes from a strided sample; on a far

@@ -41,3 +41,9 @@ mugshot_add_test(crease_split_test SOURCES crease_split_test.cc
   LIBS mugshot::core)
 target_include_directories(crease_split_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
+# Parts of one object split by an occluder in front, joined
+# (core/src/occlusion_join.h, internal).
+mugshot_add_test(occlusion_join_test SOURCES occlusion_join_test.cc
+  LIBS mugshot::core)
+target_include_directories(occlusion_join_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
