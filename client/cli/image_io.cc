@@ -298,4 +298,46 @@ Status WriteRgbPng(const std::string& path, int width, int height,
   return OkStatus();
 }
 
+Status WriteLabelPng(const std::string& path, uint32_t width, uint32_t height,
+                     const client::ClassifyResult& result) {
+  const size_t n = static_cast<size_t>(width) * height;
+  if (n == 0) return InvalidArgumentError("empty image");
+  std::vector<uint16_t> labels(n, 0);
+  for (size_t k = 0; k < result.objects.size() && k < 65534; ++k) {
+    for (uint32_t i : result.objects[k].indices) {
+      if (i >= n) return InvalidArgumentError("object index outside the image");
+      labels[i] = static_cast<uint16_t>(k + 1);
+    }
+  }
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(
+      std::fopen(path.c_str(), "wb"), &std::fclose);
+  if (!f) return InternalError(std::strerror(errno));
+  std::string error;
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error,
+                                            PngError, PngWarning);
+  if (png == nullptr) return InternalError("png_create_write_struct failed");
+  png_infop info = png_create_info_struct(png);
+  std::vector<uint8_t> row(2 * static_cast<size_t>(width));
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return InternalError(error);
+  }
+  png_init_io(png, f.get());
+  png_set_IHDR(png, info, width, height, 16, PNG_COLOR_TYPE_GRAY,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (uint32_t y = 0; y < height; ++y) {
+    for (uint32_t x = 0; x < width; ++x) {
+      const uint16_t v = labels[static_cast<size_t>(y) * width + x];
+      row[2 * x] = static_cast<uint8_t>(v >> 8);  // PNG is big-endian
+      row[2 * x + 1] = static_cast<uint8_t>(v & 0xff);
+    }
+    png_write_row(png, row.data());
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return OkStatus();
+}
+
 }  // namespace mugshot::cli

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "mugshot/client/types.h"
 #include "mugshot/core/status.h"
 #include "mugshot/wire/codec.h"
 
@@ -23,5 +24,12 @@ StatusOr<wire::ColorImage> ReadColorImage(const std::string& path);
 // written.
 Status WriteRgbPng(const std::string& path, int width, int height,
                    const std::vector<uint8_t>& rgb);
+
+// Writes a 16-bit grey PNG of width x height: pixel v * width + u holds
+// k + 1 when it is one of result.objects[k]'s indices, else 0 (objects
+// past 65534 are left out). kInvalidArgument if an index lies outside the
+// image.
+Status WriteLabelPng(const std::string& path, uint32_t width, uint32_t height,
+                     const client::ClassifyResult& result);
 
 }  // namespace mugshot::cli

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "eval.h"
+#include "image_io.h"
 #include "seg_eval.h"
 #include "input.h"
 #include "synth.h"
@@ -535,6 +536,11 @@ struct ClassifyFlags {
   uint32_t max_objects = 0;
   bool json = false;
   bool disable_unknown = false;
+  // Each object's input point indices in the --json output.
+  bool indices = false;
+  // Folder for <input>_labels.png: 16-bit, the object's number (1 = the
+  // first listed) per pixel, 0 = none. RGB-D frames only.
+  std::string label_dir;
 };
 
 void PrintClassifyTable(const std::string& file, const mc::ClassifyResult& r) {
@@ -564,6 +570,15 @@ int ClassifyCommand(const Globals& g, const std::vector<std::string>& files,
   opts.k = cf.k;
   opts.max_objects = cf.max_objects;
   opts.disable_unknown = cf.disable_unknown;
+  opts.include_indices = cf.indices || !cf.label_dir.empty();
+  if (!cf.label_dir.empty()) {
+    std::error_code ec;
+    fs::create_directories(cf.label_dir, ec);
+    if (ec) {
+      PrintError(cf.label_dir, ec.message());
+      return kExitUsage;
+    }
+  }
 
   std::vector<InputSpec> specs;
   mugshot::wire::Intrinsics k;
@@ -597,10 +612,28 @@ int ClassifyCommand(const Globals& g, const std::vector<std::string>& files,
       if (r.status().code() == StatusCode::kUnavailable) break;
       continue;
     }
+    if (!cf.label_dir.empty()) {
+      const auto* frame = std::get_if<mc::RgbdInput>(&c->data);
+      if (frame == nullptr) {
+        PrintError(s.name, "--label-image needs an RGB-D frame, not a cluster");
+        usage_error = true;
+      } else {
+        const std::string out =
+            (fs::path(cf.label_dir) / (fs::path(s.name).stem().string() + "_labels.png"))
+                .string();
+        Status st = mugshot::cli::WriteLabelPng(out, frame->depth.width,
+                                                frame->depth.height, *r);
+        if (!st.ok()) {
+          PrintError(out, st.message());
+          usage_error = true;
+        }
+      }
+    }
     if (cf.json) {
       json objects = json::array();
       for (const mc::ObjectResult& o : r->objects) {
         objects.push_back(ObjectJson(o));
+        if (cf.indices) objects.back()["indices"] = o.indices;
       }
       json line = {{"file", s.name}, {"objects", objects}};
       if (r->plane) {
@@ -868,6 +901,12 @@ int main(int argc, char** argv) {
   cls->add_flag("--json", cf.json, "One JSON object per input per line");
   cls->add_flag("--disable-unknown", cf.disable_unknown,
                 "Always report the best label, never 'unknown'");
+  cls->add_flag("--indices", cf.indices,
+                "With --json: each object's input point indices "
+                "(frames: v * width + u), to mask it in your own images");
+  cls->add_option("--label-image", cf.label_dir,
+                  "Write DIR/<input>_labels.png per RGB-D frame: 16-bit, "
+                  "the object's number (1 = first listed) per pixel, 0 = none");
   AddInputFlags(cls, &cls_flags, true);
 
   // list

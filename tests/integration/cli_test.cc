@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -484,6 +485,56 @@ TEST_F(CliTest, ClassifiesAnRgbdImagePair) {
   // The laptop and the box stand on the floor: a plane and objects on it.
   EXPECT_TRUE(j.contains("plane")) << lines[0];
   EXPECT_FALSE(j.at("objects").empty()) << lines[0];
+}
+
+// Robot software masks each object in its own images: --indices adds the
+// input pixel indices to --json, --label-image writes a 16-bit PNG with the
+// object's number per pixel; a cluster has no image to label.
+TEST_F(CliTest, WritesEachObjectsPixelsAsIndicesAndALabelImage) {
+  MUGSHOT_REQUIRE_DATA("mosd/learn0.pcd");
+  const std::string frame = DataPath("mosd/learn0.pcd").string();
+  ProcessResult r = Cli({"add-view", "--object", "can",
+                         WriteView("can.pcd", Shape::kCylinder, 1)});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const fs::path labels = tmp_.path() / "labels";
+  r = Cli({"classify", "--json", "--indices", "--label-image", labels.string(),
+           frame});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_EQ(lines.size(), 1u) << r.out;
+  json j = json::parse(lines[0], nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << lines[0];
+  // learn0: two boxes apart on the table.
+  ASSERT_GE(j.at("objects").size(), 2u) << lines[0];
+  std::set<uint32_t> seen;
+  for (const json& o : j.at("objects")) {
+    const std::vector<uint32_t> idx = o.at("indices").get<std::vector<uint32_t>>();
+    EXPECT_EQ(idx.size(), o.at("points").get<size_t>());
+    for (uint32_t i : idx) {
+      EXPECT_LT(i, 640u * 480u);
+      EXPECT_TRUE(seen.insert(i).second) << "pixel " << i << " in two objects";
+    }
+  }
+  // The PNG header: 640 x 480, 16-bit grey.
+  std::ifstream png(labels / "learn0_labels.png", std::ios::binary);
+  ASSERT_TRUE(png.good());
+  unsigned char head[26] = {};
+  png.read(reinterpret_cast<char*>(head), sizeof(head));
+  ASSERT_EQ(png.gcount(), 26);
+  EXPECT_EQ(std::string(reinterpret_cast<char*>(head + 12), 4), "IHDR");
+  auto be32 = [&](int at) {
+    return (uint32_t(head[at]) << 24) | (uint32_t(head[at + 1]) << 16) |
+           (uint32_t(head[at + 2]) << 8) | uint32_t(head[at + 3]);
+  };
+  EXPECT_EQ(be32(16), 640u);
+  EXPECT_EQ(be32(20), 480u);
+  EXPECT_EQ(head[24], 16);  // bit depth
+  EXPECT_EQ(head[25], 0);   // grey
+
+  r = Cli({"classify", "--label-image", labels.string(), "--kind", "cluster",
+           WriteView("box.pcd", Shape::kBox, 2)});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("needs an RGB-D frame"), std::string::npos) << r.err;
 }
 
 }  // namespace
