@@ -294,7 +294,8 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       for (const int b : {x + 1 < cw ? a + 1 : -1, y + 1 < ch ? a + cw : -1}) {
         if (b < 0 || cells[b].points == 0) continue;
         Join(part, a, b);
-        if (cells[a].good && cells[b].good && !Cut(cells[a], cells[b], 1, rule)) {
+        if (cells[a].good && cells[b].good && !Cut(cells[a], cells[b], 1, rule) &&
+            !Step(cells[a], cells[b], rule)) {
           Join(piece, a, b);
         }
       }

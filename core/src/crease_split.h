@@ -41,12 +41,14 @@ struct CreaseRule {
   // over k cells, a crease does not.
   float concave_deg = 35.0f;
   float max_concave_deg = 60.0f;
-  // Cells that straddle an edge (too curved) part the good cells on their
-  // two sides; across a band of such cells the good cells are judged as
-  // neighbours, except that two nearly parallel surfaces (within
-  // parallel_deg) each more than step_m off the other's plane give no
-  // evidence: the top of a box and the top of the box it stands on, or a
-  // mug's front wall and the inside of its back wall seen over the rim.
+  // Two nearly parallel surfaces (within parallel_deg) each more than
+  // step_m off the other's plane are a step, not one surface: a box lying
+  // across the edge of another, the top of a box and the top of the box it
+  // stands on. Neighbouring cells across a step are cut; good cells across
+  // a band of edge cells (too curved; they part the good cells on their two
+  // sides) are judged as neighbours, except that a step gives no evidence
+  // there (a mug's front wall and the inside of its back wall, seen over
+  // the rim).
   float parallel_deg = 25.0f;
   float step_m = 0.01f;
   // A piece is an object of its own only with at least this share of its
