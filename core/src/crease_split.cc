@@ -187,21 +187,14 @@ Cloud::Ptr PointsOf(const Cloud& scene, const std::vector<int>& idx) {
   return c;
 }
 
-double MeanRange(const Cloud& c) {
-  double sum = 0;
-  for (const Point& p : c) sum += p.getVector3fMap().norm();
-  return c.empty() ? 0.0 : sum / static_cast<double>(c.size());
-}
-
-// Whether two pieces look like the front wall and the inside of one hollow
-// object.
+// Whether either piece is hollow towards the sensor: a hollow object's
+// inside, beside its front wall.
 bool Halves(const Cloud& scene, const std::vector<int>& a,
             const std::vector<int>& b, const PlaneFrame2D& plane,
             const CreaseRule& rule) {
   Cloud::Ptr ca = PointsOf(scene, a), cb = PointsOf(scene, b);
-  if (MeanRange(*ca) > MeanRange(*cb)) std::swap(ca, cb);  // ca nearer
-  return ConcavityTowardSensor(*cb, plane.n) >= rule.min_hollow &&
-         ConcavityTowardSensor(*ca, plane.n) <= rule.max_front_concavity;
+  return ConcavityTowardSensor(*cb, plane.n) >= rule.min_hollow ||
+         ConcavityTowardSensor(*ca, plane.n) >= rule.min_hollow;
 }
 
 // Whether piece p (points idx) is an object apart from its part's largest
@@ -220,10 +213,8 @@ bool Separate(const Cloud& scene, const std::vector<int>& idx,
   if (!(smaller > 0)) return false;
   if (Area(Clip(a, b)) < rule.max_footprint_overlap * smaller) {
     // Side by side, each standing on the table: a handle or a teddy's arm
-    // beside its body does not reach down to it. Nor are they a hollow
-    // object's two walls: the nearer convex (its outer front wall), the
-    // farther hollow towards the sensor (the inside of its back wall), as
-    // a mug or a bowl seen from above (scene_refine.h's halves rule).
+    // beside its body does not reach down to it. Nor is either hollow: the
+    // inside of a mug or a bowl seen from above, beside its outer wall.
     if (HeightQuantile(scene, idx, plane, 0.05) >= rule.min_stack_height_m ||
         HeightQuantile(scene, host_idx, plane, 0.05) >= rule.min_stack_height_m) {
       return false;

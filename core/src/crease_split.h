@@ -71,12 +71,12 @@ struct CreaseRule {
   float support_deg = 20.0f;
   float support_band_m = 0.02f;
   float min_support_share = 0.1f;
-  // Side-by-side pieces that are a hollow object's walls stay one object:
-  // the farther hollow towards the sensor (internal::ConcavityTowardSensor
-  // at least min_hollow, scene_refine.h's HalvesRule::min_concavity), the
-  // nearer not (at most max_front_concavity).
+  // Side-by-side pieces of which one is hollow towards the sensor
+  // (internal::ConcavityTowardSensor at least min_hollow, scene_refine.h's
+  // HalvesRule::min_concavity) stay one object: a mug's or a bowl's inside
+  // beside its outer wall, seen from above. A hollow object touching a box
+  // then stays joined with it; two solid objects part.
   float min_hollow = 0.03f;
-  float max_front_concavity = 0.01f;
 };
 
 // Returns the clusters with every one split along its creases (each piece

@@ -74,6 +74,9 @@ constexpr float kMaxNoiseToleranceM = 0.03f;
 // Two clusters standing on the same footprint (convex hulls on the plane
 // overlapping by half the smaller one) are one object.
 constexpr float kFootprintMergeOverlap = 0.5f;
+// A footprint overlap no two clusters reach: MergeFootprintOverlaps then
+// merges only by its halves rule.
+constexpr float kNeverFootprintMerge = 2.0f;
 
 // The two halves of a mug seen from above (internal::HalvesRule): their
 // footprints within one cluster tolerance.
@@ -2088,8 +2091,18 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
           static_cast<std::size_t>(std::max(1, options.threads)));
       internal::CreaseRule creases;
       creases.min_points = scaled.min_cluster_points;
+      const std::size_t before = r->objects.size();
       r->objects = internal::SplitAtCreases(scene, std::move(r->objects),
                                             r->plane.coefficients, creases);
+      if (r->objects.size() > before) {
+        // A hollow object's front wall and inside may part at the rim; the
+        // halves rule (not the footprint overlap, which would undo every
+        // stack) puts them back together.
+        r->objects = internal::MergeFootprintOverlaps(
+            std::move(r->objects), r->plane.coefficients,
+            kNeverFootprintMerge, Halves(options), {},
+            static_cast<std::size_t>(std::max(1, options.threads)));
+      }
       r->objects = internal::JoinOccludedParts(scene, std::move(r->objects),
                                                internal::OcclusionRule{});
       if (!r->objects.empty()) return r;
