@@ -80,8 +80,9 @@ case "$scenario" in
     # (two boxes apart, stacked boxes, occluded boxes, five cylinders,
     # mixed clutter), segmented by the server, beside PCL's Euclidean
     # clusters and LCCP in the same run. 15 of 16 objects covered here at
-    # IoU >= 0.5 and mean IoU 0.90 (learn25's occluded box is split); the
-    # bars are a regression guard below that, not the issue's targets.
+    # IoU >= 0.5 and mean IoU 0.90 (learn25's box lying across another
+    # comes back joined with it); the bars are a regression guard below
+    # that, not the issue's targets.
     # Classify needs an object in the database: any view does.
     data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}/mosd"
     if [ ! -d "$data" ]; then echo "SKIP: sensor data not found: $data"; exit 77; fi
