@@ -6,16 +6,14 @@
 #include "crease_split.h"
 
 #include <gtest/gtest.h>
-#include <pcl/common/io.h>
-#include <pcl/io/pcd_io.h>
 
-#include <cmath>
 #include <cstdio>
 #include <map>
 #include <set>
 #include <vector>
 
 #include "mugshot/core/segmentation.h"
+#include "mosd_frame.h"
 #include "pinhole_frame.h"
 #include "test_data.h"
 
@@ -52,36 +50,15 @@ SceneSegmentation SplitBoxes(const PinholeFrame& frame) {
 // box's sides parts them. Each object's best IoU with a returned object.
 TEST(CreaseSplitDataTest, StackedBoxesOnARealFrameAreTwoObjects) {
   MUGSHOT_REQUIRE_DATA("mosd/learn17.pcd");
-  pcl::PointCloud<pcl::PointXYZRGBL> labelled;
-  ASSERT_EQ(pcl::io::loadPCDFile(
-                testing::DataPath("mosd/learn17.pcd").string(), labelled),
-            0);
-  Cloud scene;
-  pcl::copyPointCloud(labelled, scene);
-  auto seg = SegmentScene(scene, SegmentationOptions{});
+  testing::MosdFrame frame;
+  ASSERT_TRUE(testing::LoadMosdFrame(testing::DataPath("mosd/learn17.pcd"), &frame));
+  auto seg = SegmentScene(frame.scene, SegmentationOptions{});
   ASSERT_TRUE(seg.ok()) << seg.status();
-  std::map<int, std::set<int>> truth;
-  for (std::size_t i = 0; i < labelled.size(); ++i) {
-    const auto& p = labelled[i];
-    if (std::isfinite(p.z) && p.label >= 20) {
-      truth[p.label / 10].insert(static_cast<int>(i));
-    }
-  }
-  ASSERT_EQ(truth.size(), 2u);
+  ASSERT_EQ(frame.objects.size(), 2u);
   std::set<int> matched;
-  for (const auto& [id, points] : truth) {
-    double best = 0;
+  for (const auto& [id, points] : frame.objects) {
     int best_object = -1;
-    for (std::size_t o = 0; o < seg->objects.size(); ++o) {
-      int inter = 0;
-      for (int i : seg->objects[o].indices) inter += points.count(i);
-      const double iou = double(inter) / (points.size() +
-                                          seg->objects[o].indices.size() - inter);
-      if (iou > best) {
-        best = iou;
-        best_object = static_cast<int>(o);
-      }
-    }
+    const double best = testing::BestIou(points, seg->objects, &best_object);
     std::printf("[figure] learn17 object %d: best IoU %.3f\n", id, best);
     EXPECT_GE(best, 0.85) << "object " << id;
     matched.insert(best_object);

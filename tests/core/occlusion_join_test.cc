@@ -5,16 +5,12 @@
 #include "occlusion_join.h"
 
 #include <gtest/gtest.h>
-#include <pcl/common/io.h>
-#include <pcl/io/pcd_io.h>
 
-#include <cmath>
 #include <cstdio>
-#include <map>
-#include <set>
 #include <vector>
 
 #include "mugshot/core/segmentation.h"
+#include "mosd_frame.h"
 #include "pinhole_frame.h"
 #include "test_data.h"
 
@@ -36,29 +32,13 @@ ObjectCluster ClusterOf(const Cloud& scene, std::vector<int> idx) {
 // IoU about 0.56); with it, as one.
 TEST(OcclusionJoinDataTest, BoxBehindACylinderIsOneObject) {
   MUGSHOT_REQUIRE_DATA("mosd/more/learn30.pcd");
-  pcl::PointCloud<pcl::PointXYZRGBL> labelled;
-  ASSERT_EQ(pcl::io::loadPCDFile(
-                testing::DataPath("mosd/more/learn30.pcd").string(), labelled),
-            0);
-  Cloud scene;
-  pcl::copyPointCloud(labelled, scene);
-  auto seg = SegmentScene(scene, SegmentationOptions{});
+  testing::MosdFrame frame;
+  ASSERT_TRUE(testing::LoadMosdFrame(testing::DataPath("mosd/more/learn30.pcd"), &frame));
+  auto seg = SegmentScene(frame.scene, SegmentationOptions{});
   ASSERT_TRUE(seg.ok()) << seg.status();
-  std::map<int, std::set<int>> truth;
-  for (std::size_t i = 0; i < labelled.size(); ++i) {
-    const auto& p = labelled[i];
-    if (std::isfinite(p.z) && p.label >= 20) {
-      truth[p.label / 10].insert(static_cast<int>(i));
-    }
-  }
-  ASSERT_EQ(truth.size(), 2u);
-  for (const auto& [id, points] : truth) {
-    double best = 0;
-    for (const ObjectCluster& o : seg->objects) {
-      int inter = 0;
-      for (int i : o.indices) inter += points.count(i);
-      best = std::max(best, double(inter) / (points.size() + o.indices.size() - inter));
-    }
+  ASSERT_EQ(frame.objects.size(), 2u);
+  for (const auto& [id, points] : frame.objects) {
+    const double best = testing::BestIou(points, seg->objects);
     std::printf("[figure] learn30 object %d: best IoU %.3f\n", id, best);
     EXPECT_GE(best, 0.85) << "object " << id;
   }
