@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <memory>
 #include <vector>
@@ -266,36 +267,53 @@ StatusOr<wire::ColorImage> ReadColorImage(const std::string& path) {
   }
 }
 
+namespace {
+
+// Writes a PNG of one row at a time: row(y, bytes) fills row y.
+Status WritePng(const std::string& path, uint32_t width, uint32_t height,
+                int bit_depth, int color_type, size_t row_bytes,
+                const std::function<void(uint32_t, png_bytep)>& row) {
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(
+      std::fopen(path.c_str(), "wb"), &std::fclose);
+  if (!f) return InternalError(std::strerror(errno));
+  std::string error;
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error,
+                                            PngError, PngWarning);
+  if (png == nullptr) return InternalError("png_create_write_struct failed");
+  png_infop info = png_create_info_struct(png);
+  std::vector<uint8_t> bytes(row_bytes);
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return InternalError(error);
+  }
+  png_init_io(png, f.get());
+  png_set_IHDR(png, info, width, height, bit_depth, color_type,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (uint32_t y = 0; y < height; ++y) {
+    row(y, bytes.data());
+    png_write_row(png, bytes.data());
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return OkStatus();
+}
+
+}  // namespace
+
 Status WriteRgbPng(const std::string& path, int width, int height,
                    const std::vector<uint8_t>& rgb) {
   if (width <= 0 || height <= 0 ||
       rgb.size() != static_cast<size_t>(width) * height * 3) {
     return InvalidArgumentError("image size does not match its pixels");
   }
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(
-      std::fopen(path.c_str(), "wb"), &std::fclose);
-  if (!f) return InternalError(path + ": " + std::strerror(errno));
-  std::string error;
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error,
-                                            PngError, PngWarning);
-  if (png == nullptr) return InternalError("png_create_write_struct failed");
-  png_infop info = png_create_info_struct(png);
-  if (setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    return InternalError(path + ": " + error);
-  }
-  png_init_io(png, f.get());
-  png_set_IHDR(png, info, static_cast<png_uint_32>(width),
-               static_cast<png_uint_32>(height), 8, PNG_COLOR_TYPE_RGB,
-               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
-               PNG_FILTER_TYPE_DEFAULT);
-  png_write_info(png, info);
-  for (int y = 0; y < height; ++y) {
-    png_write_row(png, const_cast<png_bytep>(rgb.data() + 3 * static_cast<size_t>(width) * y));
-  }
-  png_write_end(png, nullptr);
-  png_destroy_write_struct(&png, &info);
-  return OkStatus();
+  const size_t stride = 3 * static_cast<size_t>(width);
+  return WritePng(path, static_cast<uint32_t>(width),
+                  static_cast<uint32_t>(height), 8, PNG_COLOR_TYPE_RGB, stride,
+                  [&](uint32_t y, png_bytep out) {
+                    std::memcpy(out, rgb.data() + stride * y, stride);
+                  });
 }
 
 Status WriteLabelPng(const std::string& path, uint32_t width, uint32_t height,
@@ -309,35 +327,15 @@ Status WriteLabelPng(const std::string& path, uint32_t width, uint32_t height,
       labels[i] = static_cast<uint16_t>(k + 1);
     }
   }
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(
-      std::fopen(path.c_str(), "wb"), &std::fclose);
-  if (!f) return InternalError(std::strerror(errno));
-  std::string error;
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error,
-                                            PngError, PngWarning);
-  if (png == nullptr) return InternalError("png_create_write_struct failed");
-  png_infop info = png_create_info_struct(png);
-  std::vector<uint8_t> row(2 * static_cast<size_t>(width));
-  if (setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    return InternalError(error);
-  }
-  png_init_io(png, f.get());
-  png_set_IHDR(png, info, width, height, 16, PNG_COLOR_TYPE_GRAY,
-               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
-               PNG_FILTER_TYPE_DEFAULT);
-  png_write_info(png, info);
-  for (uint32_t y = 0; y < height; ++y) {
-    for (uint32_t x = 0; x < width; ++x) {
-      const uint16_t v = labels[static_cast<size_t>(y) * width + x];
-      row[2 * x] = static_cast<uint8_t>(v >> 8);  // PNG is big-endian
-      row[2 * x + 1] = static_cast<uint8_t>(v & 0xff);
-    }
-    png_write_row(png, row.data());
-  }
-  png_write_end(png, nullptr);
-  png_destroy_write_struct(&png, &info);
-  return OkStatus();
+  return WritePng(path, width, height, 16, PNG_COLOR_TYPE_GRAY,
+                  2 * static_cast<size_t>(width),
+                  [&](uint32_t y, png_bytep out) {
+                    for (uint32_t x = 0; x < width; ++x) {
+                      const uint16_t v = labels[static_cast<size_t>(y) * width + x];
+                      out[2 * x] = static_cast<uint8_t>(v >> 8);  // big-endian
+                      out[2 * x + 1] = static_cast<uint8_t>(v & 0xff);
+                    }
+                  });
 }
 
 }  // namespace mugshot::cli

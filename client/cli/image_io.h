@@ -21,7 +21,7 @@ StatusOr<wire::ColorImage> ReadColorImage(const std::string& path);
 
 // Writes 8-bit RGB (3 bytes per pixel, row-major) as a PNG file.
 // kInvalidArgument if the sizes disagree, kInternal if the file cannot be
-// written.
+// written (the message does not repeat the path).
 Status WriteRgbPng(const std::string& path, int width, int height,
                    const std::vector<uint8_t>& rgb);
 

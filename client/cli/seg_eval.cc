@@ -308,7 +308,7 @@ int RunSegmentationEval(const EvalFlags& flags) {
       const std::string pic =
           (report / "frames" / (file.stem().string() + ".png")).string();
       Status st = WriteFramePicture(pic, *frame, segments, score);
-      if (!st.ok()) std::cerr << "mugshot: eval: " << st.ToString() << "\n";
+      if (!st.ok()) std::cerr << "mugshot: eval: " << pic << ": " << st.message() << "\n";
     }
     std::string line = name + ": mugshotd " + std::to_string(score.covered()) +
                        "/" + std::to_string(score.objects.size()) + " IoU " +

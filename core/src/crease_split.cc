@@ -75,18 +75,6 @@ bool Step(const Cell& a, const Cell& b, const CreaseRule& rule) {
          std::abs(b.normal.dot(d)) > rule.step_m;
 }
 
-ObjectCluster MakeCluster(const Cloud& scene, std::vector<int> indices) {
-  std::sort(indices.begin(), indices.end());
-  ObjectCluster c;
-  c.cloud.reset(new Cloud);
-  c.cloud->reserve(indices.size());
-  for (int i : indices) {
-    if (Finite(scene[i])) c.cloud->push_back(scene[i]);
-  }
-  c.indices = std::move(indices);
-  return c;
-}
-
 // The supporting plane: unit normal towards the sensor, offset, and an
 // in-plane basis for footprints.
 struct PlaneFrame2D {
@@ -470,7 +458,7 @@ std::vector<ObjectCluster> SplitAtCreases(const Cloud& scene,
       out.push_back(std::move(o));
       continue;
     }
-    for (std::vector<int>& p : pieces) out.push_back(MakeCluster(scene, std::move(p)));
+    for (std::vector<int>& p : pieces) out.push_back(ClusterFromIndices(scene, std::move(p)));
   }
   std::stable_sort(out.begin(), out.end(),
                    [](const ObjectCluster& a, const ObjectCluster& b) {

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <numeric>
 
+#include "scene_refine.h"
+
 namespace mugshot {
 namespace internal {
 namespace {
@@ -221,13 +223,8 @@ std::vector<ObjectCluster> JoinOccludedParts(const Cloud& scene,
   }
   for (std::size_t c = k; c < order.size(); ++c) out.push_back(std::move(objects[order[c]]));
   for (ObjectCluster& o : out) {
-    std::sort(o.indices.begin(), o.indices.end());
-    Cloud::Ptr cloud(new Cloud);
-    cloud->reserve(o.indices.size());
-    for (int i : o.indices) {
-      if (Finite(scene[i])) cloud->push_back(scene[i]);
-    }
-    o.cloud = cloud;
+    std::vector<int> indices = std::move(o.indices);
+    o = ClusterFromIndices(scene, std::move(indices));
   }
   std::stable_sort(out.begin(), out.end(), [](const ObjectCluster& a, const ObjectCluster& b) {
     return a.indices.size() > b.indices.size();

@@ -603,5 +603,20 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   return out;
 }
 
+ObjectCluster ClusterFromIndices(const Cloud& scene, std::vector<int> indices) {
+  std::sort(indices.begin(), indices.end());
+  ObjectCluster c;
+  c.cloud.reset(new Cloud);
+  c.cloud->reserve(indices.size());
+  for (int i : indices) {
+    const Point& p = scene[i];
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+      c.cloud->push_back(p);
+    }
+  }
+  c.indices = std::move(indices);
+  return c;
+}
+
 }  // namespace internal
 }  // namespace mugshot

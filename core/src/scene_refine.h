@@ -131,6 +131,10 @@ struct Fragments {
   size_t first = std::numeric_limits<size_t>::max();
   size_t min_group_points = 0;
 };
+// The cluster of `indices` (positions in `scene`): indices sorted, and its
+// finite points in that order.
+ObjectCluster ClusterFromIndices(const Cloud& scene, std::vector<int> indices);
+
 // threads: the per-cluster measurements (footprint hull, height, sight
 // line, concavity) run on up to that many threads (internal::ParallelFor);
 // the result is the same for any count.
