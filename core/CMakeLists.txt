@@ -12,6 +12,7 @@ add_library(mugshot_core
   src/classifier.cc
   src/pipeline.cc
   src/cluster_filter.cc
+  src/flying_pixels.cc
   src/crease_split.cc
   src/occlusion_join.cc
   src/view_folds.cc

@@ -1,5 +1,7 @@
 #include "cluster_filter.h"
 
+#include "flying_pixels.h"
+
 #include <Eigen/Core>
 
 #include "mugshot/core/segmentation.h"
@@ -169,8 +171,16 @@ namespace mugshot {
 Cloud::Ptr DropBackground(const Cloud& cluster,
                          const SegmentationOptions& options,
                          std::vector<int>* indices) {
+  // Flying pixels go first: their trail is what joins the object to the
+  // background behind it.
+  const std::vector<int> surface = internal::WithoutFlyingPixels(
+      cluster, 0.5f * options.cluster_tolerance_m);
+  Cloud on_surface;
+  on_surface.reserve(surface.size());
+  for (int i : surface) on_surface.push_back(cluster[i]);
   std::vector<int> keep =
-      internal::WithoutBackground(cluster, options.cluster_tolerance_m);
+      internal::WithoutBackground(on_surface, options.cluster_tolerance_m);
+  for (int& i : keep) i = surface[i];
   auto out = std::make_shared<Cloud>();
   out->reserve(keep.size());
   for (int i : keep) out->push_back(cluster[i]);

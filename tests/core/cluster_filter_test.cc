@@ -62,11 +62,17 @@ TEST(ClusterFilterTest, KeepsPartsBesideOrInFrontOfTheSurface) {
   Cloud c;
   AddCap(&c, 0.0f, 0.0f, 0.7f);
   const std::size_t bowl = c.size();
-  for (float u = -0.02f; u <= 0.02f; u += 0.002f) {
-    c.push_back(P(u, 0.06f, 0.68f));
+  // Both parts are surfaces sampled as densely as the bowl (1 mm), so the
+  // flying-pixel filter keeps them.
+  for (float u = -0.02f; u <= 0.02f; u += 0.001f) {
+    for (float v = 0.055f; v <= 0.065f; v += 0.001f) c.push_back(P(u, v, 0.68f));
   }
   // A blob beside it at the same range, as in a kitchen cluster.
-  for (float u = 0.0f; u < 0.01f; u += 0.002f) c.push_back(P(0.1f + u, 0.0f, 0.7f));
+  for (float u = 0.0f; u < 0.01f; u += 0.001f) {
+    for (float v = 0.0f; v < 0.01f; v += 0.001f) {
+      c.push_back(P(0.1f + u, v, 0.7f));
+    }
+  }
   EXPECT_EQ(DropBackground(c, SegmentationOptions())->size(), c.size());
   // Moved behind the bowl's farthest point, the base is background.
   for (std::size_t i = bowl; i < c.size(); ++i) c[i].z += 0.2f;

@@ -21,6 +21,7 @@
 #include "mugshot/core/descriptors.h"
 #include "mugshot/core/metrics.h"
 #include "mugshot/core/pipeline.h"
+#include "mugshot/core/segmentation.h"
 #include "scene_results.h"
 #include "test_data.h"
 
@@ -237,11 +238,17 @@ TEST(KitchenRecognitionTest, RecognizeClusterAgreesWithClassify) {
   auto direct = set.Classify((*desc)[0], opt.classify);
   ASSERT_TRUE(direct.ok());
   EXPECT_EQ(o.recognition.label, direct->label);
-  EXPECT_EQ(o.indices.size(), views[0].cloud->size());
+  // The object is the cluster without its flying pixels (a few of the
+  // tutorial's points, at its silhouette).
+  std::vector<int> kept;
+  DropBackground(*views[0].cloud, opt.segmentation, &kept);
+  EXPECT_EQ(o.indices, kept);
+  EXPECT_GE(o.indices.size(), views[0].cloud->size() * 99 / 100);
   EXPECT_FALSE(r->plane.has_value());
   // The boxes enclose the points and agree with the descriptor geometry
   // (min-area rectangle extents do not depend on the in-plane frame).
-  for (const auto& p : *views[0].cloud) {
+  for (int i : kept) {
+    const auto& p = (*views[0].cloud)[i];
     EXPECT_TRUE((p.getVector3fMap().array() >= o.camera_box.min.array() - 1e-6f).all());
     EXPECT_TRUE((p.getVector3fMap().array() <= o.camera_box.max.array() + 1e-6f).all());
   }

@@ -72,9 +72,13 @@ StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene,
                                          const SegmentationOptions& options);
 
 // A pre-segmented cluster (a mask, a crop, another program's segmentation)
-// without the background behind it: the points of its connected
-// components (joined within options.cluster_tolerance_m, the scene
-// segmentation's own join distance) but those lying wholly behind its
+// without its flying pixels and the background behind it. First the
+// points far sparser than the cluster's median neighbourhood go
+// (internal::WithoutFlyingPixels in flying_pixels.h, cells of half
+// options.cluster_tolerance_m): the mixed depths a sensor returns at a
+// silhouette, which trail behind the object. Then the points of its
+// connected components (joined within options.cluster_tolerance_m, the
+// scene segmentation's own join distance) but those lying wholly behind its
 // largest one (internal::WithoutBackground in cluster_filter.h). Real masks
 // bleed across the silhouette onto the wall or table behind it, and those
 // points would otherwise set the object's size and shape. Returns the kept
