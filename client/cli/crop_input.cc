@@ -4,7 +4,15 @@
 #include <cctype>
 #include <cmath>
 #include <fstream>
+#include <memory>
+#include <optional>
 #include <sstream>
+
+#include <pcl/ModelCoefficients.h>
+#include <pcl/point_types.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/segmentation/sac_segmentation.h>
 
 #include "image_io.h"
 
@@ -37,6 +45,80 @@ StatusOr<std::pair<int, int>> ReadLoc(const std::string& path) {
                                 text + "'");
   }
   return std::pair<int, int>(static_cast<int>(x), static_cast<int>(y));
+}
+
+// The plane the object stands on, from the crop's pixels outside the mask.
+// RANSAC (PCL's, fixed seed) takes up to kMaxPlanes planes in turn, each
+// from what the previous left; the first one that holds
+// kMinPlaneShare of those pixels, has the object above it (its lowest 5 %
+// of points no more than kBelowM under it) and under it (its lowest 2 %
+// within kStandsOnM of it) is the support. A wall behind the object has it
+// in front, not on top, and fails the last test.
+constexpr int kMaxPlanes = 3;
+constexpr std::size_t kMaxPlanePoints = 20000;
+constexpr std::size_t kMinPlanePoints = 50;
+constexpr double kMinPlaneShare = 0.2;
+constexpr float kPlaneInlierM = 0.01f;
+constexpr float kBelowM = 0.01f;
+constexpr float kStandsOnM = 0.05f;
+
+float Quantile(std::vector<float> v, double q) {
+  const std::size_t k = std::min(v.size() - 1, std::size_t(q * v.size()));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+std::optional<std::array<float, 4>> SupportPlane(
+    pcl::PointCloud<pcl::PointXYZ>::Ptr around, const wire::Points& object) {
+  if (object.size() == 0) return std::nullopt;
+  const std::size_t total = around->size();
+  for (int attempt = 0; attempt < kMaxPlanes; ++attempt) {
+    if (around->size() < kMinPlanePoints ||
+        double(around->size()) < kMinPlaneShare * total) {
+      return std::nullopt;
+    }
+    pcl::SACSegmentation<pcl::PointXYZ> sac;
+    sac.setOptimizeCoefficients(true);
+    sac.setModelType(pcl::SACMODEL_PLANE);
+    sac.setMethodType(pcl::SAC_RANSAC);
+    sac.setMaxIterations(200);
+    sac.setDistanceThreshold(kPlaneInlierM);
+    sac.setInputCloud(around);
+    pcl::PointIndices inliers;
+    pcl::ModelCoefficients coef;
+    sac.segment(inliers, coef);
+    if (inliers.indices.size() < kMinPlanePoints ||
+        double(inliers.indices.size()) < kMinPlaneShare * total ||
+        coef.values.size() != 4) {
+      return std::nullopt;
+    }
+    std::array<float, 4> plane{coef.values[0], coef.values[1], coef.values[2],
+                               coef.values[3]};
+    const float norm = std::sqrt(plane[0] * plane[0] + plane[1] * plane[1] +
+                                 plane[2] * plane[2]);
+    if (!(norm > 0.0f) || !std::isfinite(norm)) return std::nullopt;
+    // Oriented so that the sensor (the origin) is above: d > 0.
+    const float sign = plane[3] < 0.0f ? -1.0f : 1.0f;
+    for (float& c : plane) c *= sign / norm;
+    std::vector<float> height(object.size());
+    for (std::size_t i = 0; i < object.size(); ++i) {
+      const float* p = &object.xyz[3 * i];
+      height[i] = plane[0] * p[0] + plane[1] * p[1] + plane[2] * p[2] + plane[3];
+    }
+    if (Quantile(height, 0.05) >= -kBelowM &&
+        Quantile(height, 0.02) <= kStandsOnM) {
+      return plane;
+    }
+    // Try what this plane left.
+    std::vector<char> in(around->size(), 0);
+    for (int i : inliers.indices) in[static_cast<std::size_t>(i)] = 1;
+    auto rest = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+    for (std::size_t i = 0; i < around->size(); ++i) {
+      if (!in[i]) rest->push_back((*around)[i]);
+    }
+    around = rest;
+  }
+  return std::nullopt;
 }
 
 }  // namespace
@@ -102,18 +184,27 @@ StatusOr<client::CloudInput> LoadCropView(
   }
   client::ClusterInput c;
   c.quantum_m = options.quantum_m;
+  auto around = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  // Every step-th pixel outside the mask, so that the plane fit's cost is
+  // bounded whatever the crop's size.
+  const std::size_t step = std::max<std::size_t>(
+      1, static_cast<std::size_t>(std::ceil(
+             std::sqrt(double(w) * h / double(kMaxPlanePoints)))));
   for (uint32_t i = 0; i < h; ++i) {
     for (uint32_t j = 0; j < w; ++j) {
       const std::size_t p = std::size_t(i) * w + j;
       const uint16_t d = depth->data[p];
+      if (d == 0) continue;
+      const float z = float(d) * options.depth_unit_m;
+      const float x = (float(j) + float(x0) - intrinsics.cx) * z / intrinsics.fx;
+      const float y = (float(i) + float(y0) - intrinsics.cy) * z / intrinsics.fy;
       // A grey mask arrives expanded to RGB: any channel set is the object.
       const uint8_t* m = &mask->rgb[3 * p];
-      if (d == 0 || (m[0] | m[1] | m[2]) == 0) continue;
-      const float z = float(d) * options.depth_unit_m;
-      c.points.xyz.insert(
-          c.points.xyz.end(),
-          {(float(j) + float(x0) - intrinsics.cx) * z / intrinsics.fx,
-           (float(i) + float(y0) - intrinsics.cy) * z / intrinsics.fy, z});
+      if ((m[0] | m[1] | m[2]) == 0) {
+        if (i % step == 0 && j % step == 0) around->push_back({x, y, z});
+        continue;
+      }
+      c.points.xyz.insert(c.points.xyz.end(), {x, y, z});
       const uint8_t* rgb = &color->rgb[3 * p];
       c.points.rgb.insert(c.points.rgb.end(), {rgb[0], rgb[1], rgb[2]});
     }
@@ -122,6 +213,7 @@ StatusOr<client::CloudInput> LoadCropView(
     return InvalidArgumentError(mask_path +
                                 ": no masked pixel has a depth return");
   }
+  c.plane = SupportPlane(around, c.points);
   in.data = std::move(c);
   in.kind = client::CloudKind::kCluster;
   return in;

@@ -30,7 +30,13 @@ bool IsCropFile(const std::string& path);
 
 // Loads the crop view whose colour file is `crop_path`.
 //   kind kCluster or kAuto: the masked pixels with depth, as a packed cluster
-//     (kind kCluster): the object as its mask segments it.
+//     (kind kCluster): the object as its mask segments it. The pixels
+//     outside the mask give the plane it stands on, sent with the cluster
+//     (ClusterInput::plane) so that its height is measured above it: RANSAC
+//     on up to 20000 of them, the first of up to 3 planes that holds a fifth
+//     of them, has the object above it and its lowest points within 5 cm
+//     (a wall behind the object has it in front, not on top). No such plane
+//     (a crop of the object alone): no plane is sent.
 //   kind kScene: the whole crop as a small RGB-D frame (kind kScene), so the
 //     server segments the object from the surface around it itself.
 // depth_unit_m, encodings and quantum_m come from `options`.

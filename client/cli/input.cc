@@ -514,6 +514,9 @@ bool IsCloudFile(const std::string& path) {
 StatusOr<client::CloudInput> LoadCloudFile(
     const std::string& path, const client::PclAdapterOptions& options) {
   MUGSHOT_RETURN_IF_ERROR(CheckReadable(path));
+  // PCL's console would only repeat our messages less clearly (and its
+  // RANSAC warns of every degenerate sample the crop's plane fit draws).
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   if (IsCropFile(path)) {
     return LoadCropView(path, kCropDatasetIntrinsics, options);
   }
@@ -521,11 +524,9 @@ StatusOr<client::CloudInput> LoadCloudFile(
   if (ext != "pcd" && ext != "ply") {
     return InvalidArgumentError("not a .pcd, .ply or <view>_crop.png file");
   }
-  // Our own messages name the file and the reason; PCL's console would only
-  // repeat them less clearly.
+  // Our own messages name the file and the reason.
   MUGSHOT_RETURN_IF_ERROR(ext == "pcd" ? CheckPcdHeader(path)
                                        : CheckPlyHeader(path));
-  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   pcl::PCLPointCloud2 blob;
   pcl::PointCloud<pcl::PointXYZRGB> cloud;
   try {

@@ -55,7 +55,8 @@ constexpr const char* kFooter = R"(Inputs:
   (16-bit, mm), <view>_maskcrop.png and <view>_loc.txt ("x0,y0", the crop's
   corner in the 640x480 frame), as the Washington RGB-D Object Dataset keeps
   its views (intrinsics: its Kinect's, f = 570.3, centre 320,240): the masked
-  object is sent as a cluster, or with --kind scene the whole crop as a frame
+  object is sent as a cluster, with the plane it stands on when the pixels
+  around the mask show one, or with --kind scene the whole crop as a frame
   that the server segments.
   An RGB-D image pair is given with
     --depth-image D.png|D.tiff   16-bit depth counts (0 = no return)

@@ -71,6 +71,13 @@ constexpr double kMinGeometryScale = 1.0;
 constexpr double kMinColorScale = 0.02;
 constexpr double kMinVfhScale = 1e-6;
 constexpr float kGeometryWeights[3] = {2.0f, 1.0f, 1.0f};
+// A footprint seen from one side is measured only as far as it is visible:
+// a ball's visible footprint is r (1 + sin e) deep along the line of sight
+// at elevation e, from r side-on to 2r from above. Two views of one object
+// from unknown elevations then differ by about this share of the extent
+// (the spread of a uniform r..2r, times sqrt 2 for the pair); the height
+// above the plane is seen from every elevation.
+constexpr float kFootprintVisibilityShare = 0.2f;
 
 float NoiseMm(float range_m) {
   const float z = std::max(range_m, 0.4f) - 0.4f;
@@ -518,8 +525,12 @@ struct ModelSet::Impl {
     const float nm = NoiseMm(m.descriptor.range_m);
     const Spread& sp = spreads.objects.at(m.object);
     double num = 0.0, den = 0.0;
+    const float extent[3] = {0.0f, 1000.0f * std::max(gq.major_m, gm.major_m),
+                             1000.0f * std::max(gq.minor_m, gm.minor_m)};
     for (int d = 0; d < 3; ++d) {
-      const double var = nq * nq + nm * nm + sp.mm[d] * sp.mm[d];
+      const double hidden = gq.plane_known ? kFootprintVisibilityShare * extent[d] : 0.0;
+      const double var =
+          nq * nq + nm * nm + sp.mm[d] * sp.mm[d] + hidden * hidden;
       num += kGeometryWeights[d] * diff[d] * diff[d] / var;
       den += kGeometryWeights[d];
     }

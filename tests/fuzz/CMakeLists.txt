@@ -76,7 +76,7 @@ foreach(_ext pcd ply)
             ${_cli}/image_io.cc
     INCLUDES ${_cli} ${CMAKE_SOURCE_DIR}/client/include
     DEFINES MUGSHOT_FUZZ_EXT="${_ext}"
-    LIBS mugshot::wire pcl_io pcl_common PkgConfig::PNG PkgConfig::TIFF
+    LIBS mugshot::wire pcl_io pcl_segmentation pcl_sample_consensus pcl_common PkgConfig::PNG PkgConfig::TIFF
          PkgConfig::TURBOJPEG)
 endforeach()
 

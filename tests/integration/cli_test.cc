@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -619,6 +620,55 @@ TEST_F(CliTest, ClassifiesObjectCropsAsClustersAndAsScenes) {
   EXPECT_TRUE(Contains(r.err, "_loc.txt")) << r.err;
   EXPECT_EQ(ListCounts(), (std::map<std::string, int>{{"apple_2", 10},
                                                       {"ball_2", 10}}));
+}
+
+TEST_F(CliTest, CropClustersStandOnTheirPlaneAtEveryElevation) {
+  MUGSHOT_REQUIRE_DATA("wrgbd");
+  // One view stored so that the server classifies; what is checked is the
+  // geometry the crop's plane gives.
+  ASSERT_EQ(Cli({"add-view", "--object", "ball_2",
+                 CropViews("ball_2", 1).front().string()})
+                .exit_code,
+            0)
+      << server_.log();
+  std::map<int, std::vector<double>> height;  // by sequence
+  std::map<int, std::vector<double>> tilt;    // plane normal from the view axis
+  for (int seq : {1, 4}) {
+    std::vector<std::string> args = {"classify", "--json", "--kind", "cluster",
+                                     "--disable-unknown"};
+    const std::vector<fs::path> views = CropViews("ball_2", seq);
+    ASSERT_GE(views.size(), 20u);
+    for (size_t i = 0; i < 20; i += 4) args.push_back(views[i].string());
+    ProcessResult r = Cli(args);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    for (const std::string& line : Lines(r.out)) {
+      json j = json::parse(line, nullptr, false);
+      ASSERT_FALSE(j.is_discarded()) << line;
+      ASSERT_TRUE(j.contains("plane")) << line;
+      const std::vector<double> n = j.at("plane").get<std::vector<double>>();
+      ASSERT_EQ(n.size(), 4u);
+      // The turntable lies below the camera, facing it.
+      EXPECT_LT(n[1], -0.3) << line;
+      EXPECT_LT(n[2], -0.3) << line;
+      EXPECT_GT(n[3], 0.3) << line;
+      tilt[seq].push_back(std::acos(-n[2]) * 180.0 / M_PI);
+      const json& g = j.at("objects").at(0).at("geometry");
+      EXPECT_TRUE(g.at("plane_known").get<bool>()) << line;
+      height[seq].push_back(g.at("height_m").get<double>());
+    }
+  }
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0.0;
+    for (double x : v) s += x;
+    return s / v.size();
+  };
+  // About 30 and 60 degrees above the turntable: the plane's normal is
+  // nearer the view axis from higher up.
+  EXPECT_GT(mean(tilt[1]), mean(tilt[4]) + 15.0);
+  // A 5.5 cm ball is as tall from either elevation (along the camera's -y
+  // axis it measures 4.5 cm from 30 degrees and 5.2 cm from 60).
+  EXPECT_NEAR(mean(height[1]), 0.055, 0.005);
+  EXPECT_NEAR(mean(height[4]), mean(height[1]), 0.003);
 }
 
 }  // namespace

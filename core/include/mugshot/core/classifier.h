@@ -85,7 +85,11 @@ struct Recognition {
 // correction), so that a few views of something else filed under it (a
 // mis-segmented or mislabelled cluster) do not widen its tolerance; such a
 // view (> 3.5 sigma from the median of an object of >= 5 views) is a
-// geometry outlier of its object.
+// geometry outlier of its object. Above a known plane the footprint's
+// sigmas (major, minor) also hold a fifth of the larger extent: one view
+// sees a footprint only as far as it is visible, and that share changes
+// with the camera's elevation (a ball's visible footprint is r (1 + sin e)
+// deep), while the height above the plane does not.
 // Thresholds, per (metric, stages, k), cached until the next change: every
 // stored view (at most 1000, drawn with a fixed seed) is classified against
 // the views visible to it; over those runs we take the 99th percentile (linear
