@@ -438,6 +438,12 @@ StatusOr<PipelineOptions> ApplyClassifyOptions(
     o.max_objects = static_cast<int>(opt.max_objects());
   }
   o.classify.allow_unknown = !opt.disable_unknown();
+  if (!(opt.min_confidence() >= 0.0f && opt.min_confidence() <= 1.0f)) {
+    return InvalidArgumentError(fmt::format(
+        "options.min_confidence must be in [0, 1] (0 = none); got {}",
+        opt.min_confidence()));
+  }
+  o.classify.min_confidence = opt.min_confidence();
   return o;
 }
 

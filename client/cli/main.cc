@@ -537,6 +537,7 @@ struct ClassifyFlags {
   uint32_t max_objects = 0;
   bool json = false;
   bool disable_unknown = false;
+  float min_confidence = 0.0f;
   // Each object's input point indices in the --json output.
   bool indices = false;
   // Folder for <input>_labels.png: 16-bit, the object's number (1 = the
@@ -571,6 +572,7 @@ int ClassifyCommand(const Globals& g, const std::vector<std::string>& files,
   opts.k = cf.k;
   opts.max_objects = cf.max_objects;
   opts.disable_unknown = cf.disable_unknown;
+  opts.min_confidence = cf.min_confidence;
   opts.include_indices = cf.indices || !cf.label_dir.empty();
   if (!cf.label_dir.empty()) {
     std::error_code ec;
@@ -902,6 +904,9 @@ int main(int argc, char** argv) {
   cls->add_flag("--json", cf.json, "One JSON object per input per line");
   cls->add_flag("--disable-unknown", cf.disable_unknown,
                 "Always report the best label, never 'unknown'");
+  cls->add_option("--min-confidence", cf.min_confidence,
+                  "Report 'unknown' for a label less sure than this (0-1)")
+      ->check(CLI::Range(0.0f, 1.0f));
   cls->add_flag("--indices", cf.indices,
                 "With --json: each object's input point indices "
                 "(frames: v * width + u), to mask it in your own images");

@@ -359,6 +359,7 @@ StatusOr<ClassifyResult> Client::Impl::SendClassify(
   o->set_k(options.k);
   o->set_max_objects(options.max_objects);
   o->set_disable_unknown(options.disable_unknown);
+  o->set_min_confidence(options.min_confidence);
   o->set_include_indices(options.include_indices);
 
   grpc::ClientContext ctx;

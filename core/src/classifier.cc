@@ -1494,6 +1494,9 @@ std::string Fmt(const char* fmt, double a, double b) {
 StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
                                          const ClassifyOptions& options) const {
   if (options.k < 1) return InvalidArgumentError("k must be at least 1");
+  if (!(options.min_confidence >= 0.0f && options.min_confidence <= 1.0f)) {
+    return InvalidArgumentError("min_confidence must be in [0, 1]");
+  }
   MUGSHOT_RETURN_IF_ERROR(ValidateDescriptor(query, "query"));
   { std::lock_guard gate(impl_->turnstile); }
   std::shared_lock lock(impl_->mu);
@@ -1585,6 +1588,12 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
     reject(Fmt("score %.3g > threshold %.3g", best.score, cal.t_score),
            best.score, cal.t_score);
     return r;
+  }
+  if (r.confidence < options.min_confidence) {
+    const float confidence = r.confidence;
+    reject(Fmt("confidence %.3g < minimum %.3g", confidence,
+               options.min_confidence),
+           options.min_confidence, confidence);
   }
   return r;
 }

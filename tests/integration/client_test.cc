@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 #include <string>
@@ -480,6 +481,66 @@ TEST_F(ClientTest, ClassifiesAHeldOutSyntheticView) {
                 ::mugshot::testing::ShapeName(s), o.label.c_str(),
                 o.best_label.c_str(), o.confidence);
   }
+}
+
+// ClassifyOptions::min_confidence: a label less sure than the minimum comes
+// back unknown, with the best label kept and the reason given; a minimum
+// outside [0, 1] is refused and the server goes on serving.
+TEST_F(ClientTest, MinConfidenceTurnsUnsureLabelsIntoUnknown) {
+  // Two names for views of one shape: a new view of it is either, and
+  // the confidence says so.
+  std::vector<ViewUpload> views;
+  for (uint32_t seed = 30; seed < 36; ++seed) {
+    views.push_back({seed < 33 ? "box_a" : "box_b", Cluster(Shape::kBox, seed), {}});
+    views.push_back({"sphere", Cluster(Shape::kSphere, seed), {}});
+  }
+  StatusOr<BulkResult> bulk = client_->AddViews(views);
+  ASSERT_TRUE(bulk.ok()) << bulk.status();
+  const CloudInput probe = Cluster(Shape::kBox, 99);
+  StatusOr<ClassifyResult> plain = client_->Classify(probe);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  ASSERT_EQ(plain->objects.size(), 1u);
+  const ObjectResult o = plain->objects[0];
+  const std::string name = o.label;
+  ASSERT_TRUE(name == "box_a" || name == "box_b") << name << ": " << o.unknown_reason;
+  ASSERT_GT(o.confidence, 0.0f);
+  ASSERT_LT(o.confidence, 0.999f);
+
+  ClassifyOptions opts;
+  opts.min_confidence = o.confidence / 2;
+  StatusOr<ClassifyResult> lax = client_->Classify(probe, opts);
+  ASSERT_TRUE(lax.ok()) << lax.status();
+  EXPECT_EQ(lax->objects.at(0).label, name);
+  EXPECT_FLOAT_EQ(lax->objects.at(0).confidence, o.confidence);
+
+  opts.min_confidence = std::min(1.0f, o.confidence + 1e-3f);
+  StatusOr<ClassifyResult> strict = client_->Classify(probe, opts);
+  ASSERT_TRUE(strict.ok()) << strict.status();
+  const ObjectResult& u = strict->objects.at(0);
+  EXPECT_EQ(u.label, "unknown");
+  EXPECT_EQ(u.best_label, name);
+  EXPECT_NE(u.unknown_reason.find("confidence"), std::string::npos)
+      << u.unknown_reason;
+  EXPECT_NE(u.unknown_reason.find("minimum"), std::string::npos)
+      << u.unknown_reason;
+  // With rejection off the minimum does not apply.
+  opts.disable_unknown = true;
+  StatusOr<ClassifyResult> off = client_->Classify(probe, opts);
+  ASSERT_TRUE(off.ok()) << off.status();
+  EXPECT_EQ(off->objects.at(0).label, name);
+
+  for (float bad : {1.5f, -0.1f, std::numeric_limits<float>::quiet_NaN()}) {
+    ClassifyOptions b;
+    b.min_confidence = bad;
+    StatusOr<ClassifyResult> r = client_->Classify(probe, b);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(r.status().message().find("min_confidence"), std::string::npos)
+        << r.status().message();
+  }
+  StatusOr<ClassifyResult> again = client_->Classify(probe);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->objects.at(0).label, name);
 }
 
 // Three kitchen objects of clearly different shape (chosen from objects.csv

@@ -76,6 +76,9 @@ struct ClassifyOptions {
   uint32_t k = 0;                    // VFH candidates; 0 = server default
   uint32_t max_objects = 0;          // 0 = server default
   bool disable_unknown = false;      // always report the best label
+  // A label whose confidence is below this comes back "unknown"; [0, 1],
+  // 0 = none. Ignored with disable_unknown.
+  float min_confidence = 0.0f;
   // Ask for ObjectResult::indices (input pixel/point indices per object).
   bool include_indices = false;
 };

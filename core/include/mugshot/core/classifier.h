@@ -26,6 +26,12 @@ struct ClassifyOptions {
   int k = 10;  // VFH candidates passed to the later stages
   // When false, the best label is always returned, never "unknown".
   bool allow_unknown = true;
+  // With allow_unknown, a label that passes every threshold but whose
+  // confidence is below this comes back "unknown" (unknown_reason names
+  // both). In [0, 1]; 0 = none. A robot that acts only on sure labels sets
+  // it; the thresholds alone say only whether the object is like a known
+  // one.
+  float min_confidence = 0.0f;
 };
 
 // Evidence about one VFH candidate view.
