@@ -61,8 +61,8 @@ case "$scenario" in
   wrgbd)
     # Real look-alikes (issue 19): the Washington RGB-D apples and balls,
     # trained on the whole 30-degree sequence, tested on every 10th frame
-    # of the 60-degree one, as masked clusters, rejection on (0.79 here at
-    # 0598050). The bars sit below what the code reaches on this subset
+    # of the 60-degree one, as masked clusters with the plane their crops
+    # show, rejection on (0.867 here at 4083eab). The bars sit below what the code reaches on this subset
     # (docs/EVALUATION.md has the full protocol); they are a regression
     # guard, not the issue's targets. The training sequence stays whole: a
     # thinned one is no longer a sequence of near copies (view_folds.h).
@@ -72,8 +72,8 @@ case "$scenario" in
       --test "$data" --test-views '_4_[0-9]*1_crop' --kind cluster \
       --metrics chi2 --stages vfh+geometry+color --unknown on \
       --report "$work/report" \
-      --check "vfh+geometry+color>=${MUGSHOT_EVAL_WRGBD_BAR:-0.75}" \
-      --check "known>=${MUGSHOT_EVAL_WRGBD_BAR:-0.75}"
+      --check "vfh+geometry+color>=${MUGSHOT_EVAL_WRGBD_BAR:-0.82}" \
+      --check "known>=${MUGSHOT_EVAL_WRGBD_BAR:-0.82}"
     ;;
   mosd)
     # Real tabletop clutter (issue 22): the 6 mOSD learn frames of mosd/
