@@ -185,6 +185,108 @@ bool Halves(const Cloud& scene, const std::vector<int>& a,
          ConcavityTowardSensor(*ca, plane.n) >= rule.min_hollow;
 }
 
+// Whether the visible surface of pieces a and b together is one upright
+// solid of revolution (a mug, a can, a bowl): their points, projected on
+// the plane, lie on one circle (Kasa's algebraic fit, refitted once without
+// the points beyond twice the median residual: a handle), that circle
+// spans at least rule.min_revolution_arc_deg of it, its radius is at most
+// the footprint's diameter (a straight front would fit a huge one), and each
+// piece keeps to it (median residual within rule.revolution_fit of the
+// radius or rule.revolution_noise_m, the larger). A mug whose handle faces the sensor has concave
+// creases down both sides of the handle, and its two halves are each a
+// half-disc standing on the table, side by side; two cans or boxes side by
+// side do not share one circle.
+bool OneSolidOfRevolution(const Cloud& scene, const std::vector<int>& a,
+                          const std::vector<int>& b, const PlaneFrame2D& plane,
+                          const CreaseRule& rule) {
+  std::vector<Eigen::Vector2d> pts;
+  std::vector<char> in_a;
+  for (const auto* idx : {&a, &b}) {
+    for (int i : *idx) {
+      if (!Finite(scene[i])) continue;
+      const Eigen::Vector3f p = scene[i].getVector3fMap();
+      pts.emplace_back(plane.e1.dot(p), plane.e2.dot(p));
+      in_a.push_back(idx == &a);
+    }
+  }
+  if (pts.size() < 10) return false;
+  std::vector<char> use(pts.size(), 1);
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  double radius = 0.0;
+  std::vector<double> residual(pts.size());
+  for (int pass = 0; pass < 2; ++pass) {
+    // x^2 + y^2 + D x + E y + F = 0 in least squares, about the mean.
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    int n = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (use[i]) {
+        mean += pts[i];
+        ++n;
+      }
+    }
+    if (n < 10) return false;
+    mean /= n;
+    Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (!use[i]) continue;
+      const Eigen::Vector2d q = pts[i] - mean;
+      const Eigen::Vector3d row(q.x(), q.y(), 1.0);
+      ata += row * row.transpose();
+      atb -= row * q.squaredNorm();
+    }
+    const Eigen::Vector3d def = ata.ldlt().solve(atb);
+    if (!def.allFinite()) return false;
+    const Eigen::Vector2d c(-def[0] / 2, -def[1] / 2);
+    const double r2 = c.squaredNorm() - def[2];
+    if (!(r2 > 0.0)) return false;
+    centre = c + mean;
+    radius = std::sqrt(r2);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      residual[i] = std::abs((pts[i] - centre).norm() - radius);
+    }
+    std::vector<double> r = residual;
+    std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+    const double cutoff = 2.0 * r[r.size() / 2];
+    for (std::size_t i = 0; i < pts.size(); ++i) use[i] = residual[i] <= cutoff;
+  }
+  // The circle's radius against the footprint's diameter.
+  double diameter = 0.0;
+  const std::vector<Eigen::Vector2d> hull = ConvexHull(pts);
+  for (const auto& p : hull) {
+    for (const auto& q : hull) diameter = std::max(diameter, (p - q).norm());
+  }
+  if (radius > diameter) return false;
+  // Each piece keeps to the circle.
+  const double tolerance =
+      std::max<double>(rule.revolution_noise_m, rule.revolution_fit * radius);
+  for (const char piece : {char(1), char(0)}) {
+    std::vector<double> r;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (in_a[i] == piece) r.push_back(residual[i]);
+    }
+    if (r.empty()) return false;
+    std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+    if (r[r.size() / 2] > tolerance) return false;
+  }
+  // The arc they cover: the largest gap between the kept points' angles
+  // about the centre leaves the rest.
+  std::vector<double> angle;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    if (use[i]) {
+      const Eigen::Vector2d d = pts[i] - centre;
+      angle.push_back(std::atan2(d.y(), d.x()));
+    }
+  }
+  std::sort(angle.begin(), angle.end());
+  double gap = 2 * M_PI - (angle.back() - angle.front());
+  for (std::size_t i = 1; i < angle.size(); ++i) {
+    gap = std::max(gap, angle[i] - angle[i - 1]);
+  }
+  const double arc_deg = (2 * M_PI - gap) * 180.0 / M_PI;
+  return arc_deg >= rule.min_revolution_arc_deg;
+}
+
 // Whether piece p (points idx) is an object apart from its part's largest
 // piece `host`: their footprints on the plane hardly overlap (side by
 // side), or one rests on a face of the other (stacked). One object's
@@ -207,7 +309,8 @@ bool Separate(const Cloud& scene, const std::vector<int>& idx,
         HeightQuantile(scene, host_idx, plane, 0.05) >= rule.min_stack_height_m) {
       return false;
     }
-    return !Halves(scene, idx, host_idx, plane, rule);
+    return !Halves(scene, idx, host_idx, plane, rule) &&
+           !OneSolidOfRevolution(scene, idx, host_idx, plane, rule);
   }
   return RestsOn(scene, idx, cells, host, static_cast<int>(host_idx.size()),
                  plane, rule) ||

@@ -77,6 +77,16 @@ struct CreaseRule {
   // beside its outer wall, seen from above. A hollow object touching a box
   // then stays joined with it; two solid objects part.
   float min_hollow = 0.03f;
+  // Side-by-side pieces whose points lie on one upright circle covering
+  // min_revolution_arc_deg of it (each piece's median residual within
+  // revolution_fit of the radius, or of revolution_noise_m, a Kinect's
+  // depth noise at 1-1.5 m) are one solid of revolution and stay one: a
+  // mug whose handle faces the sensor, creased down both sides of the
+  // handle. A mug's front seen from the side spans about 180 degrees; a
+  // box's corner or two cans side by side are centimetres off any circle.
+  float min_revolution_arc_deg = 120.0f;
+  float revolution_fit = 0.05f;
+  float revolution_noise_m = 0.004f;
 };
 
 // Returns the clusters with every one split along its creases (each piece

@@ -43,7 +43,7 @@ target_include_directories(view_folds_test PRIVATE
 # Touching and stacked objects split along concave creases
 # (core/src/crease_split.h, internal).
 mugshot_add_test(crease_split_test SOURCES crease_split_test.cc
-  LIBS mugshot::core)
+  LIBS mugshot::core mugshot::sim)
 target_include_directories(crease_split_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
 # Parts of one object split by an occluder in front, joined

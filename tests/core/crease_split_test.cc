@@ -13,6 +13,9 @@
 #include <vector>
 
 #include "mugshot/core/segmentation.h"
+#include "mugshot/sim/objects.h"
+#include "mugshot/sim/render.h"
+#include "mugshot/sim/scene.h"
 #include "mosd_frame.h"
 #include "pinhole_frame.h"
 #include "test_data.h"
@@ -80,6 +83,48 @@ TEST(CreaseSplitTest, ConvexObjectsAreNeverSplit) {
     }
   }
   EXPECT_EQ(frames, 9);
+}
+
+// A mug is one object from every side: seen with its handle towards the
+// sensor it creases concavely down both sides of the handle, and its two
+// halves each stand on the table beside the other, but they lie on one
+// circle (OneSolidOfRevolution). Views drawn at random by the scene
+// generator (fixed seeds), the paper's handled mug, through SegmentScene.
+TEST(CreaseSplitTest, AHandledMugIsOneObjectFromEveryView) {
+  auto mesh = sim::ObjectByName("robot_mug_white");
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  const auto shared = std::make_shared<const sim::Mesh>(std::move(mesh).value());
+  const sim::SensorModel sensor;
+  sim::SceneOptions options;
+  options.clutter = false;
+  int views = 0;
+  for (uint64_t seed = 1; seed <= 60; ++seed) {
+    auto scene = sim::GenerateScene({{"robot_mug_white", shared}}, options,
+                                    sensor, seed);
+    ASSERT_TRUE(scene.ok()) << scene.status();
+    auto frame = sim::RenderScene(scene->scene, sensor, seed);
+    ASSERT_TRUE(frame.ok()) << frame.status();
+    std::vector<int> mug;
+    for (std::size_t i = 0; i < frame->instance_ids.size(); ++i) {
+      if (frame->instance_ids[i] == sim::kFirstObject) mug.push_back(int(i));
+    }
+    if (mug.size() < 500) continue;  // the view barely shows it
+    ++views;
+    auto seg = SegmentScene(*frame->cloud, SegmentationOptions{});
+    ASSERT_TRUE(seg.ok()) << seg.status();
+    int holding = 0;  // objects that hold a sixth of the mug or more
+    const std::set<int> truth(mug.begin(), mug.end());
+    for (const ObjectCluster& o : seg->objects) {
+      int inside = 0;
+      for (int i : o.indices) inside += truth.count(i);
+      holding += inside * 6 >= static_cast<int>(mug.size());
+    }
+    EXPECT_EQ(holding, 1) << "seed " << seed << ": the mug in " << holding
+                          << " objects, camera "
+                          << scene->camera_elevation_deg << " deg up, "
+                          << scene->camera_azimuth_deg << " deg round";
+  }
+  EXPECT_GE(views, 50);
 }
 
 TEST(CreaseSplitTest, UnorganizedInputIsUnchanged) {
