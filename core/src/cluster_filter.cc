@@ -1,5 +1,6 @@
 #include "cluster_filter.h"
 
+#include "cell_key.h"
 #include "flying_pixels.h"
 
 #include <Eigen/Core>
@@ -20,16 +21,6 @@ namespace {
 
 bool IsFinite(const Point& p) {
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
-}
-
-// 21 bits per axis (offset so negative cells pack too): +-1e6 cells of
-// >= 1 mm leaves is +-1 km, beyond any sensor; farther points clamp.
-uint64_t PackCell(int64_t x, int64_t y, int64_t z) {
-  constexpr int64_t kHalf = int64_t{1} << 20;
-  auto c = [](int64_t v) {
-    return static_cast<uint64_t>(std::clamp(v + kHalf, int64_t{0}, 2 * kHalf - 1));
-  };
-  return c(x) | (c(y) << 21) | (c(z) << 42);
 }
 
 struct Voxel {

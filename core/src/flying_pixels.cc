@@ -1,25 +1,13 @@
 #include "flying_pixels.h"
 
+#include "cell_key.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <unordered_map>
 
 namespace mugshot::internal {
-namespace {
-
-// 21 bits per axis, offset so that negative cells pack too; cells beyond
-// +-2^20 clamp onto the outermost (a kilometre at millimetre leaves).
-uint64_t PackCell(int64_t x, int64_t y, int64_t z) {
-  constexpr int64_t kHalf = int64_t{1} << 20;
-  auto c = [](int64_t v) {
-    return static_cast<uint64_t>(
-        std::clamp(v + kHalf, int64_t{0}, 2 * kHalf - 1));
-  };
-  return c(x) | (c(y) << 21) | (c(z) << 42);
-}
-
-}  // namespace
 
 std::vector<int> WithoutFlyingPixels(const Cloud& cluster, float leaf_m) {
   std::vector<int> finite;
