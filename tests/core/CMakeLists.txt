@@ -31,12 +31,12 @@ target_include_directories(index_kernels_test PRIVATE
 mugshot_add_test(cluster_filter_test SOURCES cluster_filter_test.cc
   LIBS mugshot::core)
 target_include_directories(cluster_filter_test PRIVATE
-  ${PROJECT_SOURCE_DIR}/core/src)
+  ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
 # Flying pixels at a mask's silhouette (core/src/flying_pixels.h, internal).
 mugshot_add_test(flying_pixels_test SOURCES flying_pixels_test.cc
   LIBS mugshot::core)
 target_include_directories(flying_pixels_test PRIVATE
-  ${PROJECT_SOURCE_DIR}/core/src)
+  ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
 mugshot_add_test(view_folds_test SOURCES view_folds_test.cc LIBS mugshot::core)
 target_include_directories(view_folds_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src)

@@ -13,30 +13,14 @@
 #include <random>
 #include <vector>
 
+#include "mask_points.h"
 #include "mugshot/core/segmentation.h"
 
 namespace mugshot {
 namespace {
 
-Point P(float x, float y, float z) {
-  Point p;
-  p.x = x;
-  p.y = y;
-  p.z = z;
-  p.r = p.g = p.b = 100;
-  return p;
-}
-
-// A 6 cm sphere cap facing the camera at 0.7 m, ~1 mm apart (a Kinect mask).
-void AddCap(Cloud* c, float cx, float cy, float cz) {
-  for (float u = -0.03f; u <= 0.03f; u += 0.001f) {
-    for (float v = -0.03f; v <= 0.03f; v += 0.001f) {
-      const float r2 = u * u + v * v;
-      if (r2 > 0.03f * 0.03f) continue;
-      c->push_back(P(cx + u, cy + v, cz - std::sqrt(0.03f * 0.03f - r2)));
-    }
-  }
-}
+using testing::AddCap;
+constexpr auto P = testing::GreyPoint;
 
 TEST(ClusterFilterTest, DropsTheBackgroundAMaskBleedsInto) {
   Cloud c;
