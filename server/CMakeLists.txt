@@ -1,8 +1,9 @@
-# mugshotd - the gRPC recognition server.
-add_executable(mugshotd
-  main.cc
+# mugshotd - the gRPC recognition server: the service as a library that
+# main.cc and the tests link.
+add_library(mugshot_server STATIC
   service.cc
   convert.cc
+  text.cc
   startup.cc
   thread_pool.cc
   replication.cc
@@ -11,14 +12,21 @@ add_executable(mugshotd
   auth.cc
   tls.cc
 )
-target_include_directories(mugshotd PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+add_library(mugshot::server ALIAS mugshot_server)
+# The headers sit beside their sources; they expose the proto, core, wire and
+# db types and gRPC's server API.
+target_include_directories(mugshot_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mugshot_server
+  PUBLIC mugshot::proto mugshot::core mugshot::wire mugshot::db
+    gRPC::grpc++
+  PRIVATE spdlog::spdlog OpenSSL::Crypto Threads::Threads)
+target_compile_options(mugshot_server PRIVATE -Wall -Wextra)
+
+add_executable(mugshotd main.cc)
 target_compile_definitions(mugshotd PRIVATE
   MUGSHOT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(mugshotd PRIVATE
-  mugshot::proto mugshot::core mugshot::wire mugshot::db
-  spdlog::spdlog CLI11::CLI11
-  gRPC::grpc++ gRPC::grpc++_reflection
-  OpenSSL::Crypto
+  mugshot::server spdlog::spdlog CLI11::CLI11 gRPC::grpc++_reflection
   Threads::Threads)
 target_compile_options(mugshotd PRIVATE -Wall -Wextra)
 install(TARGETS mugshotd RUNTIME DESTINATION bin)

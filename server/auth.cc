@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "status_util.h"
+#include "text.h"
 
 namespace mugshot::server {
 namespace {
@@ -175,8 +176,9 @@ Denial CheckAccess(const Authorizer* authorizer,
   if (authorizer == nullptr) return Denial();
   const Status s = authorizer->Check(ctx->client_metadata(), access);
   if (s.ok()) return Denial();
-  spdlog::info("{} peer={} ({} access) -> {}: {}", method, ctx->peer(),
-               AccessName(access), StatusCodeName(s.code()), s.message());
+  spdlog::info("{} peer={} ({} access) -> {}: {}", method,
+               Printable(ctx->peer()), AccessName(access),
+               StatusCodeName(s.code()), Printable(s.message(), 512));
   return Denial(ctx, ToGrpcStatus(s));
 }
 

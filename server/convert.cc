@@ -1,5 +1,7 @@
 #include "convert.h"
 
+#include "text.h"
+
 #include <spdlog/fmt/fmt.h>
 
 #include <algorithm>
@@ -279,63 +281,20 @@ StatusOr<DecodedCloud> DecodePacked(const v1::PackedCluster& pc,
   return out;
 }
 
-// Number of bytes of the UTF-8 sequence starting with lead byte c, 0 if c
-// cannot start one.
-int Utf8Length(unsigned char c) {
-  if (c < 0x80) return 1;
-  if (c >= 0xC2 && c <= 0xDF) return 2;
-  if (c >= 0xE0 && c <= 0xEF) return 3;
-  if (c >= 0xF0 && c <= 0xF4) return 4;
-  return 0;
-}
-
-// Decodes one code point at s[i]; returns its length, 0 when malformed
-// (overlong, surrogate, beyond U+10FFFF, truncated).
-int DecodeUtf8(std::string_view s, std::size_t i, uint32_t* cp) {
-  const auto* u = reinterpret_cast<const unsigned char*>(s.data());
-  const int len = Utf8Length(u[i]);
-  if (len == 0 || i + len > s.size()) return 0;
-  if (len == 1) {
-    *cp = u[i];
-    return 1;
-  }
-  uint32_t v = u[i] & (0x7F >> len);
-  for (int k = 1; k < len; ++k) {
-    if ((u[i + k] & 0xC0) != 0x80) return 0;
-    v = (v << 6) | (u[i + k] & 0x3F);
-  }
-  static constexpr uint32_t kMin[] = {0, 0, 0x80, 0x800, 0x10000};
-  if (v < kMin[len] || v > 0x10FFFF || (v >= 0xD800 && v <= 0xDFFF)) return 0;
-  *cp = v;
-  return len;
-}
-
-bool IsControl(uint32_t cp) {
-  return cp < 0x20 || cp == 0x7F || (cp >= 0x80 && cp <= 0x9F);
-}
-
-Status ValidateText(std::string_view s, std::string_view what,
-                    bool allow_control) {
-  for (std::size_t i = 0; i < s.size();) {
-    uint32_t cp = 0;
-    const int len = DecodeUtf8(s, i, &cp);
-    if (len == 0) {
-      return InvalidArgumentError(
-          fmt::format("{} is not valid UTF-8 (bad byte at offset {})", what, i));
-    }
-    if (!allow_control && IsControl(cp)) {
-      return InvalidArgumentError(fmt::format(
-          "{} contains control character U+{:04X} at offset {}", what, cp, i));
-    }
-    i += len;
-  }
-  return OkStatus();
-}
-
 }  // namespace
 
-bool IsValidUtf8(std::string_view s) {
-  return ValidateText(s, "", /*allow_control=*/true).ok();
+bool IsLargeInput(const v1::Cloud& msg) {
+  switch (msg.data_case()) {
+    case v1::Cloud::kFrame:
+      return static_cast<uint64_t>(msg.frame().width()) *
+                 msg.frame().height() >
+             kLargeInputPoints;
+    case v1::Cloud::kCluster:
+      return msg.cluster().point_count() > kLargeInputPoints;
+    case v1::Cloud::DATA_NOT_SET:
+      return false;
+  }
+  return false;
 }
 
 StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
@@ -360,15 +319,6 @@ StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
   if (msg.kind() == v1::Cloud::KIND_SCENE) out->kind = InputKind::kScene;
   if (msg.kind() == v1::Cloud::KIND_CLUSTER) out->kind = InputKind::kCluster;
   return out;
-}
-
-Status ValidateObjectName(std::string_view name) {
-  if (name.empty()) return InvalidArgumentError("object name is empty");
-  if (name.size() > 128) {
-    return InvalidArgumentError(fmt::format(
-        "object name is {} bytes long; the limit is 128", name.size()));
-  }
-  return ValidateText(name, "object name", /*allow_control=*/false);
 }
 
 Status ValidateMetadata(

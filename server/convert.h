@@ -41,19 +41,22 @@ struct DecodedCloud {
 // thread beside its depth, which then back-projects the lower half of the
 // rows; the result is the same (an exception on that thread, e.g.
 // std::bad_alloc, comes back as kInternal instead of being thrown).
+// True when the cloud declares more than kLargeInputPoints points (a frame's
+// width x height, a cluster's point_count): twice a VGA frame, what the
+// server runs on its separate pool of large requests. Reads the declared
+// sizes only; decodes nothing.
+inline constexpr uint64_t kLargeInputPoints = 2ull * 640 * 480;
+bool IsLargeInput(const v1::Cloud& msg);
+
 StatusOr<DecodedCloud> DecodeCloud(const v1::Cloud& msg,
                                    const wire::Limits& limits,
                                    std::size_t threads = 1);
 
-// 1..128 bytes of valid UTF-8 without control characters (C0, DEL, C1).
-Status ValidateObjectName(std::string_view name);
 // At most kMaxMetadataEntries; keys 1..128 bytes and values <= 4096 bytes,
 // both valid UTF-8; keys without control characters.
 inline constexpr int kMaxMetadataEntries = 32;
 Status ValidateMetadata(
     const google::protobuf::Map<std::string, std::string>& metadata);
-
-bool IsValidUtf8(std::string_view s);
 
 // Applies ClassifyOptions on top of the server defaults. k: 0 -> 10, else
 // 1..kMaxK. max_objects: 0 -> default, else <= kMaxObjects.

@@ -14,6 +14,7 @@
 #include "mugshot/v1/mugshot.grpc.pb.h"
 #include "replication.h"
 #include "service.h"
+#include "text.h"
 
 namespace mugshot::server {
 namespace {
@@ -241,7 +242,14 @@ Status Follower::Apply(const v1::ViewChange& msg) {
       } else if (change.view.has_value()) {
         Status s = models_->Add(
             {change.view_id, change.object, change.view->descriptor});
-        if (!s.ok()) {
+        if (s.code() == StatusCode::kInvalidArgument) {
+          // Stored as the writer stored it, so the logs stay in step; a
+          // restart skips it the same way (LoadModels).
+          spdlog::error(
+              "replica: view {} of \"{}\" is stored but cannot be indexed "
+              "and is NOT served: {}",
+              change.view_id, Printable(change.object), s.message());
+        } else if (!s.ok()) {
           return InternalError(
               "replicated view " + std::to_string(change.view_id) +
               " is stored but could not be indexed: " + s.ToString());

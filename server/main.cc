@@ -17,12 +17,14 @@
 #include <thread>
 
 #include "access.h"
+#include "mugshot/wire/address.h"
 #include "follower.h"
 #include "mugshot/core/classifier.h"
 #include "mugshot/db/database.h"
 #include "replication.h"
 #include "service.h"
 #include "startup.h"
+#include "text.h"
 #include "thread_pool.h"
 
 #ifndef MUGSHOT_VERSION
@@ -77,7 +79,11 @@ int Run(int argc, char** argv) {
                  "HOST:PORT to listen on; port 0 picks a free port (given "
                  "twice, the last wins)")
       ->capture_default_str()
-      ->take_last();
+      ->take_last()
+      ->check([](const std::string& a) {
+        const mugshot::Status s = mugshot::wire::ValidateAddress(a);
+        return s.ok() ? std::string() : s.message();
+      });
   app.add_option("--workers", workers,
                  "worker threads doing the recognition and database work "
                  "(default: hardware threads)")
@@ -193,13 +199,32 @@ int Run(int argc, char** argv) {
   if (reindex) spdlog::info("reindexed {} views", reindexed);
 
   mugshot::ModelSet models;
-  std::size_t loaded = 0;
-  s = mugshot::server::LoadModels(*db, models, &loaded);
+  mugshot::server::LoadReport load;
+  s = mugshot::server::LoadModels(*db, models, &load);
   if (!s.ok()) {
     spdlog::error("refusing to start: {}", s.ToString());
     return 1;
   }
+  const std::size_t loaded = load.loaded;
   spdlog::info("database {}: {} views loaded", db->path(), loaded);
+  if (!load.skipped.empty()) {
+    constexpr std::size_t kListed = 20;
+    spdlog::error(
+        "database {}: {} stored views cannot be indexed by this version and "
+        "are NOT served; delete each with `mugshot delete-view ID` (and "
+        "re-add it under a valid name), or run mugshotd --reindex if its "
+        "descriptors are stale:",
+        db->path(), load.skipped.size());
+    for (std::size_t i = 0; i < load.skipped.size() && i < kListed; ++i) {
+      const auto& v = load.skipped[i];
+      spdlog::error("  view {} of \"{}\": {}", v.id,
+                    mugshot::server::Printable(v.object),
+                    v.reason.message());
+    }
+    if (load.skipped.size() > kListed) {
+      spdlog::error("  ... and {} more", load.skipped.size() - kListed);
+    }
+  }
   // A restart of unchanged views takes the index's lists and the
   // calibration back from the database instead of recomputing them.
   auto prepared_key =
@@ -218,7 +243,13 @@ int Run(int argc, char** argv) {
   }
 
   mugshot::server::ThreadPool pool(workers, queue_limit);
-  mugshot::server::MugshotService service(db.get(), &models, &pool, config);
+  // Classify calls on more than twice a VGA frame's points run here, on one
+  // worker fewer than the main pool (at least one), so that they can never
+  // take every worker from ordinary frames.
+  mugshot::server::ThreadPool large_pool(workers > 1 ? workers - 1 : 1,
+                                         queue_limit);
+  mugshot::server::MugshotService service(db.get(), &models, &pool, config,
+                                          &large_pool);
 
   // Replication: every server streams its change log (WatchViews); a
   // replica also follows its writer. See replication.h and follower.h.
@@ -250,10 +281,10 @@ int Run(int argc, char** argv) {
   mugshot::server::LogAccess(access);
   mugshot::server::WarnIfExposed(HostOf(listen), access);
   replication->StartFollowing();
-  spdlog::info("mugshotd {} serving on {}:{} ({} workers, queue limit {}, "
-               "max message {} MiB)",
+  spdlog::info("mugshotd {} serving on {}:{} ({} workers and {} for large "
+               "frames, queue limit {}, max message {} MiB)",
                MUGSHOT_VERSION, HostOf(listen), port, pool.workers(),
-               queue_limit, max_message_mb);
+               large_pool.workers(), queue_limit, max_message_mb);
 
   int sig = 0;
   for (;;) {
@@ -287,6 +318,7 @@ int Run(int argc, char** argv) {
                    std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
   server->Wait();
   replication.reset();
+  large_pool.Shutdown();
   pool.Shutdown();
   server.reset();
   // Views changed while serving (their snapshot is gone with the change):

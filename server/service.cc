@@ -20,6 +20,7 @@
 #include "mugshot/core/descriptors.h"
 #include "mugshot/core/segmentation.h"
 #include "status_util.h"
+#include "text.h"
 
 namespace mugshot::server {
 namespace {
@@ -40,16 +41,47 @@ double MsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-// One info line per request: method, peer, latency, outcome.
+// One info line per request: method, peer, latency, outcome. Failures are
+// written at most kFailureLinesPerSecond a second; the rest are counted into
+// the next line written, so a flood of bad requests cannot fill the disk.
+// Thread-safe.
+constexpr int kFailureLinesPerSecond = 20;
 void LogRequest(const char* method, const std::string& peer,
                 Clock::time_point t0, const grpc::Status& s) {
   const double ms = MsSince(t0);
-  const char* code = StatusCodeName(static_cast<StatusCode>(s.error_code()));
   if (s.ok()) {
-    spdlog::info("{} peer={} {:.1f} ms -> OK", method, peer, ms);
+    spdlog::info("{} peer={} {:.1f} ms -> OK", method, Printable(peer), ms);
+    return;
+  }
+  static std::mutex mu;
+  static Clock::time_point window_start;
+  static int written = 0;
+  static long suppressed = 0;
+  long dropped = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    const auto now = Clock::now();
+    if (now - window_start >= std::chrono::seconds(1)) {
+      window_start = now;
+      written = 0;
+    }
+    if (written == kFailureLinesPerSecond) {
+      ++suppressed;
+      return;
+    }
+    ++written;
+    dropped = suppressed;
+    suppressed = 0;
+  }
+  const char* code = StatusCodeName(static_cast<StatusCode>(s.error_code()));
+  if (dropped > 0) {
+    spdlog::info("{} peer={} {:.1f} ms -> {}: {} ({} more failed requests "
+                 "not logged)",
+                 method, Printable(peer), ms, code,
+                 Printable(s.error_message(), 512), dropped);
   } else {
-    spdlog::info("{} peer={} {:.1f} ms -> {}: {}", method, peer, ms, code,
-                 s.error_message());
+    spdlog::info("{} peer={} {:.1f} ms -> {}: {}", method, Printable(peer), ms,
+                 code, Printable(s.error_message(), 512));
   }
 }
 
@@ -65,6 +97,15 @@ std::optional<grpc::Status> Abandoned(grpc::CallbackServerContext* ctx) {
                         "call cancelled while the request was queued");
   }
   return std::nullopt;
+}
+
+// "The call's deadline has passed or the client went away": what the work
+// behind an RPC polls so as not to finish for nobody. Thread-safe.
+std::function<bool()> CallCancelled(grpc::CallbackServerContext* ctx) {
+  const auto deadline = ctx->deadline();
+  return [ctx, deadline] {
+    return std::chrono::system_clock::now() >= deadline || ctx->IsCancelled();
+  };
 }
 
 grpc::Status Busy(std::size_t queued) {
@@ -277,7 +318,7 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
     Status s = ParseRaw(message, &req);
     if (s.ok()) {
       try {
-        s = service_->PrepareView(req, &view);
+        s = service_->PrepareView(req, &view, CallCancelled(ctx_));
       } catch (const std::exception& e) {
         s = InternalError(std::string("unexpected exception: ") + e.what());
       }
@@ -486,8 +527,13 @@ v1::Geometry* SetGeometry(const Geometry& g, v1::Geometry* out) {
 }  // namespace
 
 MugshotService::MugshotService(db::Database* db, ModelSet* models,
-                               ThreadPool* pool, ServiceConfig config)
-    : db_(db), models_(models), pool_(pool), config_(std::move(config)) {}
+                               ThreadPool* pool, ServiceConfig config,
+                               ThreadPool* large_pool)
+    : db_(db),
+      models_(models),
+      pool_(pool),
+      large_pool_(large_pool != nullptr ? large_pool : pool),
+      config_(std::move(config)) {}
 
 // ------------------------------------------------------------- handlers
 
@@ -498,12 +544,10 @@ grpc::ServerUnaryReactor* MugshotService::Classify(
                                 "Classify")) {
     return denied;
   }
-  return Dispatch(*pool_, ctx, "Classify", [this, ctx, request, response] {
-    const auto deadline = ctx->deadline();
-    return DoClassify(*request, response, [ctx, deadline] {
-      return std::chrono::system_clock::now() >= deadline ||
-             ctx->IsCancelled();
-    });
+  ThreadPool& pool =
+      IsLargeInput(request->cloud()) ? *large_pool_ : *pool_;
+  return Dispatch(pool, ctx, "Classify", [this, ctx, request, response] {
+    return DoClassify(*request, response, CallCancelled(ctx));
   });
 }
 
@@ -514,11 +558,11 @@ grpc::ServerUnaryReactor* MugshotService::AddView(
                                 "AddView")) {
     return denied;
   }
-  return Dispatch(*pool_, ctx, "AddView", [this, request, response] {
+  return Dispatch(*pool_, ctx, "AddView", [this, ctx, request, response] {
     v1::AddViewRequest req;
     MUGSHOT_RETURN_IF_ERROR(ParseRaw(*request, &req));
     v1::AddViewResponse resp;
-    MUGSHOT_RETURN_IF_ERROR(DoAddView(req, &resp));
+    MUGSHOT_RETURN_IF_ERROR(DoAddView(req, &resp, CallCancelled(ctx)));
     return SerializeRaw(resp, response);
   });
 }
@@ -633,7 +677,8 @@ Status MugshotService::DoClassify(const v1::ClassifyRequest& req,
 }
 
 Status MugshotService::PrepareView(const v1::AddViewRequest& req,
-                                   db::StoredView* out_view) {
+                                   db::StoredView* out_view,
+                                   std::function<bool()> cancelled) {
   MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
   MUGSHOT_RETURN_IF_ERROR(ValidateObjectName(req.object()));
   MUGSHOT_RETURN_IF_ERROR(ValidateMetadata(req.metadata()));
@@ -648,7 +693,9 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
   float quantum_m = 0.001f;
   if (req.cloud().has_cluster()) quantum_m = req.cloud().cluster().quantum_m();
   if (in.kind == InputKind::kScene) {
-    auto seg = SegmentScene(*in.cloud, config_.defaults.segmentation);
+    SegmentationOptions segmentation = config_.defaults.segmentation;
+    segmentation.cancelled = std::move(cancelled);
+    auto seg = SegmentScene(*in.cloud, segmentation);
     if (!seg.ok()) {
       if (seg.status().code() == StatusCode::kNotFound) {
         return InvalidArgumentError("scene: " + seg.status().message());
@@ -703,9 +750,10 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
 }
 
 Status MugshotService::DoAddView(const v1::AddViewRequest& req,
-                                 v1::AddViewResponse* out) {
+                                 v1::AddViewResponse* out,
+                                 std::function<bool()> cancelled) {
   db::StoredView view;
-  MUGSHOT_RETURN_IF_ERROR(PrepareView(req, &view));
+  MUGSHOT_RETURN_IF_ERROR(PrepareView(req, &view, std::move(cancelled)));
   db::AddResult added;
   {
     std::lock_guard<std::mutex> lock(write_mu_);
@@ -772,12 +820,14 @@ Status MugshotService::DoListObjects(v1::ListObjectsResponse* out) {
 Status MugshotService::DoDeleteObject(const v1::DeleteObjectRequest& req,
                                       v1::DeleteObjectResponse* out) {
   MUGSHOT_RETURN_IF_ERROR(RefuseWriteOnReplica());
-  if (req.name().empty()) return InvalidArgumentError("name is empty");
+  MUGSHOT_RETURN_IF_ERROR(ValidateNameLookup(req.name()));
   std::lock_guard<std::mutex> lock(write_mu_);
-  MUGSHOT_ASSIGN_OR_RETURN(int64_t deleted, db_->DeleteObject(req.name()));
-  if (deleted == 0) {
-    return NotFoundError("object '" + req.name() + "' does not exist");
+  StatusOr<int64_t> deleted_or = db_->DeleteObject(req.name());
+  if (deleted_or.status().code() == StatusCode::kNotFound) {
+    return NotFoundError("object \"" + Printable(req.name()) +
+                         "\" does not exist");
   }
+  MUGSHOT_ASSIGN_OR_RETURN(int64_t deleted, std::move(deleted_or));
   NotifyReplicas();
   models_->RemoveObject(req.name());
   out->set_views_deleted(static_cast<uint32_t>(deleted));

@@ -60,8 +60,13 @@ using ServiceBase = v1::Mugshot::WithRawCallbackMethod_AddView<
 
 class MugshotService final : public ServiceBase {
  public:
+  // large_pool (optional, else `pool`) runs the Classify calls whose input
+  // IsLargeInput calls large, so that however many of those are sent, they
+  // never hold every worker of `pool`, and an ordinary frame is still
+  // answered beside them. Both pools are borrowed and must outlive the
+  // service.
   MugshotService(db::Database* db, ModelSet* models, ThreadPool* pool,
-                 ServiceConfig config);
+                 ServiceConfig config, ThreadPool* large_pool = nullptr);
 
   grpc::ServerUnaryReactor* Classify(grpc::CallbackServerContext* ctx,
                                      const v1::ClassifyRequest* request,
@@ -105,14 +110,17 @@ class MugshotService final : public ServiceBase {
   // nobody waits for.
   Status DoClassify(const v1::ClassifyRequest& req, v1::ClassifyResponse* out,
                     std::function<bool()> cancelled = nullptr);
-  Status DoAddView(const v1::AddViewRequest& req, v1::AddViewResponse* out);
+  Status DoAddView(const v1::AddViewRequest& req, v1::AddViewResponse* out,
+                   std::function<bool()> cancelled = nullptr);
   // DoAddView in its two halves, for the AddViews reactor's group commit.
   // PrepareView validates the request and computes the view to store (no
   // database access, no lock). CommitViews stores prepared views in one
   // database transaction (db::Database::AddViews) and then indexes the
   // created ones, under the write mutex; one entry per view, in order
   // (a view stored but not indexed is kInternal, as in DoAddView).
-  Status PrepareView(const v1::AddViewRequest& req, db::StoredView* view);
+  // cancelled (optional) is polled while a scene is segmented.
+  Status PrepareView(const v1::AddViewRequest& req, db::StoredView* view,
+                     std::function<bool()> cancelled = nullptr);
   StatusOr<std::vector<StatusOr<db::AddResult>>> CommitViews(
       const std::vector<db::StoredView>& views);
   Status DoListObjects(v1::ListObjectsResponse* out);
@@ -133,6 +141,7 @@ class MugshotService final : public ServiceBase {
   db::Database* db_;
   ModelSet* models_;
   ThreadPool* pool_;
+  ThreadPool* large_pool_;
   const ServiceConfig config_;
   std::mutex write_mu_;
   ReplicationHub* hub_ = nullptr;

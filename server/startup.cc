@@ -99,8 +99,8 @@ Status CheckDescriptorSettings(db::Database& db,
   return db.PutSetting(kDescriptorSettingsKey, want);
 }
 
-Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
-  *loaded = 0;
+Status LoadModels(db::Database& db, ModelSet& models, LoadReport* report) {
+  *report = LoadReport();
   // One allocation for the index's matrices instead of doubling (and
   // re-copying ~250 MB at 100k views) while they fill.
   auto count = db.ViewCount();
@@ -184,7 +184,6 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
       reader->join();
     }
   } stop_reader{reader, mu, changed, stop};
-  Status add_error;
   for (;;) {
     Batch batch;
     {
@@ -197,26 +196,24 @@ Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded) {
     }
     for (db::StoredView& v : batch) {
       const int64_t id = v.id;
+      std::string object = v.object;
       Status s =
           models.Add({v.id, std::move(v.object), std::move(v.descriptor)});
-      if (!s.ok()) {
-        add_error = Status(s.code(), "loading view " + std::to_string(id) +
-                                         ": " + s.message());
-        break;
+      if (s.code() == StatusCode::kInvalidArgument) {
+        // A row this version cannot index (a name it reserves, a descriptor
+        // it refuses): the rest still serve.
+        report->skipped.push_back({id, std::move(object), std::move(s)});
+        continue;
       }
-      ++*loaded;
-    }
-    if (!add_error.ok()) {
-      std::lock_guard lock(mu);
-      stop.store(true);
-      queue.clear();
-      changed.notify_all();
-      break;
+      if (!s.ok()) {
+        return Status(s.code(), "loading view " + std::to_string(id) + ": " +
+                                    s.message());
+      }
+      ++report->loaded;
     }
   }
   if (reader) reader->join();
-  MUGSHOT_RETURN_IF_ERROR(read_status);
-  return add_error;
+  return read_status;
 }
 
 Status PrepareModels(const ModelSet& models, const ClassifyOptions& options) {

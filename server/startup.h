@@ -5,7 +5,9 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "mugshot/core/classifier.h"
 #include "mugshot/core/descriptors.h"
@@ -28,9 +30,24 @@ Status CheckDescriptorSettings(db::Database& db,
                                const DescriptorOptions& options, bool reindex,
                                std::size_t* reindexed);
 
-// Adds every stored view to models (which should be empty). Errors from the
-// database or from ModelSet::Add (a corrupt row) are returned as they are.
-Status LoadModels(db::Database& db, ModelSet& models, std::size_t* loaded);
+// A stored view LoadModels left out of the models, and why.
+struct SkippedView {
+  int64_t id = 0;
+  std::string object;
+  Status reason;
+};
+struct LoadReport {
+  std::size_t loaded = 0;
+  std::vector<SkippedView> skipped;  // in database order
+};
+
+// Adds every stored view to models (which should be empty). A row that
+// ModelSet::Add refuses as invalid (a name this version reserves, a
+// descriptor it cannot use) is skipped and listed in report->skipped, so
+// that one bad row never keeps the database from serving the rest; it stays
+// stored until deleted (DeleteView) or reindexed. Errors reading the
+// database, and any other error from Add, are returned, naming the view.
+Status LoadModels(db::Database& db, ModelSet& models, LoadReport* report);
 
 // Runs the lazy per-options calibration (and the index's list build) now,
 // before the server reports SERVING, so the first Classify is not the one

@@ -773,6 +773,8 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
 
   try {
     Cloud::Ptr sampled = finite;
+    // Every point, or the stride of a degenerate cloud (below).
+    Cloud::Ptr surface = finite;
     if (options.voxel_leaf_m > 0.0f) {
       auto down = std::make_shared<Cloud>();
       if (!VoxelCentroids(*finite, options.voxel_leaf_m, down.get())) {
@@ -784,9 +786,22 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
       }
       // A small, distant object can collapse to a handful of voxels; its
       // descriptor is then better computed from every point than from
-      // almost none.
+      // almost none. A cloud that many points fill so few voxels is
+      // degenerate (coincident points, a wire), and every point would
+      // neighbour every other: an even stride of at most
+      // kMaxDenseFallbackPoints keeps the normals' cost bounded.
       if (down->size() >= static_cast<std::size_t>(kMinClusterPoints)) {
         sampled = down;
+      } else if (finite->size() > kMaxDenseFallbackPoints) {
+        auto strided = std::make_shared<Cloud>();
+        strided->reserve(kMaxDenseFallbackPoints);
+        const double step = static_cast<double>(finite->size()) /
+                            static_cast<double>(kMaxDenseFallbackPoints);
+        for (std::size_t i = 0; i < kMaxDenseFallbackPoints; ++i) {
+          strided->push_back(
+              (*finite)[static_cast<std::size_t>(static_cast<double>(i) * step)]);
+        }
+        sampled = surface = strided;
       }
     }
 
@@ -797,13 +812,13 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     // agree). Every point as well when that leaves too few points, or, for
     // a leaf of its own, when the box needs more voxels than VoxelCentroids
     // indexes (PCL's VoxelGrid would then keep every point too).
-    Cloud::Ptr support = finite;
+    Cloud::Ptr support = surface;
     if (options.normal_support_leaf_m > 0.0f) {
       if (options.normal_support_leaf_m == options.voxel_leaf_m) {
-        if (sampled != finite) support = sampled;
+        if (sampled != surface) support = sampled;
       } else {
         auto thin = std::make_shared<Cloud>();
-        if (VoxelCentroids(*finite, options.normal_support_leaf_m,
+        if (VoxelCentroids(*surface, options.normal_support_leaf_m,
                            thin.get()) &&
             thin->size() >= static_cast<std::size_t>(kMinClusterPoints)) {
           support = thin;
@@ -813,7 +828,7 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     // About three leaves per cell on a thinned surface, within r/2..2r
     // (see GridNormals).
     const float cells_per_radius =
-        support == finite
+        support == surface
             ? 2.0f
             : std::clamp(options.normal_radius_m /
                              (3.0f * options.normal_support_leaf_m),

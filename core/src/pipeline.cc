@@ -179,6 +179,7 @@ StatusOr<SceneResult> RecognizeScene(const Cloud& scene, const ModelSet& models,
   SceneResult result;
   SegmentationOptions segmentation = options.segmentation;
   segmentation.threads = std::max(segmentation.threads, options.threads);
+  if (options.cancelled) segmentation.cancelled = options.cancelled;
   auto seg = SegmentScene(scene, segmentation);
   const auto t_seg = Clock::now();
   result.timings.segmentation_ms = Ms(start, t_seg);

@@ -29,6 +29,7 @@
 #include <utility>
 #include <vector>
 
+#include "cancel.h"
 #include "parallel.h"
 #include "planar.h"
 #include "crease_split.h"
@@ -830,6 +831,7 @@ std::vector<VoxelCluster> ClusterVoxels(const Grid& grid,
     queue.assign(1, static_cast<int>(seed));
     label[seed] = c;
     for (size_t head = 0; head < queue.size(); ++head) {
+      internal::PollCancel();
       index.ForEachWithin(above[queue[head]], tol, [&](int j, float) {
         if (label[j] < 0) {
           label[j] = c;
@@ -855,6 +857,7 @@ std::vector<VoxelCluster> ClusterVoxels(const Grid& grid,
     int target = -1;
     float best = std::numeric_limits<float>::infinity();
     for (int i : clusters[c]) {
+      internal::PollCancel();
       index.ForEachWithin(above[i], reach, [&](int j, float d) {
         if (label[j] != c && d < best) {
           best = d;
@@ -1666,6 +1669,7 @@ std::vector<PixelCluster> ClusterGrid(int w, int h,
     std::vector<float> best(nc, std::numeric_limits<float>::infinity());
     std::vector<int> target(nc, -1);
     for (size_t k = 0; k < outline.size(); ++k) {
+      internal::PollCancel();
       const int c = outline_comp[k];
       const bool floating = comps[c].min_height > contact;
       index.ForEachWithin(outline[k], floating ? reach : tol,
@@ -2078,6 +2082,7 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
     std::vector<ObjectCluster> fragments;
     StatusOr<SceneSegmentation> r =
         SegmentOrganized(scene, scaled, options.min_cluster_points, &fragments);
+    internal::CheckCancel();
     if (r.ok() && !(r->objects.empty() && fragments.empty())) {
       internal::Fragments f;
       f.first = r->objects.size();
@@ -2089,6 +2094,7 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
           std::move(r->objects), r->plane.coefficients, kFootprintMergeOverlap,
           Halves(options), f,
           static_cast<std::size_t>(std::max(1, options.threads)));
+      internal::CheckCancel();
       internal::CreaseRule creases;
       creases.min_points = scaled.min_cluster_points;
       const std::size_t before = r->objects.size();
@@ -2103,6 +2109,7 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
             kNeverFootprintMerge, Halves(options), {},
             static_cast<std::size_t>(std::max(1, options.threads)));
       }
+      internal::CheckCancel();
       r->objects = internal::JoinOccludedParts(scene, std::move(r->objects),
                                                internal::OcclusionRule{});
       if (!r->objects.empty()) return r;
@@ -2112,6 +2119,7 @@ StatusOr<SceneSegmentation> SegmentImage(const Cloud& scene,
     // part of the table. The voxel path is slower but sees every point: it
     // decides whenever the fast path found nothing.
   }
+  internal::CheckCancel();
   return SegmentVoxels(scene, options);
 }
 
@@ -2175,7 +2183,11 @@ StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene,
                                          const SegmentationOptions& options) {
   // PCL and the allocator may throw; none of it may escape our API.
   try {
+    const internal::ScopedCancel cancel(options.cancelled);
     return SegmentSceneImpl(scene, options);
+  } catch (const internal::Cancelled&) {
+    return Status(StatusCode::kDeadlineExceeded,
+                  "segmentation cancelled (deadline passed)");
   } catch (const std::bad_alloc&) {
     return ResourceExhaustedError("out of memory while segmenting the scene");
   } catch (const std::exception& e) {

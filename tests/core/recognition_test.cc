@@ -346,8 +346,9 @@ TEST(SceneRecognitionTest, ThreadsDoNotChangeTheResult) {
   auto serial = RecognizeScene(scene, set, opt);
   ASSERT_TRUE(serial.ok()) << serial.status();
   ASSERT_GE(serial->objects.size(), 4u);  // enough to spread
+  // Once before each cluster, and between the segmentation's passes.
   const int serial_polls = polls.exchange(0);
-  EXPECT_EQ(serial_polls, static_cast<int>(serial->objects.size()));
+  EXPECT_GT(serial_polls, static_cast<int>(serial->objects.size()));
   for (int threads : {2, 3, 8}) {
     opt.threads = threads;
     auto par = RecognizeScene(scene, set, opt);
@@ -359,8 +360,8 @@ TEST(SceneRecognitionTest, ThreadsDoNotChangeTheResult) {
   EXPECT_GT(polls.load(), 0);
   EXPECT_EQ(foreign_polls.load(), 0);
 
-  // Cancelled once the first cluster is claimed. One thread polls before
-  // its second cluster, so it stops there.
+  // Cancelled from the second poll on: inside the segmentation, which
+  // stops there.
   int calls = 0;
   opt.cancelled = [&] { return ++calls > 1; };
   opt.threads = 1;

@@ -60,10 +60,12 @@ mugshot_fuzz_target(fuzz_wire_color SOURCES fuzz_wire_color.cc
 mugshot_fuzz_target(fuzz_wire_cluster SOURCES fuzz_wire_cluster.cc
   LIBS mugshot::wire)
 
-# The server's conversion is compiled in directly (mugshotd is an
-# executable); it needs PCL's point types and headers only, not mugshot::core.
+# The server's conversion and text rules are compiled in directly: they need
+# PCL's point types and headers only, not mugshot::core, whose PCL
+# segmentation the fuzzer's instrumented build would have to link.
 mugshot_fuzz_target(fuzz_server_request
   SOURCES fuzz_server_request.cc ${CMAKE_SOURCE_DIR}/server/convert.cc
+    ${CMAKE_SOURCE_DIR}/server/text.cc
   INCLUDES ${CMAKE_SOURCE_DIR}/server ${CMAKE_SOURCE_DIR}/core/include
   LIBS mugshot::proto mugshot::wire spdlog::spdlog Eigen3::Eigen pcl_common)
 

@@ -1,7 +1,7 @@
 // Fuzzes the server's request path up to the first PCL algorithm: protobuf
 // parsing of mugshot.v1.ClassifyRequest / AddViewRequest, then the same
 // validation and decoding MugshotService::DoClassify / DoAddView run
-// (server/convert.h: ApplyClassifyOptions, ValidateObjectName,
+// (server/text.h: ValidateObjectName; server/convert.h: ApplyClassifyOptions,
 // ValidateMetadata, DecodeCloud).
 //
 // Input: [kind u8: bit 0, 0 = ClassifyRequest, 1 = AddViewRequest]
@@ -21,6 +21,7 @@
 
 #include "convert.h"
 #include "fuzz_util.h"
+#include "text.h"
 #include "mugshot/v1/mugshot.pb.h"
 #include <google/protobuf/stubs/logging.h>
 

@@ -28,6 +28,15 @@ mugshot_add_test(bad_input_test
   LABELS integration server
   TIMEOUT 300)
 add_dependencies(bad_input_test mugshotd)
+# Round two: reserved and invisible names, degenerate and noisy inputs
+# against their deadlines.
+mugshot_add_test(hostile_test
+  SOURCES hostile_test.cc
+  LIBS mugshot::proto mugshot_health_proto mugshot::wire mugshot::core
+       mugshot::db gRPC::grpc++
+  LABELS integration server
+  TIMEOUT 300)
+add_dependencies(hostile_test mugshotd)
 
 add_executable(mugshot_server_fixtures server_fixtures.cc)
 # Not mugshot::testing: that brings gtest_main, and the fixtures have their own

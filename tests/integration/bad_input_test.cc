@@ -20,6 +20,7 @@
 #include "mugshot/v1/mugshot.grpc.pb.h"
 #include "mugshot/wire/codec.h"
 #include "server_process.h"
+#include "server_stub.h"
 #include "synthetic.h"
 
 namespace mugshot {
@@ -30,53 +31,13 @@ using grpc::StatusCode;
 using testing::MakeBoxCluster;
 using testing::MakeSceneFrame;
 using testing::Rgb;
+using testing::ClusterCloud;
+using testing::Ctx;
+using testing::FrameCloud;
+using testing::MakeTempDir;
+using testing::Server;
 using testing::ServerProcess;
-
-std::string MakeTempDir() {
-  std::string tmpl = (fs::temp_directory_path() / "mugshotd-test-XXXXXX").string();
-  if (mkdtemp(tmpl.data()) == nullptr) return "";
-  return tmpl;
-}
-
-std::unique_ptr<grpc::ClientContext> Ctx() {
-  auto ctx = std::make_unique<grpc::ClientContext>();
-  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-  return ctx;
-}
-
-v1::Cloud ClusterCloud(const wire::Points& pts, float quantum = 0.001f,
-                       bool with_plane = true) {
-  v1::Cloud c;
-  auto* pc = c.mutable_cluster();
-  auto blob = wire::EncodeCluster(pts, quantum);
-  EXPECT_TRUE(blob.ok()) << blob.status();
-  pc->set_point_count(static_cast<uint32_t>(pts.size()));
-  pc->set_quantum_m(quantum);
-  pc->set_data(blob.ok() ? *blob : "");
-  if (with_plane) {
-    const Eigen::Vector4f p = testing::ScenePlane();
-    for (int i = 0; i < 4; ++i) pc->add_plane(p[i]);
-  }
-  return c;
-}
-
-v1::Cloud FrameCloud(const testing::SyntheticFrame& f) {
-  v1::Cloud c;
-  auto* fr = c.mutable_frame();
-  fr->set_width(f.depth.width);
-  fr->set_height(f.depth.height);
-  fr->set_fx(f.intrinsics.fx);
-  fr->set_fy(f.intrinsics.fy);
-  fr->set_cx(f.intrinsics.cx);
-  fr->set_cy(f.intrinsics.cy);
-  fr->set_depth_unit_m(f.depth_unit_m);
-  fr->set_depth_encoding(v1::DEPTH_ENCODING_ZSTD);
-  auto depth = wire::EncodeDepth(f.depth, wire::DepthCodec::kZstd);
-  EXPECT_TRUE(depth.ok()) << depth.status();
-  fr->set_depth(depth.ok() ? *depth : "");
-  fr->set_color_encoding(v1::COLOR_ENCODING_NONE);
-  return c;
-}
+using testing::Snapshot;
 
 // A valid zstd stream that inflates to `bytes` zero bytes (a few KB on the
 // wire): the decompression bomb.
@@ -103,88 +64,6 @@ std::string ZstdBomb(std::size_t bytes) {
   ZSTD_freeCCtx(cctx);
   return out;
 }
-
-struct Snapshot {
-  std::vector<std::pair<std::string, uint32_t>> objects;
-  uint64_t views = 0;
-  bool operator==(const Snapshot& o) const {
-    return objects == o.objects && views == o.views;
-  }
-};
-
-// One running server with its stubs.
-struct Server {
-  std::string dir;
-  ServerProcess process;
-  std::unique_ptr<v1::Mugshot::Stub> stub;
-  std::unique_ptr<grpc::health::v1::Health::Stub> health;
-
-  bool Start(const std::vector<std::string>& extra, std::string* error) {
-    dir = MakeTempDir();
-    if (dir.empty()) {
-      *error = "mkdtemp failed";
-      return false;
-    }
-    if (!process.Start(dir + "/t.db", extra, error)) return false;
-    auto channel = grpc::CreateChannel(process.address(),
-                                       grpc::InsecureChannelCredentials());
-    stub = v1::Mugshot::NewStub(channel);
-    health = grpc::health::v1::Health::NewStub(channel);
-    return true;
-  }
-  ~Server() {
-    if (!dir.empty()) {
-      std::error_code ec;
-      fs::remove_all(dir, ec);
-    }
-  }
-
-  // Drops the channel first: an idle open connection makes the server's
-  // graceful shutdown wait out part of its grace period.
-  int Stop() {
-    stub.reset();
-    health.reset();
-    return process.Stop();
-  }
-
-  bool Healthy() {
-    grpc::health::v1::HealthCheckRequest req;
-    grpc::health::v1::HealthCheckResponse resp;
-    auto ctx = Ctx();
-    return health->Check(ctx.get(), req, &resp).ok() &&
-           resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
-  }
-
-  Snapshot Take() {
-    Snapshot s;
-    v1::ListObjectsResponse list;
-    auto ctx = Ctx();
-    EXPECT_TRUE(stub->ListObjects(ctx.get(), {}, &list).ok());
-    for (const auto& o : list.objects()) {
-      s.objects.emplace_back(o.name(), o.view_count());
-    }
-    v1::GetInfoResponse info;
-    auto ctx2 = Ctx();
-    EXPECT_TRUE(stub->GetInfo(ctx2.get(), {}, &info).ok());
-    s.views = info.view_count();
-    return s;
-  }
-
-  grpc::Status AddView(const std::string& object, const v1::Cloud& cloud,
-                       v1::AddViewResponse* resp) {
-    v1::AddViewRequest req;
-    req.set_object(object);
-    *req.mutable_cloud() = cloud;
-    auto ctx = Ctx();
-    return stub->AddView(ctx.get(), req, resp);
-  }
-
-  grpc::Status Classify(const v1::ClassifyRequest& req,
-                        v1::ClassifyResponse* resp) {
-    auto ctx = Ctx();
-    return stub->Classify(ctx.get(), req, resp);
-  }
-};
 
 wire::Points BoxA() { return MakeBoxCluster(0.12f, 0.15f, 0.08f, Rgb{200, 40, 30}); }
 wire::Points BoxB() { return MakeBoxCluster(0.25f, 0.05f, 0.18f, Rgb{30, 60, 200}); }

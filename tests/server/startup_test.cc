@@ -64,8 +64,9 @@ TEST(LoadModelsTest, FillsTheModelsAsOneThreadAddingInOrderWould) {
   auto db = MakeDatabase((tmp.path() / "m.db").string(), kViews);
   ASSERT_NE(db, nullptr);
   ModelSet loaded, serial;
-  std::size_t count = 0;
-  ASSERT_TRUE(LoadModels(*db, loaded, &count).ok());
+  LoadReport report;
+  ASSERT_TRUE(LoadModels(*db, loaded, &report).ok());
+  const std::size_t count = report.loaded;
   EXPECT_EQ(count, static_cast<std::size_t>(kViews));
   EXPECT_EQ(loaded.size(), static_cast<std::size_t>(kViews));
   ASSERT_TRUE(LoadSerially(*db, serial).ok());
@@ -85,9 +86,11 @@ TEST(LoadModelsTest, AnEmptyDatabaseLoadsNothing) {
   auto db = MakeDatabase((tmp.path() / "e.db").string(), 0);
   ASSERT_NE(db, nullptr);
   ModelSet models;
-  std::size_t count = 7;
-  ASSERT_TRUE(LoadModels(*db, models, &count).ok());
-  EXPECT_EQ(count, 0u);
+  LoadReport report;
+  report.loaded = 7;
+  ASSERT_TRUE(LoadModels(*db, models, &report).ok());
+  EXPECT_EQ(report.loaded, 0u);
+  EXPECT_TRUE(report.skipped.empty());
   EXPECT_EQ(models.size(), 0u);
 }
 
@@ -103,7 +106,7 @@ void DamageRow(const std::string& path, const char* sql) {
 
 // `views` stored, one row damaged by `sql`, then LoadModels into *models.
 void LoadDamaged(int views, const std::string& sql, ModelSet* models,
-                 std::size_t* count, Status* status) {
+                 LoadReport* report, Status* status) {
   testing::TempDir tmp;
   const std::string path = (tmp.path() / "d.db").string();
   {
@@ -113,51 +116,70 @@ void LoadDamaged(int views, const std::string& sql, ModelSet* models,
   ASSERT_NO_FATAL_FAILURE(DamageRow(path, sql.c_str()));
   auto db_or = db::Database::Open(path);
   ASSERT_TRUE(db_or.ok());
-  *status = LoadModels(**db_or, *models, count);
+  *status = LoadModels(**db_or, *models, report);
 }
 
 // A row the models refuse (a negative bin) at `bad` of `views`: the load
-// stops there, names it, and holds exactly the views before it.
-void ExpectStopsAtNegativeBin(int views, int bad) {
+// skips it, names it, and holds every other view.
+void ExpectSkipsNegativeBin(int views, int bad) {
   ModelSet models;
-  std::size_t count = 0;
+  LoadReport report;
   Status s;
   ASSERT_NO_FATAL_FAILURE(LoadDamaged(
       views,
       "UPDATE views SET vfh = X'000080BF' || substr(vfh, 5) WHERE id = " +
           std::to_string(bad),
-      &models, &count, &s));
-  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
-  EXPECT_NE(s.message().find("loading view " + std::to_string(bad)),
-            std::string::npos)
-      << s.message();
-  EXPECT_EQ(count, static_cast<std::size_t>(bad - 1));
-  EXPECT_EQ(models.size(), static_cast<std::size_t>(bad - 1));
+      &models, &report, &s));
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  ASSERT_EQ(report.skipped.size(), 1u);
+  EXPECT_EQ(report.skipped[0].id, bad);
+  EXPECT_EQ(report.skipped[0].reason.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(report.loaded, static_cast<std::size_t>(views - 1));
+  EXPECT_EQ(models.size(), static_cast<std::size_t>(views - 1));
 }
 
-TEST(LoadModelsTest, StopsAtACorruptRowAndNamesIt) {
-  ExpectStopsAtNegativeBin(kViews, 700);
+TEST(LoadModelsTest, SkipsARowTheModelsRefuseAndNamesIt) {
+  ExpectSkipsNegativeBin(kViews, 700);
 }
 
-// More rows than the queue holds, the bad one in the first batch: the reader
-// is (or will be) blocked on a full queue when the adding side stops, and
-// must be released, not left waiting.
-TEST(LoadModelsTest, AStopWithAFullQueueReleasesTheReader) {
-  ExpectStopsAtNegativeBin(5300, 100);
+// More rows than the queue holds, the bad one in the first batch: the rest
+// of a long load still arrives.
+TEST(LoadModelsTest, ASkipInTheFirstBatchLoadsEveryLaterBatch) {
+  ExpectSkipsNegativeBin(5300, 100);
+}
+
+// An object stored under the name Classify reserves (older versions accepted
+// it): its views are skipped, the other objects' served.
+TEST(LoadModelsTest, AReservedNameIsSkippedNotFatal) {
+  ModelSet models;
+  LoadReport report;
+  Status s;
+  ASSERT_NO_FATAL_FAILURE(LoadDamaged(
+      kViews, "UPDATE objects SET name = 'unknown' WHERE name = 'bowl'",
+      &models, &report, &s));
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  const std::size_t bowls = kViews / 3;  // views 2, 5, 8, ...: i % 3 == 1
+  ASSERT_EQ(report.skipped.size(), bowls);
+  for (const SkippedView& v : report.skipped) {
+    EXPECT_EQ(v.object, "unknown");
+    EXPECT_EQ(v.id % 3, 2) << v.id;
+  }
+  EXPECT_EQ(report.loaded, kViews - bowls);
+  EXPECT_EQ(models.size(), kViews - bowls);
 }
 
 // A row the database cannot read (a VFH blob of the wrong length): the
 // reader's error is returned, after the views before it were added.
 TEST(LoadModelsTest, AnUnreadableRowIsDataLoss) {
   ModelSet models;
-  std::size_t count = 0;
+  LoadReport report;
   Status s;
   ASSERT_NO_FATAL_FAILURE(LoadDamaged(
       kViews, "UPDATE views SET vfh = substr(vfh, 5) WHERE id = 300", &models,
-      &count, &s));
+      &report, &s));
   EXPECT_EQ(s.code(), StatusCode::kDataLoss) << s.ToString();
   EXPECT_NE(s.message().find("view 300"), std::string::npos) << s.message();
-  EXPECT_EQ(count, 299u);
+  EXPECT_EQ(report.loaded, 299u);
 }
 
 }  // namespace

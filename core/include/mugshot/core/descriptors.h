@@ -98,11 +98,14 @@ struct DescriptorOptions {
 // kMinClusterPoints finite points remain, the plane is degenerate, an option
 // is out of range, or no point has enough neighbours for a normal. If the
 // voxel grid leaves fewer than kMinClusterPoints points, the VFH uses every
-// point instead. Normals come from the full-resolution neighbourhood, oriented
+// point instead, or an even stride of kMaxDenseFallbackPoints of them when
+// there are more (a degenerate cloud: coincident points cost O(n^2) in the
+// normals' neighbourhoods otherwise). Normals come from the full-resolution neighbourhood, oriented
 // to the origin. color is empty when every point is black (r = g = b = 0),
 // which is how colourless (XYZ-only) clouds arrive.
 // Thread-safe: one set of PCL estimators per call.
 inline constexpr int kMinClusterPoints = 30;
+inline constexpr std::size_t kMaxDenseFallbackPoints = 2048;
 StatusOr<ViewDescriptor> ComputeDescriptors(
     const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
     const DescriptorOptions& options);

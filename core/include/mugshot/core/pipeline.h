@@ -27,8 +27,9 @@ struct PipelineOptions {
   // oversubscribing the cores.
   int threads = 1;
   // Optional cancellation hook (e.g. "the request's deadline has passed"),
-  // polled by RecognizeScene after segmentation and before each cluster
-  // the calling thread takes (helper threads never call it; clusters they
+  // polled by RecognizeScene inside the segmentation (it becomes
+  // segmentation.cancelled when that is empty), after it, and before each
+  // cluster the calling thread takes (helper threads never call it; clusters they
   // are describing finish); once it returns true the call stops with
   // kDeadlineExceeded and no partial result. Empty = never cancelled. Must
   // be cheap; it is only called on the thread that called RecognizeScene.

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <vector>
 
 #include "mugshot/core/cloud.h"
@@ -37,6 +38,13 @@ struct SegmentationOptions {
   // the calling thread plus threads - 1 short-lived helpers (values below 1
   // mean 1). The result is the same for any count.
   int threads = 1;
+  // Optional cancellation hook (e.g. "the request's deadline has passed"),
+  // polled by SegmentScene between its passes and inside its long loops, on
+  // the calling thread only (helper threads never call it). Once it returns
+  // true the call stops with kDeadlineExceeded. Empty = never cancelled.
+  // Must be cheap. It changes no result, so it is no part of any
+  // fingerprint.
+  std::function<bool()> cancelled;
 };
 
 // One object standing on the plane.
@@ -65,7 +73,8 @@ struct SceneSegmentation {
 // the voxel path: RANSAC and Euclidean clustering on a voxel_leaf_m grid.
 // Both count and return clusters at full resolution.
 // Errors: kInvalidArgument if the cloud is empty or has fewer than
-// min_cluster_points finite points; kNotFound if no plane is found. A plane
+// min_cluster_points finite points; kNotFound if no plane is found;
+// kDeadlineExceeded once options.cancelled says so. A plane
 // with no objects on it is not an error: objects is then empty.
 // Thread-safe: each call uses its own PCL estimators.
 StatusOr<SceneSegmentation> SegmentScene(const Cloud& scene,
