@@ -540,7 +540,9 @@ StatusOr<client::CloudInput> LoadCloudFile(
     if (!HasField(blob, "x") || !HasField(blob, "y") || !HasField(blob, "z")) {
       std::string fields;
       for (const auto& f : blob.fields) fields += (fields.empty() ? "" : " ") + f.name;
-      return InvalidArgumentError("no x y z fields (has: " + fields + ")");
+      return Status(StatusCode::kFailedPrecondition,
+                    "not a cloud of points: no x y z fields (has: " + fields +
+                        ")");
     }
     const bool has_color = HasField(blob, "rgb") || HasField(blob, "rgba");
     pcl::fromPCLPointCloud2(blob, cloud);

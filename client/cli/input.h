@@ -1,6 +1,7 @@
 // Reading the CLI's inputs into client::CloudInput: .pcd/.ply point clouds
 // (organized -> RGB-D frame, unorganized -> packed cluster) and RGB-D image
-// pairs. Errors are kInvalidArgument with a reason, without the path.
+// pairs. Errors are kInvalidArgument with a reason, without the path (but
+// see LoadCloudFile).
 #pragma once
 
 #include <optional>
@@ -15,7 +16,9 @@ namespace mugshot::cli {
 // True for names the loader accepts (.pcd, .ply, <view>_crop.png; any case).
 bool IsCloudFile(const std::string& path);
 
-// Loads x y z and, when present, rgb/rgba. Extra fields are ignored. A
+// Loads x y z and, when present, rgb/rgba. Extra fields are ignored. A file
+// that parses but has no x y z fields (a descriptor file, such as PCL's
+// *_vfh.pcd) is kFailedPrecondition: it is not a cloud of points. A
 // <view>_crop.png is an object crop (crop_input.h) with the Washington RGB-D
 // dataset's intrinsics: a cluster, or with options.kind kScene the crop.
 StatusOr<client::CloudInput> LoadCloudFile(

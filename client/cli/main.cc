@@ -6,6 +6,8 @@
 #include <sys/ioctl.h>
 #include <unistd.h>
 
+#include <grpc/support/log.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -271,9 +273,22 @@ void PrintServerError(const Globals& g, const std::string& what,
   if (s.code() == StatusCode::kUnavailable) {
     reason += " (is mugshotd running at " + g.server + "?)";
   } else if (s.code() == StatusCode::kDeadlineExceeded) {
-    reason += " (after " + std::to_string(g.timeout_s) + " s; see --timeout)";
+    char after[64];
+    std::snprintf(after, sizeof(after), " (after %g s; see --timeout)",
+                  g.timeout_s);
+    reason += after;
   }
   PrintError(what, reason);
+}
+
+// The same failure as one JSON line on stdout, for --json scripts that
+// read stdout only: {"error": "...", "code": "UNAVAILABLE"}.
+void PrintJsonError(const std::string& what, const Status& s) {
+  std::printf("%s\n", nlohmann::json{{"what", what},
+                                      {"code", StatusCodeName(s.code())},
+                                      {"error", s.message()}}
+                          .dump()
+                          .c_str());
 }
 
 // Shortest decimal that round-trips the float, so JSON shows 0.9, not
@@ -421,7 +436,7 @@ struct ViewFile {
 };
 
 int BulkUploadCommand(const Globals& g, const std::string& dir,
-                      const InputFlags& flags) {
+                      const InputFlags& flags, bool as_json) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) {
     PrintError(dir, fs::exists(dir, ec) ? "not a directory" : "no such directory");
@@ -470,6 +485,18 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
   std::vector<const ViewFile*> sent;  // stream position -> file
   size_t next = 0;
   size_t unreadable = 0;
+  // Files that parse but hold no points (PCL's *_vfh.pcd descriptor files
+  // beside the clusters): skipped with a note, not failed.
+  std::vector<std::string> not_clouds;
+  auto report = [&](const std::string& file, const std::string& error,
+                    const char* kind) {
+    if (as_json) {
+      std::printf("%s\n",
+                  json{{"file", file}, {kind, error}}.dump().c_str());
+    } else if (std::string(kind) == "error") {
+      PrintError(file, error);
+    }
+  };
   Progress progress(views.size());
   size_t attempted = 0;
   uint64_t bytes = 0;
@@ -483,10 +510,15 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
           StatusOr<mc::CloudInput> c =
               mugshot::cli::LoadCloudFile(v.path, options);
           if (!c.ok()) {
-            ++unreadable;
             ++attempted;
-            progress.Break();
-            PrintError(v.path, c.status().message());
+            if (c.status().code() == StatusCode::kFailedPrecondition) {
+              not_clouds.push_back(v.path);
+              report(v.path, c.status().message(), "skipped");
+            } else {
+              ++unreadable;
+              progress.Break();
+              report(v.path, c.status().message(), "error");
+            }
             progress.Update(attempted, bytes);
             continue;
           }
@@ -505,7 +537,28 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
       },
       call);
   if (!r.ok()) {
+    // The stream's summary never came: the server committed a prefix of
+    // what was sent, and a re-run skips what it stored.
+    progress.Break();
     PrintServerError(g, "bulk-upload " + dir, r.status());
+    if (as_json) {
+      std::printf("%s\n",
+                  json{{"error", r.status().ToString()},
+                       {"views", views.size()},
+                       {"sent", sent.size()},
+                       {"unreadable", unreadable},
+                       {"not_clouds", not_clouds.size()},
+                       {"not_sent", views.size() - attempted}}
+                      .dump()
+                      .c_str());
+    }
+    std::fprintf(stderr,
+                 "bulk-upload: stopped after sending %zu of %zu views (%zu "
+                 "unreadable, %zu not point clouds, %zu not yet read); the "
+                 "server stored at most the views sent. Re-run the same "
+                 "command: views already stored are skipped.\n",
+                 sent.size(), views.size(), unreadable, not_clouds.size(),
+                 views.size() - attempted);
     return kExitServer;
   }
   for (const std::string& e : r->errors) {
@@ -515,16 +568,35 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
     if (std::sscanf(e.c_str(), "view %lu:", &idx) == 1 && idx < sent.size()) {
       what = sent[idx]->path;
     }
-    PrintError(what, e);
+    report(what, e, "error");
   }
-  std::printf(
-      "bulk-upload: %zu views in %zu objects: %u created, %u skipped "
-      "(already stored), %u failed",
-      views.size(), objects.size(), r->created, r->duplicates,
-      r->failed + static_cast<uint32_t>(unreadable));
-  if (unreadable > 0) std::printf(" (%zu unreadable)", unreadable);
-  if (ignored > 0) std::printf("; %zu other files ignored", ignored);
-  std::printf("\n");
+  const size_t uploaded = views.size() - not_clouds.size();
+  if (as_json) {
+    std::printf("%s\n", json{{"views", uploaded},
+                             {"objects", objects.size()},
+                             {"created", r->created},
+                             {"duplicates", r->duplicates},
+                             {"failed", r->failed + unreadable},
+                             {"unreadable", unreadable},
+                             {"not_clouds", not_clouds.size()},
+                             {"ignored", ignored}}
+                            .dump()
+                            .c_str());
+  } else {
+    std::printf(
+        "bulk-upload: %zu views in %zu objects: %u created, %u skipped "
+        "(already stored), %u failed",
+        uploaded, objects.size(), r->created, r->duplicates,
+        r->failed + static_cast<uint32_t>(unreadable));
+    if (unreadable > 0) std::printf(" (%zu unreadable)", unreadable);
+    if (!not_clouds.empty()) {
+      std::printf("; %zu files skipped that hold no points (e.g. %s)",
+                  not_clouds.size(),
+                  fs::path(not_clouds.front()).filename().string().c_str());
+    }
+    if (ignored > 0) std::printf("; %zu other files ignored", ignored);
+    std::printf("\n");
+  }
   if (r->failed > 0) return kExitServer;
   if (unreadable > 0) return kExitUsage;
   return kExitOk;
@@ -659,6 +731,7 @@ int ListCommand(const Globals& g, bool as_json) {
   StatusOr<std::vector<mc::ObjectInfo>> r = client->ListObjects();
   if (!r.ok()) {
     PrintServerError(g, "list", r.status());
+    if (as_json) PrintJsonError("list", r.status());
     return kExitServer;
   }
   if (as_json) {
@@ -720,6 +793,7 @@ int InfoCommand(const Globals& g, bool as_json) {
   StatusOr<mc::Info> r = client->GetInfo();
   if (!r.ok()) {
     PrintServerError(g, "info", r.status());
+    if (as_json) PrintJsonError("info", r.status());
     return kExitServer;
   }
   const mc::Info& i = *r;
@@ -847,7 +921,17 @@ bool LoadSecurity(Globals* g) {
 
 }  // namespace
 
+// gRPC's own log lines (e.g. "E1221 ... ssl_transport_security.cc ...
+// certificate verify failed") would reach the user before, and beside, the
+// CLI's message about the same failure; the CLI reports every failure
+// itself. GRPC_VERBOSITY or GRPC_TRACE in the environment keep them.
+void QuietGrpcLog(gpr_log_func_args*) {}
+
 int main(int argc, char** argv) {
+  if (std::getenv("GRPC_VERBOSITY") == nullptr &&
+      std::getenv("GRPC_TRACE") == nullptr) {
+    gpr_set_log_function(QuietGrpcLog);
+  }
   CLI::App app{
       "mugshot - client of the mugshotd 3D object recognition service"};
   app.footer(kFooter);
@@ -861,7 +945,15 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--timeout", g.timeout_s,
                  "Deadline of each request in seconds (bulk-upload: per view)")
-      ->check(CLI::PositiveNumber)
+      ->check([](const std::string& a) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(a.c_str(), &end);
+        if (end == a.c_str() || *end != '\0' || !(v > 0.0 && v <= 86400.0)) {
+          return "must be a number of seconds in (0, 86400], got " +
+                 a.substr(0, 40);
+        }
+        return {};
+      })
       ->capture_default_str();
   app.add_option("--tls-ca", g.tls_ca,
                  "Use TLS; PEM CA certificates that verify mugshotd");
@@ -886,6 +978,9 @@ int main(int argc, char** argv) {
   CLI::App* bulk = app.add_subcommand(
       "bulk-upload", "Upload DIR/<object>/<view files> over one stream");
   bulk->add_option("DIR", bulk_dir, "Folder of object folders")->required();
+  bool bulk_json = false;
+  bulk->add_flag("--json", bulk_json,
+                 "One JSON line per failed or skipped file, then the summary");
   AddInputFlags(bulk, &bulk_flags, false);
 
   // classify
@@ -1078,7 +1173,9 @@ int main(int argc, char** argv) {
   if (!LoadSecurity(&g)) return kExitUsage;
 
   if (add->parsed()) return AddViewCommand(g, add_object, add_files, add_flags);
-  if (bulk->parsed()) return BulkUploadCommand(g, bulk_dir, bulk_flags);
+  if (bulk->parsed()) {
+    return BulkUploadCommand(g, bulk_dir, bulk_flags, bulk_json);
+  }
   if (cls->parsed()) return ClassifyCommand(g, cls_files, cls_flags, cf);
   if (list->parsed()) return ListCommand(g, list_json);
   if (del->parsed()) return DeleteCommand(g, del_name);

@@ -15,6 +15,7 @@
 
 #include "health_codec.h"
 #include "mugshot/v1/mugshot.grpc.pb.h"
+#include "mugshot/wire/address.h"
 
 namespace mugshot::client {
 namespace {
@@ -318,6 +319,7 @@ Client::Client(std::shared_ptr<grpc::ChannelInterface> channel,
 
 StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
                                                   ClientOptions options) {
+  MUGSHOT_RETURN_IF_ERROR(wire::ValidateAddress(target));
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
   std::shared_ptr<grpc::ChannelCredentials> credentials =

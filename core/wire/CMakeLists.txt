@@ -1,7 +1,9 @@
-# mugshot::wire - the compressed RGB-D frame and packed-cluster codecs.
+# mugshot::wire - the compressed RGB-D frame and packed-cluster codecs, and
+# the rule for a server address.
 # Depends on no PCL, so the client library stays light.
 add_library(mugshot_wire
   src/codec.cc
+  src/address.cc
 )
 add_library(mugshot::wire ALIAS mugshot_wire)
 target_include_directories(mugshot_wire PUBLIC

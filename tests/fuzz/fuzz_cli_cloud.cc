@@ -76,7 +76,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                  in.ok() ? "ok" : in.status().ToString().c_str());
   }
   if (!in.ok()) {
-    FUZZ_CHECK(in.status().code() == StatusCode::kInvalidArgument);
+    // kFailedPrecondition: parses, but holds no x y z (input.h).
+    FUZZ_CHECK(in.status().code() == StatusCode::kInvalidArgument ||
+               in.status().code() == StatusCode::kFailedPrecondition);
     return 0;
   }
   if (const auto* f = std::get_if<client::RgbdInput>(&in->data)) {

@@ -369,6 +369,27 @@ TEST_F(CliTest, UsageErrorsExitTwoAndNameTheProblem) {
   EXPECT_TRUE(ListCounts().empty());
 }
 
+// gRPC takes a port modulo 65536: 99999 would listen on, or dial, 34463.
+TEST_F(CliTest, PortsOutOfRangeAndZeroTimeoutsAreRefused) {
+  ProcessResult r = RunProcess({CliPath().string(), "--server",
+                                "127.0.0.1:99999", "list"},
+                               {{"MUGSHOT_SERVER", std::nullopt}});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_TRUE(Contains(r.err, "port must be a number in 0..65535")) << r.err;
+
+  r = RunProcess({MugshotdPath(), "--listen", "127.0.0.1:99999", "--db",
+                  (tmp_.path() / "p.db").string()},
+                 {});
+  EXPECT_EQ(r.exit_code, 105) << r.err;  // CLI11's validation failure
+  EXPECT_TRUE(Contains(r.err, "port must be a number in 0..65535")) << r.err;
+  EXPECT_FALSE(fs::exists(tmp_.path() / "p.db"));
+
+  r = Cli({"--timeout", "0", "list"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_TRUE(Contains(r.err, "in (0, 86400], got 0")) << r.err;
+  EXPECT_LT(r.err.size(), 200u) << r.err;
+}
+
 TEST_F(CliTest, ServerDownExitsOne) {
   const std::string view = WriteView("v.pcd", Shape::kBox, 1);
   const std::string address = server_.address();
@@ -403,6 +424,12 @@ TEST_F(CliTest, KitchenBulkUploadRerunAndClassify) {
     fs::create_directories(dir / obj);
     for (size_t i = 1; i < views.size(); ++i) {
       fs::create_symlink(views[i], dir / obj / views[i].filename());
+      // PCL's descriptor file beside each cluster, as the data set keeps
+      // it: parsed, holds no points, skipped with a note.
+      fs::path vfh = views[i];
+      vfh.replace_filename(vfh.stem().string() + "_vfh.pcd");
+      ASSERT_TRUE(fs::exists(vfh)) << vfh;
+      fs::create_symlink(vfh, dir / obj / vfh.filename());
     }
     expected[obj] = static_cast<int>(views.size()) - 1;
     total += expected[obj];
@@ -413,9 +440,12 @@ TEST_F(CliTest, KitchenBulkUploadRerunAndClassify) {
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err << server_.log();
   const std::string created = std::to_string(total) + " created, 0 skipped";
   EXPECT_TRUE(Contains(r.out, created)) << r.out;
+  EXPECT_TRUE(Contains(r.out, " 0 failed; " + std::to_string(total) +
+                                  " files skipped that hold no points"))
+      << r.out;
   // stderr is a pipe here: periodic progress lines, not a redrawn bar.
-  EXPECT_TRUE(Contains(r.err, std::to_string(total) + "/" +
-                                  std::to_string(total) + " views sent"))
+  EXPECT_TRUE(Contains(r.err, std::to_string(2 * total) + "/" +
+                                  std::to_string(2 * total) + " views sent"))
       << r.err;
   EXPECT_FALSE(Contains(r.err, "\r")) << r.err;
   EXPECT_EQ(ListCounts(), expected);

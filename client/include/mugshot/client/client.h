@@ -99,12 +99,13 @@ class Client {
   // A channel to "host:port" (what mugshotd listens on): TLS when
   // options.tls.active(), else plaintext. Never fails: connection problems
   // surface as kUnavailable on the first call, and TLS files that cannot be
-  // read (or a cert without its key) make every call return that
-  // kInvalidArgument. Use Connect to see such errors up front.
+  // read (or a cert without its key), and a port outside 0..65535
+  // (wire::ValidateAddress), make every call return that kInvalidArgument.
+  // Use Connect to see such errors up front.
   static std::unique_ptr<Client> Create(const std::string& target,
                                         ClientOptions options = {});
-  // Like Create, but a TLS file problem is returned here (kInvalidArgument
-  // naming the file) instead of on every call.
+  // Like Create, but a TLS file problem or a bad port is returned here
+  // (kInvalidArgument naming it) instead of on every call.
   static StatusOr<std::unique_ptr<Client>> Connect(const std::string& target,
                                                    ClientOptions options = {});
   ~Client();
