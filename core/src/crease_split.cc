@@ -318,6 +318,108 @@ bool Separate(const Cloud& scene, const std::vector<int>& idx,
                  plane, rule);
 }
 
+// Whether p lies inside (or on) the counter-clockwise convex polygon.
+bool InsideConvex(const std::vector<Eigen::Vector2d>& poly,
+                  const Eigen::Vector2d& p) {
+  if (poly.size() < 3) return false;
+  for (std::size_t e = 0; e < poly.size(); ++e) {
+    const Eigen::Vector2d a = poly[e], b = poly[(e + 1) % poly.size()];
+    if ((b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x()) <
+        0.0) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// A box standing on the top of another, its front face flush with the
+// lower box's: the two front faces are one plane from the table up, so no
+// crease parts them. The lower box's top still shows beside the upper box:
+// a flat, up-facing level of the object (its cells within rule.step_m of
+// one height, at least rule.min_stack_height_m above the table, holding
+// rule.min_support_share of the object's points) that lies outside the
+// footprint of everything above it (less than rule.max_footprint_overlap
+// of its points inside), with a top of its own higher up. Then the points
+// above that level (by more than rule.step_m / 2, the level's own cells
+// excepted) are the upper object, if it and the rest each hold
+// rule.min_piece_share of the points. One object's inside bottom (a
+// mug's, a tray's) lies within the footprint of its walls, and lies too
+// low; a single box has nothing above its top. Returns false, leaving
+// *upper and *lower alone, when idx is one object.
+template <typename CellOf>
+bool SplitAtSupportLevel(const Cloud& scene, const std::vector<int>& idx,
+                         const std::vector<Cell>& cells, CellOf cell_of,
+                         const PlaneFrame2D& plane, const CreaseRule& rule,
+                         std::vector<int>* upper, std::vector<int>* lower) {
+  const std::size_t min_share = static_cast<std::size_t>(
+      std::max<double>(rule.min_points, rule.min_piece_share * idx.size()));
+  if (idx.size() < 2 * min_share) return false;
+  const float cos_up =
+      std::cos(rule.support_deg * static_cast<float>(M_PI) / 180.0f);
+  // The object's flat, up-facing cells, by height.
+  std::vector<char> mine(cells.size(), 0);
+  for (int i : idx) mine[cell_of(i)] = 1;
+  std::vector<std::pair<float, int>> flat;  // (height, cell)
+  for (std::size_t a = 0; a < cells.size(); ++a) {
+    const Cell& c = cells[a];
+    if (!mine[a] || !c.good || c.normal.dot(plane.n) < cos_up) continue;
+    flat.emplace_back(plane.Height(c.centroid), static_cast<int>(a));
+  }
+  std::sort(flat.begin(), flat.end());
+  const float half = 0.5f * rule.step_m;
+  for (std::size_t k = 0; k < flat.size();) {
+    // One level: the flat cells within half a step of the lowest one left.
+    std::size_t end = k;
+    long level_points = 0;
+    double hsum = 0.0;
+    while (end < flat.size() && flat[end].first - flat[k].first <= 2 * half) {
+      level_points += cells[flat[end].second].points;
+      hsum += static_cast<double>(flat[end].first) *
+              cells[flat[end].second].points;
+      ++end;
+    }
+    const std::size_t first = k;
+    k = end;
+    const float level = static_cast<float>(hsum / std::max(1L, level_points));
+    if (level < rule.min_stack_height_m ||
+        level_points < rule.min_points ||
+        level_points < rule.min_support_share * static_cast<double>(idx.size())) {
+      continue;
+    }
+    long top_points = 0;  // a top of its own above the level
+    for (std::size_t j = end; j < flat.size(); ++j) {
+      if (flat[j].first > level + rule.step_m) {
+        top_points += cells[flat[j].second].points;
+      }
+    }
+    if (top_points < 2 * rule.min_cell_points) continue;
+    std::vector<char> in_level(cells.size(), 0);
+    for (std::size_t j = first; j < end; ++j) in_level[flat[j].second] = 1;
+    std::vector<int> up, down;
+    for (int i : idx) {
+      const bool above =
+          !in_level[cell_of(i)] && Finite(scene[i]) &&
+          plane.Height(scene[i].getVector3fMap()) > level + half;
+      (above ? up : down).push_back(i);
+    }
+    if (up.size() < min_share || down.size() < min_share) continue;
+    const auto footprint = Footprint(scene, up, plane);
+    long covered = 0;
+    for (std::size_t j = first; j < end; ++j) {
+      const Cell& c = cells[flat[j].second];
+      if (InsideConvex(footprint, Eigen::Vector2d(plane.e1.dot(c.centroid),
+                                                  plane.e2.dot(c.centroid)))) {
+        covered += c.points;
+      }
+    }
+    if (covered >= rule.max_footprint_overlap * level_points) continue;
+    *upper = std::move(up);
+    *lower = std::move(down);
+    return true;
+  }
+  return false;
+}
+
 // One cluster's pieces: the first keeps the cluster's identity.
 std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
                                     const PlaneFrame2D& plane,
@@ -540,6 +642,15 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       out[0].insert(out[0].end(), idx.begin(), idx.end());
     } else {
       out.push_back(std::move(idx));
+    }
+  }
+  const std::size_t objects = out.size();
+  for (std::size_t g = 0; g < objects; ++g) {
+    std::vector<int> upper, lower;
+    if (SplitAtSupportLevel(scene, out[g], cells, cell_of, plane, rule, &upper,
+                            &lower)) {
+      out[g] = std::move(lower);
+      out.push_back(std::move(upper));
     }
   }
   return out;

@@ -5,6 +5,10 @@
 // top at a concave edge); one object's own surface folds outwards (convex
 // edges) or bends smoothly. This is the local-convexity criterion of
 // LCCP (Stein et al., CVPR 2014) on image cells instead of supervoxels.
+// Where no crease shows (a box standing on a flat box with its front flush
+// with the lower box's front, one plane from the table up), the lower box's
+// top, visible beside the upper box, parts them instead: the support
+// relation, a box resting on a box rather than on the table.
 // Private to mugshot_core.
 //
 // Contract: pure, no state, safe to call concurrently. Lengths in metres,
@@ -71,6 +75,14 @@ struct CreaseRule {
   float support_deg = 20.0f;
   float support_band_m = 0.02f;
   float min_support_share = 0.1f;
+  // The same support, without a crease: an object (after the crease split)
+  // with a flat level of up-facing cells (within step_m of one height, at
+  // least min_stack_height_m above the table, min_support_share of its
+  // points) outside the footprint of everything above it (less than
+  // max_footprint_overlap of the level inside it), with an up-facing top of
+  // its own higher up, is two objects: the points more than step_m / 2
+  // above the level, and the rest, if each holds min_piece_share of them.
+  // A mug's or a tray's inside bottom lies inside its walls' footprint.
   // Side-by-side pieces of which one is hollow towards the sensor
   // (internal::ConcavityTowardSensor at least min_hollow, scene_refine.h's
   // HalvesRule::min_concavity) stay one object: a mug's or a bowl's inside
@@ -89,8 +101,9 @@ struct CreaseRule {
   float revolution_noise_m = 0.004f;
 };
 
-// Returns the clusters with every one split along its creases (each piece
-// with its input indices, sorted, and its finite points), largest first.
+// Returns the clusters with every one split along its creases and at its
+// support levels (each piece with its input indices, sorted, and its finite
+// points), largest first.
 // Parts of a cluster that are not connected on the image (the two halves a
 // footprint merge joined) stay one object: only a connected part is split,
 // and its largest piece stays with the cluster.

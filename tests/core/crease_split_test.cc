@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <map>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "mugshot/core/segmentation.h"
@@ -51,22 +52,41 @@ SceneSegmentation SplitBoxes(const PinholeFrame& frame) {
 // per-point ground truth (label / 10 = object). The organized path joins
 // them in one component; the crease between the lower top and the upper
 // box's sides parts them. Each object's best IoU with a returned object.
-TEST(CreaseSplitDataTest, StackedBoxesOnARealFrameAreTwoObjects) {
-  MUGSHOT_REQUIRE_DATA("mosd/learn17.pcd");
+// Every labelled object of a real mOSD frame matched by its own segment at
+// IoU >= 0.85.
+void ExpectEveryObjectSegmented(const std::string& rel, std::size_t objects) {
   testing::MosdFrame frame;
-  ASSERT_TRUE(testing::LoadMosdFrame(testing::DataPath("mosd/learn17.pcd"), &frame));
+  ASSERT_TRUE(testing::LoadMosdFrame(testing::DataPath(rel), &frame)) << rel;
   auto seg = SegmentScene(frame.scene, SegmentationOptions{});
   ASSERT_TRUE(seg.ok()) << seg.status();
-  ASSERT_EQ(frame.objects.size(), 2u);
+  ASSERT_EQ(frame.objects.size(), objects) << rel;
   std::set<int> matched;
   for (const auto& [id, points] : frame.objects) {
     int best_object = -1;
     const double best = testing::BestIou(points, seg->objects, &best_object);
-    std::printf("[figure] learn17 object %d: best IoU %.3f\n", id, best);
-    EXPECT_GE(best, 0.85) << "object " << id;
+    std::printf("[figure] %s object %d: best IoU %.3f\n", rel.c_str(), id,
+                best);
+    EXPECT_GE(best, 0.85) << rel << " object " << id;
     matched.insert(best_object);
   }
-  EXPECT_EQ(matched.size(), 2u) << "both boxes matched the same object";
+  EXPECT_EQ(matched.size(), objects) << rel << ": two objects matched one segment";
+}
+
+// A box on a box, the upper one set back: a concave crease between them.
+TEST(CreaseSplitDataTest, StackedBoxesOnARealFrameAreTwoObjects) {
+  MUGSHOT_REQUIRE_DATA("mosd/learn17.pcd");
+  ExpectEveryObjectSegmented("mosd/learn17.pcd", 2);
+}
+
+// A box standing on a flat box with its front flush with the lower box's,
+// so that one plane runs from the table up; the lower box's top shows on
+// both sides (SplitAtSupportLevel). learn21 adds an upright box behind;
+// learn25 lies a box across the corner of another.
+TEST(CreaseSplitDataTest, ABoxFlushOnAFlatBoxIsTwoObjects) {
+  MUGSHOT_REQUIRE_DATA("mosd/more/learn19.pcd");
+  ExpectEveryObjectSegmented("mosd/more/learn19.pcd", 2);
+  ExpectEveryObjectSegmented("mosd/more/learn21.pcd", 3);
+  ExpectEveryObjectSegmented("mosd/learn25.pcd", 2);
 }
 
 TEST(CreaseSplitTest, ConvexObjectsAreNeverSplit) {

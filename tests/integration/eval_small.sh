@@ -79,10 +79,9 @@ case "$scenario" in
     # Real tabletop clutter (issue 22): the 6 mOSD learn frames of mosd/
     # (two boxes apart, stacked boxes, occluded boxes, five cylinders,
     # mixed clutter), segmented by the server, beside PCL's Euclidean
-    # clusters and LCCP in the same run. 15 of 16 objects covered here at
-    # IoU >= 0.5 and mean IoU 0.90 (learn25's box lying across another
-    # comes back joined with it); the bars are a regression guard below
-    # that, not the issue's targets.
+    # clusters and LCCP in the same run. All 16 objects are covered here at
+    # IoU >= 0.5, mean IoU 0.96; the bars (15 of 16, 0.9) are a regression
+    # guard with room for one object lost to a change elsewhere.
     # Classify needs an object in the database: any view does.
     data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}/mosd"
     if [ ! -d "$data" ]; then echo "SKIP: sensor data not found: $data"; exit 77; fi
@@ -90,8 +89,8 @@ case "$scenario" in
     "$mugshot" add-view --object any "$work/train/frame_000000.pcd"
     "$mugshot" eval --segmentation --test "$data" \
       --test-views '^learn(0|10|17|25|33|40)\.pcd$' --report "$work/report" \
-      --check "coverage>=${MUGSHOT_EVAL_MOSD_BAR:-0.9}" \
-      --check "miou>=0.85" --check baseline
+      --check "coverage>=${MUGSHOT_EVAL_MOSD_BAR:-0.93}" \
+      --check "miou>=0.9" --check baseline
     ;;
   *) echo "unknown scenario $scenario"; exit 2 ;;
 esac
