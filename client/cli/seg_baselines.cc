@@ -7,6 +7,7 @@
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/extract_clusters.h>
 #include <pcl/segmentation/lccp_segmentation.h>
+#include <pcl/segmentation/region_growing_rgb.h>
 #include <pcl/segmentation/sac_segmentation.h>
 #include <pcl/segmentation/supervoxel_clustering.h>
 
@@ -50,6 +51,27 @@ CloudT::Ptr FinitePoints(const CloudT& frame, std::vector<int>* where) {
     if (!Finite(frame[i])) continue;
     out->push_back(frame[i]);
     where->push_back(static_cast<int>(i));
+  }
+  return out;
+}
+
+// Each finite frame point takes the segment of its nearest voxel centroid.
+std::vector<std::vector<int>> MapVoxelSegments(
+    const CloudT& finite, const std::vector<int>& where,
+    const CloudT::Ptr& voxels, const std::vector<pcl::PointIndices>& segments) {
+  std::vector<int> voxel_segment(voxels->size(), -1);
+  for (std::size_t c = 0; c < segments.size(); ++c) {
+    for (int i : segments[c].indices) voxel_segment[i] = static_cast<int>(c);
+  }
+  pcl::KdTreeFLANN<PointT> nearest;
+  nearest.setInputCloud(voxels);
+  std::vector<std::vector<int>> out(segments.size());
+  std::vector<int> k(1);
+  std::vector<float> d(1);
+  for (std::size_t i = 0; i < finite.size(); ++i) {
+    if (nearest.nearestKSearch(finite[i], 1, k, d) < 1) continue;
+    const int c = voxel_segment[k[0]];
+    if (c >= 0) out[c].push_back(where[i]);
   }
   return out;
 }
@@ -105,23 +127,12 @@ std::vector<std::vector<int>> Euclidean(const CloudT& frame) {
   ec.setInputCloud(remaining);
   ec.extract(clusters);
 
-  // Each frame point takes the cluster of its voxel (its nearest voxel
-  // centroid).
-  std::vector<int> voxel_cluster(voxels->size(), -1);
-  for (std::size_t c = 0; c < clusters.size(); ++c) {
-    for (int i : clusters[c].indices) voxel_cluster[rest[i]] = static_cast<int>(c);
+  // Clusters as voxel indices, then each frame point takes the cluster of
+  // its nearest voxel centroid.
+  for (pcl::PointIndices& c : clusters) {
+    for (int& i : c.indices) i = rest[i];
   }
-  pcl::KdTreeFLANN<PointT> nearest;
-  nearest.setInputCloud(voxels);
-  std::vector<std::vector<int>> out(clusters.size());
-  std::vector<int> k(1);
-  std::vector<float> d(1);
-  for (std::size_t i = 0; i < finite->size(); ++i) {
-    if (nearest.nearestKSearch((*finite)[i], 1, k, d) < 1) continue;
-    const int c = voxel_cluster[k[0]];
-    if (c >= 0) out[c].push_back(where[i]);
-  }
-  return out;
+  return MapVoxelSegments(*finite, where, voxels, clusters);
 }
 
 std::vector<std::vector<int>> Lccp(const CloudT& frame) {
@@ -165,6 +176,28 @@ std::vector<std::vector<int>> Lccp(const CloudT& frame) {
   return out;
 }
 
+std::vector<std::vector<int>> RegionGrowingRgb(const CloudT& frame) {
+  std::vector<int> where;
+  CloudT::Ptr finite = FinitePoints(frame, &where);
+  if (finite->size() < 10) return {};
+  auto voxels = std::make_shared<CloudT>();
+  pcl::VoxelGrid<PointT> grid;
+  grid.setInputCloud(finite);
+  grid.setLeafSize(0.005f, 0.005f, 0.005f);
+  grid.filter(*voxels);
+  auto tree = std::make_shared<pcl::search::KdTree<PointT>>();
+  pcl::RegionGrowingRGB<PointT> rg;
+  rg.setInputCloud(voxels);
+  rg.setSearchMethod(tree);
+  rg.setDistanceThreshold(0.01f);
+  rg.setPointColorThreshold(6.0f);
+  rg.setRegionColorThreshold(5.0f);
+  rg.setMinClusterSize(50);
+  std::vector<pcl::PointIndices> segments;
+  rg.extract(segments);
+  return MapVoxelSegments(*finite, where, voxels, segments);
+}
+
 }  // namespace
 
 std::string SegBaselineName(SegBaseline b) {
@@ -173,6 +206,8 @@ std::string SegBaselineName(SegBaseline b) {
       return "PCL Euclidean clusters (tutorial)";
     case SegBaseline::kLccp:
       return "PCL LCCP on supervoxels";
+    case SegBaseline::kRegionGrowingRgb:
+      return "PCL RegionGrowingRGB";
   }
   return "?";
 }
@@ -186,6 +221,8 @@ std::vector<std::vector<int>> SegmentWithPcl(SegBaseline method,
       return Euclidean(*cloud);
     case SegBaseline::kLccp:
       return Lccp(*cloud);
+    case SegBaseline::kRegionGrowingRgb:
+      return RegionGrowingRgb(*cloud);
   }
   return {};
 }

@@ -6,7 +6,12 @@
 //   * kLccp: LCCPSegmentation on SupervoxelClustering with the parameters
 //     of PCL's LCCP example (voxels 7.5 mm, seeds 3 cm, concavity
 //     tolerance 10 degrees), the convexity-based method published on the
-//     Object Segmentation Database.
+//     Object Segmentation Database;
+//   * kRegionGrowingRgb: RegionGrowingRGB, as PCL's colour region-growing
+//     tutorial uses it (point colour threshold 6, region colour 5), on a
+//     5 mm voxel grid (as the Euclidean baseline works on voxels) with
+//     neighbours within 1 cm and regions of at least 50 voxels; no plane
+//     is removed first, as in the tutorial.
 // CLI-only: it uses PCL's segmentation module directly.
 #pragma once
 
@@ -23,9 +28,9 @@ struct FramePoints {
   std::vector<uint8_t> rgb;    // 3 per point
 };
 
-enum class SegBaseline { kEuclidean, kLccp };
-inline constexpr SegBaseline kSegBaselines[] = {SegBaseline::kEuclidean,
-                                                SegBaseline::kLccp};
+enum class SegBaseline { kEuclidean, kLccp, kRegionGrowingRgb };
+inline constexpr SegBaseline kSegBaselines[] = {
+    SegBaseline::kEuclidean, SegBaseline::kLccp, SegBaseline::kRegionGrowingRgb};
 std::string SegBaselineName(SegBaseline b);
 
 // Segments of the frame (point indices into it, v * width + u), every
