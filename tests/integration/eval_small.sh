@@ -8,6 +8,16 @@
 # real mugshotd on a temporary SQLite file, run `mugshot eval` and let its
 # --check bars decide. Usage: eval_small.sh MUGSHOTD MUGSHOT SCENARIO
 set -euo pipefail
+# Skips (exit 77) when the sensor data is missing, or fails when
+# MUGSHOT_DATA_REQUIRED is set (CI: a run that skipped every real-data guard
+# must not pass).
+require_data() {
+  [ -d "$1" ] && return 0
+  if [ -n "${MUGSHOT_DATA_REQUIRED:-}" ] && [ "${MUGSHOT_DATA_REQUIRED}" != 0 ]; then
+    echo "FAIL: sensor data not found: $1 (MUGSHOT_DATA_REQUIRED is set)"; exit 1
+  fi
+  echo "SKIP: sensor data not found: $1"; exit 77
+}
 mugshotd="$1"; mugshot="$2"; scenario="$3"
 views="${MUGSHOT_EVAL_VIEWS:-8}"
 work="$(mktemp -d "${TMPDIR:-/tmp}/mugshot-eval.XXXXXX")"
@@ -67,7 +77,7 @@ case "$scenario" in
     # guard, not the issue's targets. The training sequence stays whole: a
     # thinned one is no longer a sequence of near copies (view_folds.h).
     data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}/wrgbd"
-    if [ ! -d "$data" ]; then echo "SKIP: sensor data not found: $data"; exit 77; fi
+    require_data "$data"
     "$mugshot" eval --train "$data" --train-views '_1_[0-9]+_crop' \
       --test "$data" --test-views '_4_[0-9]*1_crop' --kind cluster \
       --metrics chi2 --stages vfh+geometry+color --unknown on \
@@ -84,7 +94,7 @@ case "$scenario" in
     # guard with room for one object lost to a change elsewhere.
     # Classify needs an object in the database: any view does.
     data="${MUGSHOT_DATA_DIR:-$(dirname "$0")/../../../shared/data}/mosd"
-    if [ ! -d "$data" ]; then echo "SKIP: sensor data not found: $data"; exit 77; fi
+    require_data "$data"
     "$mugshot" synth --objects paper --views 1 --seed 101 "$work/train"
     "$mugshot" add-view --object any "$work/train/frame_000000.pcd"
     "$mugshot" eval --segmentation --test "$data" \
