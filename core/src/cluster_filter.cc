@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 
 #include "mugshot/core/segmentation.h"
+#include "union_find.h"
 
 #include <algorithm>
 #include <cmath>
@@ -28,14 +29,6 @@ struct Voxel {
   double sum[3] = {0.0, 0.0, 0.0};
   int count = 0;
 };
-
-int Root(std::vector<int>* parent, int v) {
-  while ((*parent)[v] != v) {
-    (*parent)[v] = (*parent)[(*parent)[v]];
-    v = (*parent)[v];
-  }
-  return v;
-}
 
 }  // namespace
 
@@ -100,7 +93,7 @@ ComponentLabels LabelComponents(const Cloud& cluster, float tolerance_m) {
             d2 += d * d;
           }
           if (d2 > tol2) continue;
-          const int a = Root(&parent, i), b = Root(&parent, it->second);
+          const int a = FindRoot(parent, i), b = FindRoot(parent, it->second);
           if (a != b) parent[std::max(a, b)] = std::min(a, b);
         }
       }
@@ -109,7 +102,7 @@ ComponentLabels LabelComponents(const Cloud& cluster, float tolerance_m) {
   // Components numbered in the order of their first point.
   std::vector<int> number(nv, -1);
   for (std::size_t k = 0; k < finite.size(); ++k) {
-    const int r = Root(&parent, point_voxel[k]);
+    const int r = FindRoot(parent, point_voxel[k]);
     if (number[r] < 0) {
       number[r] = static_cast<int>(out.points.size());
       out.points.push_back(0);

@@ -9,6 +9,7 @@
 
 #include "planar.h"
 #include "scene_refine.h"
+#include "union_find.h"
 
 namespace mugshot {
 namespace internal {
@@ -28,21 +29,8 @@ struct Cell {
   int part = -1;   // connected part of the cluster (all non-empty cells)
 };
 
-int Root(std::vector<int>& parent, int i) {
-  while (parent[i] != i) {
-    parent[i] = parent[parent[i]];
-    i = parent[i];
-  }
-  return i;
-}
-
-void Join(std::vector<int>& parent, int a, int b) {
-  a = Root(parent, a);
-  b = Root(parent, b);
-  if (a == b) return;
-  if (a > b) std::swap(a, b);
-  parent[b] = a;  // the lower index roots: the result does not depend on order
-}
+using internal::FindRoot;
+using internal::JoinLowerRoot;
 
 bool Finite(const Point& p) {
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
@@ -477,10 +465,10 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       if (cells[a].points == 0) continue;
       for (const int b : {x + 1 < cw ? a + 1 : -1, y + 1 < ch ? a + cw : -1}) {
         if (b < 0 || cells[b].points == 0) continue;
-        Join(part, a, b);
+        JoinLowerRoot(part, a, b);
         if (cells[a].good && cells[b].good && !Cut(cells[a], cells[b], 1, rule) &&
             !Step(cells[a], cells[b], rule)) {
-          Join(piece, a, b);
+          JoinLowerRoot(piece, a, b);
         }
       }
       // A band of cells that straddle an edge (not good) would otherwise
@@ -496,7 +484,7 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
           if (cells[b].points == 0) break;
           if (!cells[b].good) continue;
           if (!Cut(cells[a], cells[b], k, rule) && !Step(cells[a], cells[b], rule)) {
-            Join(piece, a, b);
+            JoinLowerRoot(piece, a, b);
           }
           break;
         }
@@ -507,9 +495,9 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
   // their part (breadth first, in cell order: deterministic).
   std::deque<int> queue;
   for (int a = 0; a < n; ++a) {
-    cells[a].part = cells[a].points ? Root(part, a) : -1;
+    cells[a].part = cells[a].points ? FindRoot(part, a) : -1;
     if (cells[a].good) {
-      cells[a].piece = Root(piece, a);
+      cells[a].piece = FindRoot(piece, a);
       queue.push_back(a);
     }
   }
@@ -544,9 +532,9 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
     changed = false;
     std::map<int, int> cur;  // root -> points
     std::map<int, int> part_of;
-    for (const auto& [p, s] : size) cur[Root(merged, p)] += s;
+    for (const auto& [p, s] : size) cur[FindRoot(merged, p)] += s;
     for (const Cell& c : cells) {
-      if (c.points) part_of[Root(merged, c.piece)] = c.part;
+      if (c.points) part_of[FindRoot(merged, c.piece)] = c.part;
     }
     std::vector<std::pair<int, int>> order(cur.begin(), cur.end());
     std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) {
@@ -560,11 +548,11 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       for (int y = 0; y < ch; ++y) {
         for (int x = 0; x < cw; ++x) {
           const int a = y * cw + x;
-          if (!cells[a].points || Root(merged, cells[a].piece) != p) continue;
+          if (!cells[a].points || FindRoot(merged, cells[a].piece) != p) continue;
           for (const int b : {x > 0 ? a - 1 : -1, x + 1 < cw ? a + 1 : -1,
                               y > 0 ? a - cw : -1, y + 1 < ch ? a + cw : -1}) {
             if (b < 0 || !cells[b].points) continue;
-            const int q = Root(merged, cells[b].piece);
+            const int q = FindRoot(merged, cells[b].piece);
             if (q != p) ++shared[q];
           }
         }
@@ -574,13 +562,13 @@ std::vector<std::vector<int>> Split(const Cloud& scene, const ObjectCluster& o,
       for (const auto& [q, k] : shared) {
         if (k > shared[best]) best = q;
       }
-      merged[Root(merged, p)] = Root(merged, best);
+      merged[FindRoot(merged, p)] = FindRoot(merged, best);
       changed = true;
       break;  // sizes changed: recompute the order
     }
   }
   for (Cell& c : cells) {
-    if (c.points) c.piece = Root(merged, c.piece);
+    if (c.points) c.piece = FindRoot(merged, c.piece);
   }
 
   // Each point takes its cell's piece, or, on a boundary between pieces,

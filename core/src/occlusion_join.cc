@@ -7,6 +7,7 @@
 #include <numeric>
 
 #include "scene_refine.h"
+#include "union_find.h"
 
 namespace mugshot {
 namespace internal {
@@ -149,14 +150,6 @@ bool ColoursAgree(const Colour& a, const Colour& b, const OcclusionRule& rule) {
   return lo > 0 ? hi / lo <= rule.max_intensity_ratio : hi == lo;
 }
 
-int Root(std::vector<int>& parent, int i) {
-  while (parent[i] != i) {
-    parent[i] = parent[parent[i]];
-    i = parent[i];
-  }
-  return i;
-}
-
 }  // namespace
 
 std::vector<ObjectCluster> JoinOccludedParts(const Cloud& scene,
@@ -196,13 +189,13 @@ std::vector<ObjectCluster> JoinOccludedParts(const Cloud& scene,
   bool any = false;
   for (std::size_t a = 0; a < k; ++a) {
     for (std::size_t b = a + 1; b < k; ++b) {
-      if (Root(parent, static_cast<int>(a)) == Root(parent, static_cast<int>(b))) continue;
+      if (FindRoot(parent, static_cast<int>(a)) == FindRoot(parent, static_cast<int>(b))) continue;
       if (!ColoursAgree(colour[a], colour[b], rule)) continue;
       if (!Passes(Judge(f, true, rows[a], rows[b], rule), rule) &&
           !Passes(Judge(f, false, cols[a], cols[b], rule), rule)) {
         continue;
       }
-      parent[Root(parent, static_cast<int>(b))] = Root(parent, static_cast<int>(a));
+      parent[FindRoot(parent, static_cast<int>(b))] = FindRoot(parent, static_cast<int>(a));
       any = true;
     }
   }
@@ -210,7 +203,7 @@ std::vector<ObjectCluster> JoinOccludedParts(const Cloud& scene,
   std::vector<ObjectCluster> out;
   std::vector<int> slot(k, -1);
   for (std::size_t c = 0; c < k; ++c) {
-    const int r = Root(parent, static_cast<int>(c));
+    const int r = FindRoot(parent, static_cast<int>(c));
     if (slot[r] < 0) {
       slot[r] = static_cast<int>(out.size());
       out.push_back(std::move(objects[order[c]]));

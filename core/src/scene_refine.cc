@@ -10,6 +10,7 @@
 
 #include "parallel.h"
 #include "planar.h"
+#include "union_find.h"
 
 namespace mugshot {
 namespace internal {
@@ -524,10 +525,7 @@ std::vector<ObjectCluster> MergeFootprintOverlaps(
   // Union-find over overlapping pairs; O(k^2) with k <= a few dozen.
   std::vector<int> parent(objects.size());
   std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
-    return i;
-  };
+  auto find = [&](int i) { return internal::FindRoot(parent, i); };
   bool merged_any = false;
   for (size_t i = 0; i < objects.size(); ++i) {
     for (size_t j = i + 1; j < objects.size(); ++j) {

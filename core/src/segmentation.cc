@@ -35,6 +35,7 @@
 #include "crease_split.h"
 #include "occlusion_join.h"
 #include "scene_refine.h"
+#include "union_find.h"
 
 namespace mugshot {
 namespace {
@@ -632,10 +633,7 @@ Patches LargestPatch(const std::vector<Eigen::Vector2f>& projected,
   }
   std::vector<int> parent(cells.size());
   for (size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
-  auto find = [&](int i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
-    return i;
-  };
+  auto find = [&](int i) { return internal::FindRoot(parent, i); };
   for (size_t i = 0; i < cells.size(); ++i) {
     for (int dx = -1; dx <= 1; ++dx) {
       for (int dy = -1; dy <= 1; ++dy) {
@@ -788,10 +786,7 @@ struct VoxelCluster {
   Eigen::Vector2f hi = -lo;
 };
 
-int FindRoot(std::vector<int>& parent, int i) {
-  while (parent[i] != i) i = parent[i] = parent[parent[i]];
-  return i;
-}
+using internal::FindRoot;
 
 // Euclidean clusters of the voxels above `frame`'s plane and inside its hull,
 // floating fragments attached to their neighbour and flat residue dropped.
@@ -1391,10 +1386,7 @@ Patches LargestPatchOrganized(const Cloud& scene, const Samples& s,
   const float step_sq = 4.0f * kPatchCellM * kPatchCellM;
   std::vector<int> parent(s.pt.size(), -1);
   for (int c : inliers) parent[c] = c;
-  auto root = [&](int i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
-    return i;
-  };
+  auto root = [&](int i) { return internal::FindRoot(parent, i); };
   // The pixel path from sample c to the next sample along (du, dv).
   auto path_ok = [&](int c, int du, int dv) {
     const int u0 = (c % s.w) * kSampleStride, v0 = (c / s.w) * kSampleStride;
@@ -1540,11 +1532,6 @@ struct PixelCluster {
   Eigen::Vector2f hi = -lo;
 };
 
-int FindRootPtr(int* parent, int i) {
-  while (parent[i] != i) i = parent[i] = parent[parent[i]];
-  return i;
-}
-
 // ClusterVoxels on a w x h grid: `cells` are the cells above the plane and
 // inside its extent, in raster order; at(i) is cell i's point.
 //
@@ -1574,8 +1561,8 @@ std::vector<PixelCluster> ClusterGrid(int w, int h,
   // precedes its child in raster order. parent[j] >= 0 marks the cells
   // already visited, i.e. the masked ones before the current cell.
   auto join = [&](int a, int b) {
-    a = FindRootPtr(parent, a);
-    b = FindRootPtr(parent, b);
+    a = FindRoot(parent, a);
+    b = FindRoot(parent, b);
     if (a == b) return;
     if (a < b) {
       parent[b] = a;
