@@ -27,15 +27,24 @@ target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 
 # ModelSet::SavePrepared snapshots (the index's lists and the calibrations,
 # persisted by mugshotd) are valid only for the code that computed them: they
-# carry a hash of that code, and a snapshot of other code is recomputed.
+# carry a hash of that code, and a snapshot of other code is recomputed. The
+# hash covers every source of this target and every header of core (its
+# src/ and its public include/), derived rather than listed so that a new
+# file cannot be left out; a change anywhere in core recomputes the
+# snapshots once at the next start, which costs seconds, where a stale one
+# would classify with another version's calibration.
 # CMAKE_CONFIGURE_DEPENDS re-runs the hash when one of the files changes.
-set(_mugshot_prepared_sources src/classifier.cc src/index.cc
-  src/index_kernels.cc src/index_kernels.h src/metrics.cc src/view_folds.cc
-  src/view_folds.h)
+get_target_property(_mugshot_prepared_sources mugshot_core SOURCES)
+file(GLOB _mugshot_prepared_headers CONFIGURE_DEPENDS
+  RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/*.h
+  ${CMAKE_CURRENT_SOURCE_DIR}/include/mugshot/core/*.h)
+list(APPEND _mugshot_prepared_sources ${_mugshot_prepared_headers})
+list(SORT _mugshot_prepared_sources)
 set(_mugshot_prepared_hash "")
 foreach(_f IN LISTS _mugshot_prepared_sources)
   file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/${_f}" _h)
-  string(APPEND _mugshot_prepared_hash "${_h}")
+  string(APPEND _mugshot_prepared_hash "${_f}:${_h};")
 endforeach()
 string(SHA256 _mugshot_prepared_hash "${_mugshot_prepared_hash}")
 string(SUBSTRING "${_mugshot_prepared_hash}" 0 16 _mugshot_prepared_hash)
