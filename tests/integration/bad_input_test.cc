@@ -68,70 +68,19 @@ std::string ZstdBomb(std::size_t bytes) {
 wire::Points BoxA() { return MakeBoxCluster(0.12f, 0.15f, 0.08f, Rgb{200, 40, 30}); }
 wire::Points BoxB() { return MakeBoxCluster(0.25f, 0.05f, 0.18f, Rgb{30, 60, 200}); }
 
-class BadInputTest : public ::testing::Test {
+class BadInputTest : public testing::SeededServerTest<BadInputTest> {
+ public:
+  static std::vector<std::pair<std::string, v1::Cloud>> Seeds() {
+    return {{"box_a", ClusterCloud(BoxA())}, {"box_b", ClusterCloud(BoxB())}};
+  }
+
  protected:
-  static void SetUpTestSuite() {
-    server_ = new Server;
-    std::string error;
-    if (!server_->Start({"--workers", "2"}, &error)) {
-      setup_error_ = new std::string(error);
-      return;
-    }
-    v1::AddViewResponse r;
-    for (auto& [name, pts] : {std::pair{"box_a", BoxA()}, {"box_b", BoxB()}}) {
-      grpc::Status s = server_->AddView(name, ClusterCloud(pts), &r);
-      if (!s.ok() || !r.created()) {
-        setup_error_ = new std::string("seeding " + std::string(name) +
-                                       " failed: " + s.error_message());
-        return;
-      }
-    }
-    baseline_ = new Snapshot(server_->Take());
-  }
-
-  static void TearDownTestSuite() {
-    if (server_ != nullptr && server_->process.port() > 0) {
-      EXPECT_EQ(server_->Stop(), 0) << "mugshotd did not exit cleanly";
-    }
-    delete server_;
-    delete baseline_;
-    delete setup_error_;
-    server_ = nullptr;
-    baseline_ = nullptr;
-    setup_error_ = nullptr;
-  }
-
-  void SetUp() override {
-    if (setup_error_ != nullptr) FAIL() << *setup_error_;
-  }
-
-  // The exact code, a message naming the problem, a live server, and an
-  // unchanged database.
-  void ExpectRejected(const grpc::Status& s, StatusCode code,
-                      const std::string& needle) {
-    EXPECT_EQ(s.error_code(), code) << s.error_message();
-    EXPECT_FALSE(s.error_message().empty());
-    EXPECT_NE(s.error_message().find(needle), std::string::npos)
-        << "message '" << s.error_message() << "' does not mention '"
-        << needle << "'";
-    EXPECT_TRUE(server_->Healthy());
-    EXPECT_TRUE(server_->Take() == *baseline_) << "the database changed";
-  }
-
   v1::ClassifyRequest ValidFrameRequest() {
     v1::ClassifyRequest req;
     *req.mutable_cloud() = FrameCloud(MakeSceneFrame(160, 120));
     return req;
   }
-
-  static Server* server_;
-  static Snapshot* baseline_;
-  static std::string* setup_error_;
 };
-
-Server* BadInputTest::server_ = nullptr;
-Snapshot* BadInputTest::baseline_ = nullptr;
-std::string* BadInputTest::setup_error_ = nullptr;
 
 TEST_F(BadInputTest, SeededBaselineHoldsTwoObjects) {
   ASSERT_EQ(baseline_->objects.size(), 2u);

@@ -10,6 +10,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "mugshot/db/database.h"
@@ -74,56 +75,12 @@ testing::SyntheticFrame NoiseFrame(uint32_t width, uint32_t height) {
   return f;
 }
 
-class HostileTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    server_ = new Server;
-    std::string error;
-    if (!server_->Start({"--workers", "2"}, &error)) {
-      setup_error_ = new std::string(error);
-      return;
-    }
-    v1::AddViewResponse r;
-    grpc::Status s = server_->AddView("box", ClusterCloud(Box()), &r);
-    if (!s.ok() || !r.created()) {
-      setup_error_ = new std::string("seeding failed: " + s.error_message());
-      return;
-    }
-    baseline_ = new Snapshot(server_->Take());
+class HostileTest : public testing::SeededServerTest<HostileTest> {
+ public:
+  static std::vector<std::pair<std::string, v1::Cloud>> Seeds() {
+    return {{"box", ClusterCloud(Box())}};
   }
-  static void TearDownTestSuite() {
-    if (server_ != nullptr && server_->process.port() > 0) {
-      EXPECT_EQ(server_->Stop(), 0) << "mugshotd did not exit cleanly";
-    }
-    delete server_;
-    delete baseline_;
-    delete setup_error_;
-    server_ = nullptr;
-    baseline_ = nullptr;
-    setup_error_ = nullptr;
-  }
-  void SetUp() override {
-    if (setup_error_ != nullptr) FAIL() << *setup_error_;
-  }
-
-  void ExpectRejected(const grpc::Status& s, StatusCode code,
-                      const std::string& needle) {
-    EXPECT_EQ(s.error_code(), code) << s.error_message();
-    EXPECT_NE(s.error_message().find(needle), std::string::npos)
-        << "message '" << s.error_message() << "' does not mention '"
-        << needle << "'";
-    EXPECT_TRUE(server_->Healthy());
-    EXPECT_TRUE(server_->Take() == *baseline_) << "the database changed";
-  }
-
-  static Server* server_;
-  static Snapshot* baseline_;
-  static std::string* setup_error_;
 };
-
-Server* HostileTest::server_ = nullptr;
-Snapshot* HostileTest::baseline_ = nullptr;
-std::string* HostileTest::setup_error_ = nullptr;
 
 // "unknown" is what Classify answers for an unrecognised object; stored as
 // a name it made the view unindexable and the database unloadable.
@@ -198,28 +155,28 @@ TEST_F(HostileTest, DegenerateClustersAnswerWithinTheirDeadline) {
     const v1::Cloud cloud =
         ClusterCloud(Degenerate(1'000'000, collinear), 0.001f, false);
     constexpr double kDeadline = 10.0;
-    {
-      v1::ClassifyRequest req;
-      *req.mutable_cloud() = cloud;
-      req.mutable_cloud()->set_kind(v1::Cloud::KIND_CLUSTER);
+    // Each call answers INVALID_ARGUMENT before its deadline.
+    auto answers_in_time = [&](auto call) {
+      auto ctx = CtxFor(kDeadline);
+      const auto t0 = Clock::now();
+      const grpc::Status s = call(ctx.get());
+      EXPECT_LT(SecondsSince(t0), kDeadline) << "collinear=" << collinear;
+      ExpectRejected(s, StatusCode::INVALID_ARGUMENT, "cluster");
+    };
+    v1::ClassifyRequest classify;
+    *classify.mutable_cloud() = cloud;
+    classify.mutable_cloud()->set_kind(v1::Cloud::KIND_CLUSTER);
+    answers_in_time([&](grpc::ClientContext* ctx) {
       v1::ClassifyResponse resp;
-      auto ctx = CtxFor(kDeadline);
-      const auto t0 = Clock::now();
-      const grpc::Status s = server_->stub->Classify(ctx.get(), req, &resp);
-      EXPECT_LT(SecondsSince(t0), kDeadline) << "collinear=" << collinear;
-      ExpectRejected(s, StatusCode::INVALID_ARGUMENT, "cluster");
-    }
-    {
-      v1::AddViewRequest req;
-      req.set_object("degenerate");
-      *req.mutable_cloud() = cloud;
+      return server_->stub->Classify(ctx, classify, &resp);
+    });
+    v1::AddViewRequest add;
+    add.set_object("degenerate");
+    *add.mutable_cloud() = cloud;
+    answers_in_time([&](grpc::ClientContext* ctx) {
       v1::AddViewResponse resp;
-      auto ctx = CtxFor(kDeadline);
-      const auto t0 = Clock::now();
-      const grpc::Status s = server_->stub->AddView(ctx.get(), req, &resp);
-      EXPECT_LT(SecondsSince(t0), kDeadline) << "collinear=" << collinear;
-      ExpectRejected(s, StatusCode::INVALID_ARGUMENT, "cluster");
-    }
+      return server_->stub->AddView(ctx, add, &resp);
+    });
   }
 }
 

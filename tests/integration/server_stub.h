@@ -151,4 +151,65 @@ struct Server {
   }
 };
 
+// A gtest fixture whose whole suite shares one real mugshotd (--workers 2),
+// seeded with Suite::Seeds() (object name, cloud) and snapshotted, so that
+// each test can check that a rejected request changed nothing. Derive as
+// `class MyTest : public SeededServerTest<MyTest>` and give MyTest a
+// static Seeds().
+template <typename Suite>
+class SeededServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    server_ = new Server;
+    std::string error;
+    if (!server_->Start({"--workers", "2"}, &error)) {
+      setup_error_ = new std::string(error);
+      return;
+    }
+    v1::AddViewResponse r;
+    for (const auto& [name, cloud] : Suite::Seeds()) {
+      grpc::Status s = server_->AddView(name, cloud, &r);
+      if (!s.ok() || !r.created()) {
+        setup_error_ = new std::string("seeding " + name +
+                                       " failed: " + s.error_message());
+        return;
+      }
+    }
+    baseline_ = new Snapshot(server_->Take());
+  }
+
+  static void TearDownTestSuite() {
+    if (server_ != nullptr && server_->process.port() > 0) {
+      EXPECT_EQ(server_->Stop(), 0) << "mugshotd did not exit cleanly";
+    }
+    delete server_;
+    delete baseline_;
+    delete setup_error_;
+    server_ = nullptr;
+    baseline_ = nullptr;
+    setup_error_ = nullptr;
+  }
+
+  void SetUp() override {
+    if (setup_error_ != nullptr) FAIL() << *setup_error_;
+  }
+
+  // The exact code, a message naming the problem, a live server, and an
+  // unchanged database.
+  void ExpectRejected(const grpc::Status& s, grpc::StatusCode code,
+                      const std::string& needle) {
+    EXPECT_EQ(s.error_code(), code) << s.error_message();
+    EXPECT_FALSE(s.error_message().empty());
+    EXPECT_NE(s.error_message().find(needle), std::string::npos)
+        << "message '" << s.error_message() << "' does not mention '"
+        << needle << "'";
+    EXPECT_TRUE(server_->Healthy());
+    EXPECT_TRUE(server_->Take() == *baseline_) << "the database changed";
+  }
+
+  static inline Server* server_ = nullptr;
+  static inline Snapshot* baseline_ = nullptr;
+  static inline std::string* setup_error_ = nullptr;
+};
+
 }  // namespace mugshot::testing
