@@ -6,6 +6,7 @@ add_library(mugshot_server STATIC
   text.cc
   startup.cc
   thread_pool.cc
+  health_watch.cc
   replication.cc
   follower.cc
   access.cc

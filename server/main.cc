@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "access.h"
+#include "health_watch.h"
 #include "mugshot/wire/address.h"
 #include "follower.h"
 #include "mugshot/core/classifier.h"
@@ -281,6 +282,9 @@ int Run(int argc, char** argv) {
   mugshot::server::LogAccess(access);
   mugshot::server::WarnIfExposed(HostOf(listen), access);
   replication->StartFollowing();
+  mugshot::server::HealthWatch health_watch(&pool, server.get(),
+                                            std::chrono::seconds(2),
+                                            std::chrono::milliseconds(500));
   spdlog::info("mugshotd {} serving on {}:{} ({} workers and {} for large "
                "frames, queue limit {}, max message {} MiB)",
                MUGSHOT_VERSION, HostOf(listen), port, pool.workers(),
@@ -311,6 +315,7 @@ int Run(int argc, char** argv) {
     config.authorizer->Set(std::move(tokens));
   }
   spdlog::info("signal {} received: shutting down", sig);
+  health_watch.Stop();
   replication->BeginShutdown();  // ends the never-ending WatchViews streams
   // Stop accepting; in-flight calls finish (the pool keeps running so that
   // they can) or are cancelled after the grace period.

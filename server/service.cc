@@ -159,7 +159,7 @@ grpc::ServerUnaryReactor* Dispatch(ThreadPool& pool,
     reactor->Finish(status);
   };
   std::size_t queued = 0;
-  if (!pool.TrySubmit(std::move(job), &queued)) {
+  if (!pool.TrySubmit(std::move(job), &queued, ctx->deadline())) {
     grpc::Status busy = Busy(queued);
     LogRequest(method, peer, t0, busy);
     reactor->Finish(busy);
@@ -237,7 +237,7 @@ class AddViewsReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
               Process(message);
               Release();
             },
-            &queued)) {
+            &queued, ctx_->deadline())) {
       grpc::Status busy = Busy(queued);
       {
         std::lock_guard<std::mutex> lock(mu_);

@@ -16,14 +16,15 @@ ThreadPool::ThreadPool(std::size_t workers, std::size_t queue_limit)
 
 ThreadPool::~ThreadPool() { Shutdown(); }
 
-bool ThreadPool::TrySubmit(std::function<void()> job, std::size_t* queued) {
+bool ThreadPool::TrySubmit(std::function<void()> job, std::size_t* queued,
+                           Deadline deadline) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (stopping_ || queue_.size() >= queue_limit_) {
       if (queued != nullptr) *queued = queue_.size();
       return false;
     }
-    queue_.push_back(std::move(job));
+    queue_.push_back({std::move(job), deadline});
   }
   cv_.notify_one();
   return true;
@@ -47,6 +48,19 @@ std::size_t ThreadPool::queued() const {
   return queue_.size();
 }
 
+std::size_t ThreadPool::PastDeadline(Deadline now,
+                                     std::chrono::milliseconds grace) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  // deadline < now - grace, written so that Deadline::max() cannot overflow.
+  const Deadline limit = now - grace;
+  std::size_t n = 0;
+  for (const Deadline d : running_deadlines_) {
+    if (!(d < limit)) break;  // ascending
+    ++n;
+  }
+  return n;
+}
+
 std::size_t ThreadPool::idle() const {
   std::lock_guard<std::mutex> lock(mu_);
   if (stopping_) return 0;
@@ -57,19 +71,22 @@ std::size_t ThreadPool::idle() const {
 void ThreadPool::Run() {
   for (;;) {
     std::function<void()> job;
+    std::multiset<Deadline>::iterator deadline;
     {
       std::unique_lock<std::mutex> lock(mu_);
       cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
       // Drain before exiting: every accepted job owns a gRPC reactor that
       // must be finished, or server shutdown would hang.
       if (queue_.empty()) return;
-      job = std::move(queue_.front());
+      job = std::move(queue_.front().run);
+      deadline = running_deadlines_.insert(queue_.front().deadline);
       queue_.pop_front();
       ++running_;
     }
     job();
     job = nullptr;  // the job's captures die before it stops counting
     std::lock_guard<std::mutex> lock(mu_);
+    running_deadlines_.erase(deadline);
     --running_;
   }
 }

@@ -3,11 +3,13 @@
 // unbounded PCL work and memory.
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <deque>
 #include <functional>
 #include <mutex>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -26,10 +28,19 @@ class ThreadPool {
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
 
+  using Deadline = std::chrono::system_clock::time_point;
+
   // Queues the job unless the queue already holds queue_limit jobs or the
   // pool is shutting down. On refusal returns false and sets *queued (if
-  // given) to the number of jobs waiting.
-  bool TrySubmit(std::function<void()> job, std::size_t* queued = nullptr);
+  // given) to the number of jobs waiting. deadline: when the job's caller
+  // stops waiting for it (Deadline::max(): never), for PastDeadline.
+  bool TrySubmit(std::function<void()> job, std::size_t* queued = nullptr,
+                 Deadline deadline = Deadline::max());
+
+  // Workers running a job whose deadline passed more than `grace` before
+  // `now`: work nobody waits for any more. When it equals workers(), the
+  // pool serves nobody until one finishes (what a health check reports).
+  std::size_t PastDeadline(Deadline now, std::chrono::milliseconds grace) const;
 
   // Stops accepting, runs everything already queued, joins the workers.
   // Idempotent.
@@ -49,9 +60,14 @@ class ThreadPool {
   const std::size_t queue_limit_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
-  std::deque<std::function<void()>> queue_;
+  struct Job {
+    std::function<void()> run;
+    Deadline deadline;
+  };
+  std::deque<Job> queue_;  // guarded by mu_
   bool stopping_ = false;
   std::size_t running_ = 0;  // jobs being run, guarded by mu_
+  std::multiset<Deadline> running_deadlines_;  // guarded by mu_
   std::vector<std::thread> threads_;
 };
 

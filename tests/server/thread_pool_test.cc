@@ -1,6 +1,6 @@
-// ThreadPool (server/thread_pool.h): the bounded queue's refusal and
-// idle(), which Classify reads to decide how many helper threads a request
-// may borrow.
+// ThreadPool (server/thread_pool.h): the bounded queue's refusal, idle(),
+// which Classify reads to decide how many helper threads a request may
+// borrow, and PastDeadline(), which the health watch reads.
 #include "thread_pool.h"
 
 #include <gtest/gtest.h>
@@ -100,6 +100,31 @@ TEST(ThreadPoolTest, AFullQueueRefusesAndSaysHowManyWait) {
   pool.Shutdown();  // runs what was accepted
   EXPECT_EQ(pool.queued(), 0u);
   EXPECT_FALSE(pool.TrySubmit([] {}));
+}
+
+// PastDeadline counts the workers running work nobody waits for: a job
+// whose deadline passed more than the grace before `now`. A job without a
+// deadline, or within its grace, does not count.
+TEST(ThreadPoolTest, PastDeadlineCountsWorkersRunningAbandonedCalls) {
+  using Clock = std::chrono::system_clock;
+  using std::chrono::milliseconds;
+  using std::chrono::seconds;
+  Gate gate;
+  ThreadPool pool(3, 4);
+  const Clock::time_point t0 = Clock::now();
+  ASSERT_TRUE(pool.TrySubmit(gate.Job(), nullptr, t0 - seconds(10)));
+  ASSERT_TRUE(pool.TrySubmit(gate.Job(), nullptr, t0 + seconds(10)));
+  ASSERT_TRUE(pool.TrySubmit(gate.Job()));  // no deadline
+  gate.WaitStarted(3);
+  EXPECT_EQ(pool.PastDeadline(t0, milliseconds(2000)), 1u);
+  EXPECT_EQ(pool.PastDeadline(t0, milliseconds(20000)), 0u);  // in its grace
+  EXPECT_EQ(pool.PastDeadline(t0 + seconds(30), milliseconds(2000)), 2u);
+  // A queued job waits: it is no worker's.
+  ASSERT_TRUE(pool.TrySubmit(gate.Job(), nullptr, t0 - seconds(10)));
+  EXPECT_EQ(pool.PastDeadline(t0, milliseconds(2000)), 1u);
+  gate.Release();
+  pool.Shutdown();
+  EXPECT_EQ(pool.PastDeadline(t0 + seconds(30), milliseconds(0)), 0u);
 }
 
 }  // namespace
