@@ -3,6 +3,7 @@
 // Exit codes: 0 success; 1 the server failed or refused a request (including
 // "not found" and "server down"); 2 usage error (bad flags, an unreadable or
 // unparsable input file). Errors go to stderr as "mugshot: <what>: <reason>".
+#include <signal.h>
 #include <sys/ioctl.h>
 #include <unistd.h>
 
@@ -10,8 +11,10 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -435,6 +438,32 @@ struct ViewFile {
   std::string path;
 };
 
+// Set by the first SIGINT during bulk-upload: the stream then ends after
+// the view being sent, the server commits what it received, and the counts
+// so far are printed. The handler resets itself, so a second SIGINT stops
+// the CLI at once.
+volatile std::sig_atomic_t g_interrupted = 0;
+extern "C" void OnBulkInterrupt(int) { g_interrupted = 1; }
+
+class InterruptScope {
+ public:
+  InterruptScope() {
+    struct sigaction sa {};
+    sa.sa_handler = OnBulkInterrupt;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESETHAND;
+    sigaction(SIGINT, &sa, &old_);
+  }
+  ~InterruptScope() { sigaction(SIGINT, &old_, nullptr); }
+  InterruptScope(const InterruptScope&) = delete;
+  InterruptScope& operator=(const InterruptScope&) = delete;
+
+ private:
+  struct sigaction old_ {};
+};
+
+constexpr int kExitInterrupted = 130;  // 128 + SIGINT, as shells report it
+
 int BulkUploadCommand(const Globals& g, const std::string& dir,
                       const InputFlags& flags, bool as_json) {
   std::error_code ec;
@@ -503,9 +532,10 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
   // --timeout is per view: the whole stream gets timeout x views.
   mc::CallOptions call;
   call.timeout = Timeout(g, static_cast<double>(views.size()));
+  const InterruptScope interrupt_scope;
   StatusOr<mc::BulkResult> r = client->AddViews(
       [&](mc::ViewUpload* out) {
-        while (next < views.size()) {
+        while (next < views.size() && !g_interrupted) {
           const ViewFile& v = views[next++];
           StatusOr<mc::CloudInput> c =
               mugshot::cli::LoadCloudFile(v.path, options);
@@ -570,9 +600,19 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
     }
     report(what, e, "error");
   }
+  const bool interrupted = g_interrupted != 0;
+  if (interrupted) {
+    progress.Break();
+    std::fprintf(stderr,
+                 "bulk-upload: interrupted: %zu of %zu files read, %zu views "
+                 "sent and committed as counted below; re-run the same "
+                 "command to send the rest (stored views are skipped)\n",
+                 attempted, views.size(), sent.size());
+  }
   const size_t uploaded = views.size() - not_clouds.size();
   if (as_json) {
     std::printf("%s\n", json{{"views", uploaded},
+                             {"interrupted", interrupted},
                              {"objects", objects.size()},
                              {"created", r->created},
                              {"duplicates", r->duplicates},
@@ -598,6 +638,7 @@ int BulkUploadCommand(const Globals& g, const std::string& dir,
     std::printf("\n");
   }
   if (r->failed > 0) return kExitServer;
+  if (interrupted) return kExitInterrupted;
   if (unreadable > 0) return kExitUsage;
   return kExitOk;
 }

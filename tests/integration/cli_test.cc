@@ -493,6 +493,56 @@ TEST_F(CliTest, KitchenBulkUploadRerunAndClassify) {
   EXPECT_EQ(ListCounts(), expected);
 }
 
+// Ctrl-C during bulk-upload ends the stream after the view being sent:
+// the server commits what it received, and the CLI prints the counts so far
+// and exits 130; a re-run sends the rest.
+TEST_F(CliTest, AnInterruptedBulkUploadCommitsWhatWasSentAndSaysSo) {
+  MUGSHOT_REQUIRE_DATA("vfh-kitchen");
+  const fs::path dir = tmp_.path() / "many";
+  int total = 0;
+  // Every kitchen cluster under ten names: enough views that the first
+  // progress line comes long before the last view.
+  for (int copy = 0; copy < 10; ++copy) {
+    for (const auto& e : fs::directory_iterator(DataPath("vfh-kitchen"))) {
+      if (!e.is_directory()) continue;
+      const std::string obj = e.path().filename().string() + "_" +
+                              std::to_string(copy);
+      for (const fs::path& view : KitchenViews(e.path().filename().string())) {
+        fs::create_directories(dir / obj);
+        fs::create_symlink(view, dir / obj / view.filename());
+        ++total;
+      }
+    }
+  }
+  ASSERT_GT(total, 500);
+  std::vector<std::string> argv = {CliPath().string(), "--server",
+                                   server_.address(), "bulk-upload", "--json",
+                                   dir.string()};
+  ProcessResult r =
+      RunProcess(argv, {{"MUGSHOT_SERVER", std::nullopt}},
+                 std::chrono::seconds(300),
+                 testing::SignalOnStderr{"views sent", SIGINT});
+  EXPECT_EQ(r.exit_code, 130) << r.err;
+  EXPECT_TRUE(Contains(r.err, "bulk-upload: interrupted")) << r.err;
+  const std::vector<std::string> lines = Lines(r.out);
+  ASSERT_FALSE(lines.empty()) << r.out;
+  const json summary = json::parse(lines.back(), nullptr, false);
+  ASSERT_FALSE(summary.is_discarded()) << lines.back();
+  EXPECT_TRUE(summary.at("interrupted").get<bool>());
+  const int created = summary.at("created").get<int>();
+  EXPECT_GT(created, 0);
+  EXPECT_LT(created, total);
+  int stored = 0;
+  for (const auto& [name, views] : ListCounts()) stored += views;
+  EXPECT_EQ(stored, created);  // what it says it stored, and no more
+
+  r = Cli({"bulk-upload", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, std::to_string(total - created) + " created, " +
+                                  std::to_string(created) + " skipped"))
+      << r.out;
+}
+
 // A Kinect RGB + 16-bit depth TIFF pair with the sensor's intrinsics.
 TEST_F(CliTest, ClassifiesAnRgbdImagePair) {
   MUGSHOT_REQUIRE_DATA("pcl-scenes/grabber_sequences/tiff");

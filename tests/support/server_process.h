@@ -93,14 +93,22 @@ struct ProcessResult {
   std::string err;     // stderr
 };
 
+// Sends `signal` to the process once `needle` first appears on its stderr.
+struct SignalOnStderr {
+  std::string needle;
+  int signal = SIGINT;
+};
+
 // Runs argv[0] (a path) with stdin from /dev/null, capturing stdout and
 // stderr, and waits for it. env overrides the inherited environment (nullopt
 // unsets). Kills the process after `timeout` so a hang fails the test
-// instead of the whole CTest run.
+// instead of the whole CTest run. signal_on (optional) interrupts it
+// mid-run.
 inline ProcessResult RunProcess(
     std::vector<std::string> argv,
     const std::map<std::string, std::optional<std::string>>& env = {},
-    std::chrono::seconds timeout = std::chrono::seconds(300)) {
+    std::chrono::seconds timeout = std::chrono::seconds(300),
+    std::optional<SignalOnStderr> signal_on = std::nullopt) {
   ProcessResult r;
   int out_pipe[2], err_pipe[2];
   if (pipe2(out_pipe, O_CLOEXEC) != 0) return r;
@@ -152,6 +160,11 @@ inline ProcessResult RunProcess(
       const ssize_t n = read(fds[i].fd, buf, sizeof(buf));
       if (n > 0) {
         sinks[i]->append(buf, static_cast<size_t>(n));
+        if (i == 1 && signal_on &&
+            r.err.find(signal_on->needle) != std::string::npos) {
+          kill(pid, signal_on->signal);
+          signal_on.reset();
+        }
       } else if (n == 0 || errno != EINTR) {
         close(fds[i].fd);
         fds[i].fd = -1;
