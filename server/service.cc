@@ -74,15 +74,12 @@ void LogRequest(const char* method, const std::string& peer,
     suppressed = 0;
   }
   const char* code = StatusCodeName(static_cast<StatusCode>(s.error_code()));
-  if (dropped > 0) {
-    spdlog::info("{} peer={} {:.1f} ms -> {}: {} ({} more failed requests "
-                 "not logged)",
-                 method, Printable(peer), ms, code,
-                 Printable(s.error_message(), 512), dropped);
-  } else {
-    spdlog::info("{} peer={} {:.1f} ms -> {}: {}", method, Printable(peer), ms,
-                 code, Printable(s.error_message(), 512));
-  }
+  const std::string more =
+      dropped > 0
+          ? fmt::format(" ({} more failed requests not logged)", dropped)
+          : std::string();
+  spdlog::info("{} peer={} {:.1f} ms -> {}: {}{}", method, Printable(peer), ms,
+               code, Printable(s.error_message(), 512), more);
 }
 
 // Status for a call that is no longer worth answering, if any.
