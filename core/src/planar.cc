@@ -96,6 +96,9 @@ void SortForChain(std::vector<Vec2>* pts) {
 }  // namespace
 
 std::vector<Vec2> ConvexHull(std::vector<Vec2> pts) {
+  pts.erase(std::remove_if(pts.begin(), pts.end(),
+                           [](const Vec2& p) { return !p.allFinite(); }),
+            pts.end());
   SortForChain(&pts);
   pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
   if (pts.size() < 3) return pts;

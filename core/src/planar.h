@@ -7,7 +7,8 @@
 //    angles are radians.
 //  - Pure functions: no state, no allocation beyond the returned value,
 //    safe to call concurrently from any number of threads.
-//  - Non-finite input coordinates are not supported (callers filter them).
+//  - ConvexHull ignores points with a non-finite coordinate; MinAreaRect
+//    takes its output.
 #pragma once
 
 #include <Eigen/Core>
@@ -17,7 +18,8 @@ namespace mugshot {
 namespace internal {
 
 // Convex hull by Andrew's monotone chain: vertices counter-clockwise, no
-// collinear vertices and no repeated end point. Duplicate points are removed.
+// collinear vertices and no repeated end point. Duplicate points and points
+// with a NaN or infinite coordinate are removed first.
 // Fewer than 3 distinct points are returned as-is (sorted by x, then y), so
 // empty input gives an empty hull and fully collinear input gives its two
 // end points.

@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -115,14 +116,24 @@ TEST(ConvexHullTest, EqualsThePlainChainOnGridsDuplicatesAndEdgePoints) {
   EXPECT_TRUE(ConvexHull({}).empty());
 }
 
-TEST(ConvexHullTest, NonFinitePointsAreNotBucketed) {
-  // Callers pass finite points; a NaN must still not index a bucket.
+TEST(ConvexHullTest, NonFinitePointsAreIgnored) {
+  // The hull of the finite points, whatever the bucketing does with the
+  // others (a NaN compares false with everything and would break the sort).
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Points pts;
-  for (int i = 0; i < 2000; ++i) pts.emplace_back(u(rng), u(rng));
-  pts[1000] = Vec2(std::nan(""), 0.0);
-  EXPECT_NO_FATAL_FAILURE((void)ConvexHull(pts));
+  Points finite;
+  for (int i = 0; i < 2000; ++i) finite.emplace_back(u(rng), u(rng));
+  Points pts = finite;
+  const double inf = std::numeric_limits<double>::infinity();
+  pts.insert(pts.begin() + 1000, Vec2(std::nan(""), 0.0));
+  pts.insert(pts.begin() + 10, Vec2(0.0, std::nan("")));
+  pts.insert(pts.begin() + 500, Vec2(inf, 0.0));
+  pts.push_back(Vec2(-inf, inf));
+  const Points hull = ConvexHull(pts);
+  EXPECT_EQ(hull, ConvexHull(finite));
+  EXPECT_GE(hull.size(), 3u);
+  for (const Vec2& p : hull) EXPECT_TRUE(p.allFinite());
+  EXPECT_TRUE(ConvexHull({Vec2(std::nan(""), 1.0)}).empty());
 }
 
 }  // namespace
