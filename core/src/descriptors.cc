@@ -26,7 +26,10 @@ namespace {
 
 // Bumped whenever the descriptor computation changes in a way that makes
 // stored views incomparable with new ones although the options are equal.
-constexpr int kDescriptorVersion = 1;
+// FingerprintTest.DescriptorsOfASeededClusterMatchTheirVersionsGolden holds
+// the output of each version (tests/core/golden) and fails when the output
+// changes while the version does not.
+constexpr int kDescriptorVersion = 2;
 
 bool IsFinite(const Point& p) {
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);

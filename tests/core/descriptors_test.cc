@@ -10,7 +10,9 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -487,6 +489,71 @@ TEST(FingerprintTest, CanonicalAndSensitiveToEveryField) {
   for (std::size_t i = 0; i < changed.size(); ++i) {
     EXPECT_NE(changed[i].Fingerprint(), f) << "field " << i;
   }
+}
+
+// The descriptors of a seeded synthetic cluster (a cylinder whose colour
+// changes with height, on a tilted plane) against the golden file of the
+// current descriptor_version: stored views are compared with new queries
+// only while their versions are equal, so output that changes under the same
+// version is a silent break of every database. When this fails on purpose,
+// bump kDescriptorVersion (core/src/descriptors.cc), run the test once with
+// MUGSHOT_WRITE_GOLDEN=1 and commit the new file in place of the old one.
+TEST(FingerprintTest, DescriptorsOfASeededClusterMatchTheirVersionsGolden) {
+  std::mt19937 rng(20261222);
+  const Scene s = MakeScene(20.0, 0.3);
+  Cloud cloud = SampleCylinder(s, 0.04, 0.10, Noise{0.0005, true}, rng);
+  for (Point& p : cloud) {
+    const double h = (Eigen::Vector3d(p.x, p.y, p.z) - s.base).dot(s.up);
+    const double t = std::clamp(h / 0.10, 0.0, 1.0);
+    p.r = static_cast<std::uint8_t>(200 - 120 * t);
+    p.g = static_cast<std::uint8_t>(60 + 100 * t);
+    p.b = static_cast<std::uint8_t>(40 + 30 * t);
+  }
+  auto d = ComputeDescriptors(cloud, s.Plane(), DescriptorOptions());
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  std::vector<double> values(d->vfh.begin(), d->vfh.end());
+  values.push_back(d->geometry.height_m);
+  values.push_back(d->geometry.major_m);
+  values.push_back(d->geometry.minor_m);
+  values.insert(values.end(), d->color.begin(), d->color.end());
+  values.push_back(d->range_m);
+  values.push_back(d->num_points);
+
+  const std::string fingerprint = DescriptorOptions().Fingerprint();
+  const std::string key = "\"descriptor_version\":";
+  const std::size_t at = fingerprint.find(key);
+  ASSERT_NE(at, std::string::npos) << fingerprint;
+  const int version = std::atoi(fingerprint.c_str() + at + key.size());
+  const std::filesystem::path golden =
+      std::filesystem::path(MUGSHOT_SOURCE_DIR) / "tests/core/golden" /
+      ("descriptors_v" + std::to_string(version) + ".txt");
+  if (const char* w = std::getenv("MUGSHOT_WRITE_GOLDEN"); w && *w == '1') {
+    std::filesystem::create_directories(golden.parent_path());
+    std::ofstream out(golden);
+    out.precision(9);
+    for (double v : values) out << v << "\n";
+    ASSERT_TRUE(out.good()) << golden;
+  }
+  std::ifstream in(golden);
+  ASSERT_TRUE(in) << "no golden descriptors for descriptor_version " << version
+                  << " (" << golden << "): bump the version only together "
+                  << "with the golden file (see this test's comment)";
+  std::vector<double> expected;
+  for (double v; in >> v;) expected.push_back(v);
+  ASSERT_EQ(expected.size(), values.size()) << golden;
+  // Tolerances far above float rounding across optimisation levels and far
+  // below any change of method: a VFH bin holds ~1/308 of the mass.
+  int changed = 0;
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    const double tol = i < d->vfh.size() ? 2e-5 : 1e-5;
+    if (std::fabs(values[i] - expected[i]) > tol) ++changed;
+  }
+  EXPECT_EQ(changed, 0)
+      << changed << " of " << values.size()
+      << " descriptor values differ from " << golden
+      << " while descriptor_version is still " << version
+      << ": stored views would be compared with incomparable queries; bump "
+      << "kDescriptorVersion and write a new golden (see this test's comment)";
 }
 
 // --------------------------------------------------------------------- VFH
