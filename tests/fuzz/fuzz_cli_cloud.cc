@@ -76,6 +76,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                  in.ok() ? "ok" : in.status().ToString().c_str());
   }
   if (!in.ok()) {
+    FUZZ_REJECTED("LoadCloudFile");
     // kFailedPrecondition: parses, but holds no x y z (input.h).
     FUZZ_CHECK(in.status().code() == StatusCode::kInvalidArgument ||
                in.status().code() == StatusCode::kFailedPrecondition);

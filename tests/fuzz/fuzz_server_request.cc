@@ -37,6 +37,7 @@ void CheckCloud(const mugshot::v1::Cloud& msg,
                  decoded.ok() ? "ok" : decoded.status().ToString().c_str());
   }
   if (!decoded.ok()) {
+    FUZZ_REJECTED("DecodeCloud");
     FUZZ_CHECK(decoded.status().code() == StatusCode::kInvalidArgument);
     return;
   }
@@ -93,10 +94,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     v1::ClassifyRequest req;
     if (!req.ParseFromArray(body, body_size)) {
       if (std::getenv("MUGSHOT_FUZZ_VERBOSE")) std::fprintf(stderr, "Parse: failed\n");
+      FUZZ_REJECTED("ParseFromArray");
       return 0;
     }
     if (!req.has_cloud()) {
       if (std::getenv("MUGSHOT_FUZZ_VERBOSE")) std::fprintf(stderr, "request.cloud is missing\n");
+      FUZZ_REJECTED("the missing cloud check");
       return 0;
     }
     auto options =
@@ -106,6 +109,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                    options.status().ToString().c_str());
     }
     if (!options.ok()) {
+      FUZZ_REJECTED("ApplyClassifyOptions");
       FUZZ_CHECK(options.status().code() == StatusCode::kInvalidArgument);
       return 0;
     }
@@ -116,6 +120,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     v1::AddViewRequest req;
     if (!req.ParseFromArray(body, body_size)) {
       if (std::getenv("MUGSHOT_FUZZ_VERBOSE")) std::fprintf(stderr, "Parse: failed\n");
+      FUZZ_REJECTED("ParseFromArray");
       return 0;
     }
     const auto name = server::ValidateObjectName(req.object());
@@ -123,6 +128,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       std::fprintf(stderr, "ValidateObjectName: %s\n", name.ToString().c_str());
     }
     if (!name.ok()) {
+      FUZZ_REJECTED("ValidateObjectName");
       FUZZ_CHECK(name.code() == StatusCode::kInvalidArgument);
       return 0;
     }
@@ -133,6 +139,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       std::fprintf(stderr, "ValidateMetadata: %s\n", meta.ToString().c_str());
     }
     if (!meta.ok()) {
+      FUZZ_REJECTED("ValidateMetadata");
       FUZZ_CHECK(meta.code() == StatusCode::kInvalidArgument);
       return 0;
     }
@@ -140,6 +147,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                static_cast<size_t>(server::kMaxMetadataEntries));
     if (!req.has_cloud()) {
       if (std::getenv("MUGSHOT_FUZZ_VERBOSE")) std::fprintf(stderr, "request.cloud is missing\n");
+      FUZZ_REJECTED("the missing cloud check");
       return 0;
     }
     CheckCloud(req.cloud(), limits);

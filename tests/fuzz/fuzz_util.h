@@ -60,7 +60,25 @@ class Input {
   std::abort();
 }
 
+// Set by the replay (replay_main.cc) for a committed input whose file name
+// ends in "_ok": one that must be accepted, so that a change which starts
+// rejecting valid input fails the replay instead of passing as a rejection.
+// libFuzzer never sets it.
+inline bool& MustAccept() {
+  static bool must = false;
+  return must;
+}
+
+// Every harness calls this on each path where the code under test rejected
+// the input (`what` names the stage).
+inline void Rejected(const char* file, int line, const char* what) {
+  if (MustAccept()) Fail(file, line, what);
+}
+
 }  // namespace mugshot::fuzz
+
+#define FUZZ_REJECTED(what) \
+  ::mugshot::fuzz::Rejected(__FILE__, __LINE__, "a must-accept input was rejected by " what)
 
 #define FUZZ_CHECK(cond) \
   ((cond) ? (void)0 : ::mugshot::fuzz::Fail(__FILE__, __LINE__, #cond))

@@ -31,6 +31,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                  pts.ok() ? "ok" : pts.status().ToString().c_str());
   }
   if (!pts.ok()) {
+    FUZZ_REJECTED("DecodeCluster");
     FUZZ_CHECK(pts.status().code() == mugshot::StatusCode::kInvalidArgument);
     return 0;
   }

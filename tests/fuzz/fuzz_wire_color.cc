@@ -33,6 +33,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                  img.ok() ? "ok" : img.status().ToString().c_str());
   }
   if (!img.ok()) {
+    FUZZ_REJECTED("DecodeColor");
     FUZZ_CHECK(img.status().code() == mugshot::StatusCode::kInvalidArgument);
     return 0;
   }

@@ -116,7 +116,7 @@ def depth_seeds():
     write(f, "rvl_wrong_dims", prefix(0, 4, 4) + rvl_header(8, 2) + RVL_ZERO_4x4)
     write(f, "rvl_huge_dims", prefix(0, 640, 480) +
           rvl_header(0xFFFFFFFF, 0xFFFFFFFF))
-    write(f, "rvl_all_zero_4x4", prefix(0, 4, 4) + rvl_header(4, 4) +
+    write(f, "rvl_all_zero_4x4_ok", prefix(0, 4, 4) + rvl_header(4, 4) +
           RVL_ZERO_4x4)
     write(f, "rvl_trailing_word", prefix(0, 4, 4) + rvl_header(4, 4) +
           RVL_ZERO_4x4 + b"\0\0\0\0")

@@ -3,9 +3,10 @@
 // committed seeds as an ordinary CTest test. An input that still breaks the
 // code aborts (FUZZ_CHECK) or crashes, and the test fails.
 //
-// Usage: <replay> PATH...   (files, or folders whose files are all replayed;
-// a missing folder counts as empty so that a fuzzer without regressions
-// passes).
+// Usage: <replay> PATH...   (files, or folders whose files are all replayed,
+// except README.md). A path that does not exist, or no input at all, fails
+// the run: a mistyped folder must not pass as "nothing to replay". An input
+// whose file name ends in "_ok" must be accepted (fuzz::MustAccept).
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
@@ -16,6 +17,8 @@
 #include <string>
 #include <system_error>
 #include <vector>
+
+#include "fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 
@@ -34,11 +37,17 @@ int main(int argc, char** argv) {
       }
     } else if (fs::is_regular_file(p, ec)) {
       files.push_back(p);
-    } else if (fs::exists(p, ec)) {
-      std::fprintf(stderr, "replay: %s is neither a file nor a folder\n",
-                   argv[i]);
+    } else {
+      std::fprintf(stderr, "replay: %s is %s\n", argv[i],
+                   fs::exists(p, ec) ? "neither a file nor a folder"
+                                     : "missing");
       return 2;
     }
+  }
+  if (files.empty()) {
+    std::fprintf(stderr, "replay: no input in any of the %d paths\n",
+                 argc - 1);
+    return 2;
   }
   std::sort(files.begin(), files.end());  // stable order in the log
   for (const auto& f : files) {
@@ -49,7 +58,11 @@ int main(int argc, char** argv) {
     }
     const std::vector<char> bytes((std::istreambuf_iterator<char>(in)),
                                   std::istreambuf_iterator<char>());
-    std::printf("replay: %s (%zu bytes)\n", f.c_str(), bytes.size());
+    const std::string name = f.filename().string();
+    mugshot::fuzz::MustAccept() =
+        name.size() >= 3 && name.compare(name.size() - 3, 3, "_ok") == 0;
+    std::printf("replay: %s (%zu bytes%s)\n", f.c_str(), bytes.size(),
+                mugshot::fuzz::MustAccept() ? ", must be accepted" : "");
     std::fflush(stdout);  // name the culprit before a crash
     LLVMFuzzerTestOneInput(reinterpret_cast<const uint8_t*>(bytes.data()),
                            bytes.size());
