@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -307,7 +308,71 @@ struct CheckResult {
   std::string detail;
 };
 
+// One --check bar, parsed before anything is evaluated.
+//   "order", "baseline": kOrder, kBaseline;
+//   "[mean:]STAGES>=X": accuracy (or mean recognition) of a stage setting;
+//   "unknown>=X", "known>=X": the full cascade's unknown rejection rate and
+//   known-object accuracy. X is a share in [0, 1].
+struct CheckSpec {
+  enum class Kind { kOrder, kBaseline, kBar };
+  Kind kind = Kind::kBar;
+  bool mean = false;    // mean recognition instead of accuracy
+  std::string subject;  // a stage setting, "unknown" or "known"
+  double bar = 0.0;
+};
+
+// nullopt, with *error saying what is wrong, for anything else: a bar that
+// is not a number (atof would read "abc" as 0, a bar that always passes),
+// outside [0, 1], or an unknown subject.
+std::optional<CheckSpec> ParseCheck(const std::string& c,
+                                    const std::vector<std::string>& stages,
+                                    std::string* error) {
+  CheckSpec spec;
+  if (c == "order" || c == "baseline") {
+    spec.kind = c == "order" ? CheckSpec::Kind::kOrder
+                             : CheckSpec::Kind::kBaseline;
+    return spec;
+  }
+  const std::size_t ge = c.find(">=");
+  if (ge == std::string::npos) {
+    *error = "expected 'order', 'baseline' or SUBJECT>=X";
+    return std::nullopt;
+  }
+  const std::string number = c.substr(ge + 2);
+  const std::optional<double> bar = ParseCheckBar(number);
+  if (!bar) {
+    *error = "the bar '" + number + "' is not a number in [0, 1]";
+    return std::nullopt;
+  }
+  spec.bar = *bar;
+  spec.subject = c.substr(0, ge);
+  if (spec.subject.rfind("mean:", 0) == 0) {
+    spec.mean = true;
+    spec.subject = spec.subject.substr(5);
+  }
+  const bool rate = spec.subject == "unknown" || spec.subject == "known";
+  const bool stage = std::find(stages.begin(), stages.end(), spec.subject) !=
+                     stages.end();
+  if ((rate && spec.mean) || (!rate && !stage)) {
+    *error = "'" + spec.subject +
+             "' is not unknown, known, or [mean:]vfh, vfh+geometry, "
+             "vfh+geometry+color";
+    return std::nullopt;
+  }
+  return spec;
+}
+
 }  // namespace
+
+std::optional<double> ParseCheckBar(const std::string& text) {
+  char* end = nullptr;
+  const double bar = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() ||
+      !(bar >= 0.0 && bar <= 1.0)) {
+    return std::nullopt;
+  }
+  return bar;
+}
 
 int RunEval(const EvalFlags& flags) {
   const std::vector<std::string> kStages = {"vfh", "vfh+geometry",
@@ -336,6 +401,16 @@ int RunEval(const EvalFlags& flags) {
   if (flags.leave_one_out == !flags.train_dir.empty()) {
     std::cerr << "mugshot: eval: give --train DIR, or --leave-one-out\n";
     return kExitUsage;
+  }
+  std::vector<CheckSpec> checks;
+  for (const std::string& c : flags.checks) {
+    std::string why;
+    auto spec = ParseCheck(c, kStages, &why);
+    if (!spec) {
+      std::cerr << "mugshot: eval: bad --check '" << c << "': " << why << "\n";
+      return kExitUsage;
+    }
+    checks.push_back(*spec);
   }
   std::set<std::string> holdout(flags.holdout.begin(), flags.holdout.end());
 
@@ -741,9 +816,11 @@ int RunEval(const EvalFlags& flags) {
     auto it = report.entries.find(st + "/" + flags.matrix_metric);
     return it == report.entries.end() ? nullptr : &it->second;
   };
-  for (const std::string& c : flags.checks) {
-    CheckResult cr{c, false, ""};
-    if (c == "order") {
+  for (std::size_t ci = 0; ci < checks.size(); ++ci) {
+    const CheckSpec& spec = checks[ci];
+    CheckResult cr{flags.checks[ci], false, ""};
+    char buf[160];
+    if (spec.kind == CheckSpec::Kind::kOrder) {
       const ReportEntry* a = entry("vfh");
       const ReportEntry* b = entry("vfh+geometry");
       const ReportEntry* d = entry("vfh+geometry+color");
@@ -752,64 +829,37 @@ int RunEval(const EvalFlags& flags) {
       } else {
         cr.passed = a->mean_recognition < b->mean_recognition &&
                     b->mean_recognition < d->mean_recognition;
-        char buf[160];
         std::snprintf(buf, sizeof(buf), "%.4f < %.4f < %.4f",
                       a->mean_recognition, b->mean_recognition,
                       d->mean_recognition);
         cr.detail = buf;
       }
-      results.push_back(cr);
-      continue;
-    }
-    if (c == "baseline") {
+    } else if (spec.kind == CheckSpec::Kind::kBaseline) {
       // The full meta-classifier must beat PCL's tutorial method.
       const ReportEntry* d = entry("vfh+geometry+color");
       if (!d || !baseline) {
         cr.detail = !d ? "needs vfh+geometry+color" : "no PCL descriptors";
       } else {
         cr.passed = d->accuracy > baseline->accuracy;
-        char buf[160];
         std::snprintf(buf, sizeof(buf), "%.4f > %.4f (PCL tutorial)",
                       d->accuracy, baseline->accuracy);
         cr.detail = buf;
       }
-      results.push_back(cr);
-      continue;
-    }
-    const size_t ge = c.find(">=");
-    if (ge == std::string::npos) {
-      std::cerr << "mugshot: eval: bad --check '" << c << "'\n";
-      return kExitUsage;
-    }
-    std::string lhs = c.substr(0, ge);
-    const double bar = std::atof(c.substr(ge + 2).c_str());
-    std::string what = "accuracy";
-    const size_t colon = lhs.find(':');
-    if (colon != std::string::npos) {
-      what = lhs.substr(0, colon);
-      lhs = lhs.substr(colon + 1);
-    }
-    double value = 0;
-    bool found = true;
-    if (lhs == "unknown" || lhs == "known") {
-      const ReportEntry* e = entry("vfh+geometry+color");
-      if (!e) e = entry(stages.back());
-      found = e != nullptr;
-      if (e) value = lhs == "unknown" ? e->unknown_rate : e->known_accuracy;
     } else {
-      const ReportEntry* e = entry(lhs);
-      found = e != nullptr;
-      if (e) {
-        value = what == "mean" ? e->mean_recognition : e->accuracy;
+      const bool rate = spec.subject == "unknown" || spec.subject == "known";
+      const ReportEntry* e = entry(rate ? "vfh+geometry+color" : spec.subject);
+      if (!e && rate) e = entry(stages.back());
+      if (!e) {
+        cr.detail = "setting not evaluated";
+      } else {
+        const double value = spec.subject == "unknown" ? e->unknown_rate
+                             : spec.subject == "known" ? e->known_accuracy
+                             : spec.mean               ? e->mean_recognition
+                                                       : e->accuracy;
+        cr.passed = value >= spec.bar;
+        std::snprintf(buf, sizeof(buf), "%.4f (bar %.4f)", value, spec.bar);
+        cr.detail = buf;
       }
-    }
-    if (!found) {
-      cr.detail = "setting not evaluated";
-    } else {
-      cr.passed = value >= bar;
-      char buf[96];
-      std::snprintf(buf, sizeof(buf), "%.4f (bar %.4f)", value, bar);
-      cr.detail = buf;
     }
     results.push_back(cr);
   }

@@ -13,6 +13,7 @@
 //     .pcd, a .ply or an object crop's <view>_crop.png (crop_input.h).
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -55,8 +56,13 @@ struct EvalFlags {
   std::string seg_baselines = "on";
 };
 
-// Returns the process exit code: 0 ok, 1 server error, 2 usage/data error,
-// 3 a --check bar was missed.
+// Returns the process exit code: 0 ok, 1 server error, 2 usage/data error
+// (a malformed --check among them, before anything is evaluated), 3 a
+// --check bar was missed.
 int RunEval(const EvalFlags& flags);
+
+// The X of a --check bar "...>=X": a number in [0, 1] that is all of `text`;
+// nullopt otherwise (atof would read "abc" as a bar of 0 that always passes).
+std::optional<double> ParseCheckBar(const std::string& text);
 
 }  // namespace mugshot::cli

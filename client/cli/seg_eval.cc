@@ -235,10 +235,12 @@ int RunSegmentationEval(const EvalFlags& flags) {
     return kExitUsage;
   }
   for (const std::string& c : flags.checks) {
-    if (c != "baseline" && c.rfind("coverage>=", 0) != 0 &&
-        c.rfind("miou>=", 0) != 0) {
+    const bool bar = c.rfind("coverage>=", 0) == 0 || c.rfind("miou>=", 0) == 0;
+    if (c != "baseline" &&
+        !(bar && ParseCheckBar(c.substr(c.find(">=") + 2)))) {
       std::cerr << "mugshot: eval: bad --check '" << c
-                << "' (segmentation: coverage>=X, miou>=X, baseline)\n";
+                << "' (segmentation: coverage>=X, miou>=X with X in [0, 1], "
+                   "baseline)\n";
       return kExitUsage;
     }
   }
@@ -389,7 +391,7 @@ int RunSegmentationEval(const EvalFlags& flags) {
                     : "no baseline ran";
     } else {
       const bool cov = c.rfind("coverage>=", 0) == 0;
-      const double bar = std::stod(c.substr(c.find(">=") + 2));
+      const double bar = *ParseCheckBar(c.substr(c.find(">=") + 2));
       const double v = cov ? server.coverage() : server.mean_iou();
       ok = v >= bar;
       detail = Fixed(v, 4);

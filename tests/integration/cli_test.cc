@@ -369,6 +369,59 @@ TEST_F(CliTest, UsageErrorsExitTwoAndNameTheProblem) {
   EXPECT_TRUE(ListCounts().empty());
 }
 
+// The CI guards trust `eval --check`: a missed bar must exit 3, and a bar
+// that is not a number must be refused before anything is trained, not read
+// as 0 (a bar that always passes).
+TEST_F(CliTest, EvalChecksExitThreeOnAMissedBarAndTwoOnAMalformedOne) {
+  // box: three views; can: one, so that leaving it out leaves no can and
+  // its sample is always wrong: vfh accuracy is at most 3/4.
+  const fs::path data = tmp_.path() / "data";
+  fs::create_directories(data / "box");
+  fs::create_directories(data / "can");
+  for (uint32_t seed = 1; seed <= 3; ++seed) {
+    ASSERT_TRUE(WriteBinaryPcd((data / "box" / (std::to_string(seed) + ".pcd")).string(),
+                               SyntheticView(Shape::kBox, seed)));
+  }
+  ASSERT_TRUE(WriteBinaryPcd((data / "can" / "1.pcd").string(),
+                             SyntheticView(Shape::kCylinder, 1)));
+  const std::vector<std::string> eval = {
+      "eval", "--leave-one-out", "--test", data.string(), "--stages", "vfh",
+      "--metrics", "chi2", "--unknown", "off", "--kind", "cluster"};
+  auto with = [&](std::vector<std::string> checks) {
+    std::vector<std::string> args = eval;
+    for (const std::string& c : checks) {
+      args.push_back("--check");
+      args.push_back(c);
+    }
+    return Cli(args);
+  };
+  ProcessResult r = with({"vfh>=0"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.err, "check vfh>=0: PASS")) << r.err;
+
+  r = with({"vfh>=0", "vfh>=1"});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_TRUE(Contains(r.err, "check vfh>=1: FAIL")) << r.err;
+  // A setting the run did not evaluate cannot pass either.
+  r = with({"vfh+geometry+color>=0.5"});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_TRUE(Contains(r.err, "setting not evaluated")) << r.err;
+
+  for (const std::string bad :
+       {"vfh>=abc", "vfh>=", "vfh>=0.9x", "vfh>=1.5", "vfh>=-0.1",
+        "vfh>=nan", "vhf>=0.5", "mean:known>=0.5", "vfh=0.5"}) {
+    r = with({bad});
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.err;
+    EXPECT_TRUE(Contains(r.err, "bad --check '" + bad + "'")) << r.err;
+    EXPECT_FALSE(Contains(r.err, "check " + bad + ":")) << r.err;
+  }
+  // Segmentation bars go through the same parser.
+  r = Cli({"eval", "--segmentation", "--test", data.string(), "--check",
+           "coverage>=zero"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_TRUE(Contains(r.err, "bad --check 'coverage>=zero'")) << r.err;
+}
+
 // gRPC takes a port modulo 65536: 99999 would listen on, or dial, 34463.
 TEST_F(CliTest, PortsOutOfRangeAndZeroTimeoutsAreRefused) {
   ProcessResult r = RunProcess({CliPath().string(), "--server",
