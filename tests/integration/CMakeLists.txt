@@ -45,14 +45,21 @@ target_include_directories(mugshot_server_fixtures PRIVATE
   ${CMAKE_CURRENT_SOURCE_DIR}/../support)
 target_link_libraries(mugshot_server_fixtures PRIVATE mugshot::wire Eigen3::Eigen)
 
-add_test(NAME python_client
-  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
-    --mugshotd $<TARGET_FILE:mugshotd>
-    --fixtures $<TARGET_FILE:mugshot_server_fixtures>
-    --proto-dir ${CMAKE_SOURCE_DIR}/proto
-    --health-proto ${MUGSHOT_HEALTH_PROTO})
-set_tests_properties(python_client PROPERTIES TIMEOUT 300
-  LABELS "integration;server")
+# Twice, in name order and reversed: no test may lean on another's leftovers.
+foreach(order forward reverse)
+  set(flag)
+  if(order STREQUAL reverse)
+    set(flag --reverse)
+  endif()
+  add_test(NAME python_client_${order}
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
+      --mugshotd $<TARGET_FILE:mugshotd>
+      --fixtures $<TARGET_FILE:mugshot_server_fixtures>
+      --proto-dir ${CMAKE_SOURCE_DIR}/proto
+      --health-proto ${MUGSHOT_HEALTH_PROTO} ${flag})
+  set_tests_properties(python_client_${order} PROPERTIES TIMEOUT 300
+    LABELS "integration;server")
+endforeach()
 # --- end server tests ---
 
 # --- client tests ---

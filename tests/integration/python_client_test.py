@@ -140,8 +140,15 @@ class PythonClientTest(ServerCase, unittest.TestCase):
         resp = self.stub.ListObjects(self.pb.ListObjectsRequest(), timeout=60)
         return {o.name: o.view_count for o in resp.objects}
 
-    # -- tests (run in name order; each leaves the database as it found it
-    #    apart from test_1_* which seeds it)
+    def setUp(self):
+        # Each test starts from an empty database and stores what it needs,
+        # so the tests pass in any order and alone.
+        for name in self.names():
+            self.stub.DeleteObject(self.pb.DeleteObjectRequest(name=name),
+                                   timeout=60)
+        self.assertEqual(self.names(), {})
+
+    # -- tests
     def test_1_health_and_info(self):
         resp = self.health.Check(self.hpb.HealthCheckRequest(), timeout=30)
         self.assertEqual(resp.status, self.hpb.HealthCheckResponse.SERVING)
@@ -170,6 +177,7 @@ class PythonClientTest(ServerCase, unittest.TestCase):
 
     def test_3_add_views_stream(self):
         pb = self.pb
+        self.assertTrue(self.add("box_a", self.cluster("box_a")).created)
         reqs = [pb.AddViewRequest(object="box_b", cloud=self.cluster("box_b")),
                 pb.AddViewRequest(object="", cloud=self.cluster("box_b")),
                 pb.AddViewRequest(object="box_a", cloud=self.cluster("box_a"))]
@@ -186,6 +194,8 @@ class PythonClientTest(ServerCase, unittest.TestCase):
 
     def test_4_classify_cluster_and_scene(self):
         pb = self.pb
+        for name in ("box_a", "box_b"):
+            self.assertTrue(self.add(name, self.cluster(name)).created)
         for name in ("box_a", "box_b"):
             r = self.stub.Classify(pb.ClassifyRequest(
                 cloud=self.cluster(name),
@@ -221,6 +231,8 @@ class PythonClientTest(ServerCase, unittest.TestCase):
 
     def test_6_delete_view_and_object(self):
         pb = self.pb
+        for name in ("box_a", "box_b"):
+            self.assertTrue(self.add(name, self.cluster(name)).created)
         r = self.add("box_c", self.cluster("box_a"))
         self.assertTrue(r.created)
         self.add("box_c", self.cluster("box_b"))
@@ -343,8 +355,15 @@ def main():
     parser.add_argument("--fixtures", required=True)
     parser.add_argument("--proto-dir", required=True)
     parser.add_argument("--health-proto", required=True)
+    parser.add_argument("--reverse", action="store_true",
+                        help="run each class's tests in reverse name order "
+                             "(CTest runs both orders: none may depend on "
+                             "another)")
     ARGS, rest = parser.parse_known_args()
-    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2)
+    loader = unittest.TestLoader()
+    if ARGS.reverse:
+        loader.sortTestMethodsUsing = lambda a, b: (a < b) - (a > b)
+    unittest.main(argv=[sys.argv[0]] + rest, verbosity=2, testLoader=loader)
 
 
 if __name__ == "__main__":
