@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <csignal>
 #include <chrono>
 #include <future>
 #include <random>
@@ -252,6 +253,90 @@ TEST_F(HostileTest, AnOrdinaryFrameIsAnsweredBesideTwoLargeHostileOnes) {
 // A database an older version wrote, with a view stored under the reserved
 // name: the server starts, serves every other view, and DeleteView repairs
 // it.
+// SIGTERM while a Classify runs: within --shutdown-grace-s the call is
+// answered, the process exits 0, and the database opens again with its
+// views (issue 23 item 6).
+TEST(ShutdownTest, SigtermLetsAnInFlightClassifyFinishAndExitsCleanly) {
+  Server s;
+  std::string error;
+  ASSERT_TRUE(s.Start({"--workers", "2", "--shutdown-grace-s", "120"}, &error))
+      << error;
+  v1::AddViewResponse added;
+  ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
+  v1::ClassifyRequest noisy;
+  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(960, 720));
+  // How long the frame takes alone: SIGTERM then comes a third of the way
+  // in, when the call is surely running.
+  const auto t_full = Clock::now();
+  {
+    v1::ClassifyResponse resp;
+    auto ctx = CtxFor(120.0);
+    ASSERT_TRUE(s.stub->Classify(ctx.get(), noisy, &resp).ok());
+  }
+  const double full_s = SecondsSince(t_full);
+  auto call = std::async(std::launch::async, [&] {
+    v1::ClassifyResponse resp;
+    auto ctx = CtxFor(120.0);
+    return s.stub->Classify(ctx.get(), noisy, &resp);
+  });
+  std::this_thread::sleep_for(
+      std::chrono::milliseconds(static_cast<int64_t>(1000 * full_s / 3)));
+  ASSERT_EQ(kill(s.process.pid(), SIGTERM), 0);
+  const grpc::Status st = call.get();
+  EXPECT_TRUE(st.ok()) << st.error_code() << " " << st.error_message();
+  // The idle channel would hold the graceful shutdown; Stop drops it and
+  // waits for the exit.
+  EXPECT_EQ(s.Stop(), 0) << "mugshotd did not exit cleanly";
+
+  // A new server on the same file serves the stored view.
+  testing::ServerProcess again;
+  ASSERT_TRUE(again.Start(s.dir + "/t.db", {}, &error)) << error;
+  auto stub = v1::Mugshot::NewStub(grpc::CreateChannel(
+      again.address(), grpc::InsecureChannelCredentials()));
+  v1::ListObjectsResponse list;
+  auto ctx = CtxFor(30.0);
+  ASSERT_TRUE(stub->ListObjects(ctx.get(), {}, &list).ok());
+  ASSERT_EQ(list.objects_size(), 1);
+  EXPECT_EQ(list.objects(0).name(), "box");
+  EXPECT_EQ(list.objects(0).view_count(), 1u);
+  stub.reset();
+  EXPECT_EQ(again.Stop(), 0);
+}
+
+// Past the grace period the running call is cancelled, and the process
+// still exits 0, well before the call would have finished.
+TEST(ShutdownTest, SigtermPastTheGracePeriodCancelsTheCallAndExitsCleanly) {
+  Server s;
+  std::string error;
+  ASSERT_TRUE(s.Start({"--workers", "2", "--shutdown-grace-s", "0.2"}, &error))
+      << error;
+  v1::AddViewResponse added;
+  ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
+  v1::ClassifyRequest noisy;
+  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(1280, 960));
+  const auto t_full = Clock::now();
+  {
+    v1::ClassifyResponse resp;
+    auto ctx = CtxFor(120.0);
+    ASSERT_TRUE(s.stub->Classify(ctx.get(), noisy, &resp).ok());
+  }
+  const double full_s = SecondsSince(t_full);
+  auto call = std::async(std::launch::async, [&] {
+    v1::ClassifyResponse resp;
+    auto ctx = CtxFor(120.0);
+    return s.stub->Classify(ctx.get(), noisy, &resp);
+  });
+  std::this_thread::sleep_for(
+      std::chrono::milliseconds(static_cast<int64_t>(1000 * full_s / 5)));
+  const auto t_term = Clock::now();
+  ASSERT_EQ(kill(s.process.pid(), SIGTERM), 0);
+  const grpc::Status st = call.get();
+  EXPECT_FALSE(st.ok());
+  EXPECT_EQ(s.Stop(), 0) << "mugshotd did not exit cleanly";
+  EXPECT_LT(SecondsSince(t_term), 0.2 + 0.6 * full_s)
+      << "the frame alone takes " << full_s << " s";
+}
+
 TEST(HostileStartupTest, AnUnindexableRowIsSkippedAndCanBeDeleted) {
   Server writer;
   std::string error;
