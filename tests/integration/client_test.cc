@@ -624,8 +624,10 @@ TEST_F(ClientTest, OrganizedPcdTravelsAsRgbdFrame) {
   // The same frame encoded once and sent twice gets the same answer.
   StatusOr<EncodedCloud> encoded = Client::Encode(*in);
   ASSERT_TRUE(encoded.ok()) << encoded.status();
-  EXPECT_GT(encoded->bytes(), 10'000u);   // RVL + JPEG of a VGA frame
-  EXPECT_LT(encoded->bytes(), 300'000u);  // ... far below its 9.2 MB raw
+  EXPECT_GT(encoded->bytes(), 10'000u);  // RVL + JPEG of a VGA frame
+  // The design's budget for a VGA frame on the wire (docs/PERFORMANCE.md),
+  // against 9.2 MB raw.
+  EXPECT_LE(encoded->bytes(), 150'000u);
   for (int i = 0; i < 2; ++i) {
     StatusOr<ClassifyResult> again = client_->Classify(*encoded);
     ASSERT_TRUE(again.ok()) << again.status();

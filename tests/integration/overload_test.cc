@@ -3,9 +3,10 @@
 // Checks: every call is OK, RESOURCE_EXHAUSTED (the queue is full) or
 // DEADLINE_EXCEEDED (the deadline passed, queued or running) - nothing
 // else; the server's resident memory (VmRSS, sampled every 20 ms) stays
-// under kRssCapBytes; the flood ends within the sum of its deadlines (a
-// sanity bound, not a performance claim); afterwards a normal Classify and
-// the health check succeed. Latencies and the peak RSS are printed.
+// under kRssCapBytes; refusals come before their deadline, and the flood
+// ends within one thread's deadlines (bounds the design sets, not
+// performance claims); afterwards a normal Classify and the health check
+// succeed. Latencies and the peak RSS are printed.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -147,8 +148,15 @@ TEST(OverloadTest, FloodIsRefusedQuicklyMemoryStaysBoundedAndServerRecovers) {
   // 32 concurrent calls against 1 worker + 2 queue slots: most are refused.
   EXPECT_GT(codes[StatusCode::kResourceExhausted], 0);
   EXPECT_GT(refused, kThreads * kCallsPerThread / 2);
-  // Generous sanity bound only: every call ends by its own deadline.
-  EXPECT_LT(flood_ms, Ms(kDeadline) * kThreads * kCallsPerThread);
+  // Refused quickly: a full queue answers at once, not when the deadline
+  // has passed (the slowest refusal includes the client's own encoding of
+  // the frame, 32 threads on this machine's cores).
+  EXPECT_LT(max_ms[StatusCode::kResourceExhausted], Ms(kDeadline))
+      << "refusals waited for their deadline";
+  // Each thread's calls run one after another and each ends by its own
+  // deadline, so the flood ends within one thread's deadlines (plus a
+  // second per call for encoding and the connection).
+  EXPECT_LT(flood_ms, (Ms(kDeadline) + 1000.0) * kCallsPerThread);
   EXPECT_LT(peak_rss.load(), kRssCapBytes);
 
   // Recovery: the server answers normally once the flood is over.
