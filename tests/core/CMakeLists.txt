@@ -2,9 +2,13 @@
 mugshot_add_test(metrics_test SOURCES metrics_test.cc LIBS mugshot::core)
 mugshot_add_test(descriptors_test SOURCES descriptors_test.cc LIBS mugshot::core)
 mugshot_add_test(segmentation_test SOURCES segmentation_test.cc LIBS mugshot::core)
-mugshot_add_test(index_test SOURCES index_test.cc LIBS mugshot::core)
-mugshot_add_test(classifier_test SOURCES classifier_test.cc LIBS mugshot::core)
-mugshot_add_test(recognition_test SOURCES recognition_test.cc LIBS mugshot::core)
+mugshot_add_test(index_test SOURCES index_test.cc LIBS mugshot::core TSAN)
+mugshot_add_test(classifier_test SOURCES classifier_test.cc LIBS mugshot::core
+  TSAN)
+mugshot_add_test(recognition_test SOURCES recognition_test.cc LIBS mugshot::core
+  # 70 leave-one-out runs: RecognizeClusterAgreesWithClassify covers the
+  # same path on the same data under ASan.
+  ASAN_EXCLUDE KitchenRecognitionTest.LeaveOneViewOutBeatsThePclBaseline)
 # Internal refinements of SegmentScene: core/src/scene_refine.h is private
 # to mugshot_core (not installed), so only this test sees core/src.
 mugshot_add_test(scene_refine_test SOURCES scene_refine_test.cc
@@ -15,7 +19,7 @@ target_include_directories(scene_refine_test PRIVATE
 mugshot_add_test(planar_test SOURCES planar_test.cc LIBS mugshot::core)
 target_include_directories(planar_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
 # The fork-join loop of the bulk passes (core/src/parallel.h, internal).
-mugshot_add_test(parallel_test SOURCES parallel_test.cc LIBS mugshot::core)
+mugshot_add_test(parallel_test SOURCES parallel_test.cc LIBS mugshot::core TSAN)
 target_include_directories(parallel_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
 # classifier_test pins internal::BulkThreadsOverride to compare a serial
 # calibration with a parallel one.
@@ -43,7 +47,10 @@ target_include_directories(view_folds_test PRIVATE
 # Touching and stacked objects split along concave creases
 # (core/src/crease_split.h, internal).
 mugshot_add_test(crease_split_test SOURCES crease_split_test.cc
-  LIBS mugshot::core mugshot::sim)
+  LIBS mugshot::core mugshot::sim
+  # 60 rendered views through the whole segmentation (7 min under ASan);
+  # the other crease-split cases run the same code under it.
+  ASAN_EXCLUDE CreaseSplitTest.AHandledMugIsOneObjectFromEveryView)
 target_include_directories(crease_split_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
 # Parts of one object split by an occluder in front, joined

@@ -3,4 +3,5 @@
 mugshot_add_test(database_test
   SOURCES database_test.cc
   LIBS mugshot::db PkgConfig::SQLITE3 Threads::Threads
-  LABELS db)
+  LABELS db
+  TSAN)

@@ -35,7 +35,12 @@ mugshot_add_test(hostile_test
   LIBS mugshot::proto mugshot_health_proto mugshot::wire mugshot::core
        mugshot::db gRPC::grpc++
   LABELS integration server
-  TIMEOUT 300)
+  TIMEOUT 300
+  # Wall-clock bounds on the deadline's effect, which ASan's slowdown moves.
+  ASAN_EXCLUDE HostileTest.ALargeNoisyFrameStopsAtItsDeadline
+               HostileTest.AnOrdinaryFrameIsAnsweredBesideTwoLargeHostileOnes
+               HostileTest.DegenerateClustersAnswerWithinTheirDeadline
+               ShutdownTest.SigtermPastTheGracePeriodCancelsTheCallAndExitsCleanly)
 add_dependencies(hostile_test mugshotd)
 
 add_executable(mugshot_server_fixtures server_fixtures.cc)
@@ -73,7 +78,10 @@ target_include_directories(client_test PRIVATE ${CMAKE_SOURCE_DIR}/client/src)
 mugshot_add_test(cli_test
   SOURCES cli_test.cc
   LIBS mugshot::wire nlohmann_json::nlohmann_json
-  LABELS integration)
+  LABELS integration
+  # 700 kitchen views uploaded and then interrupted (2 min under ASan); the
+  # other bulk-upload cases run the same code under it.
+  ASAN_EXCLUDE CliTest.AnInterruptedBulkUploadCommitsWhatWasSentAndSaysSo)
 foreach(t client_test cli_test)
   if(TARGET mugshotd)
     add_dependencies(${t} mugshotd)
@@ -97,12 +105,19 @@ endforeach()
 # Each spawns the build tree's mugshotd; concurrency_test is the TSan job's
 # (.ci/run), crash_test and overload_test also run under ASan.
 foreach(t crash_test concurrency_test overload_test)
+  # crash and concurrency tests run under TSan too (their mugshotd is the
+  # TSan build's).
+  set(tsan)
+  if(NOT t STREQUAL overload_test)
+    set(tsan TSAN)
+  endif()
   mugshot_add_test(${t}
     SOURCES ${t}.cc
     LIBS mugshot::client mugshot::core mugshot::wire PkgConfig::SQLITE3
          Eigen3::Eigen
     LABELS integration reliability
-    TIMEOUT 600)
+    TIMEOUT 600
+    ${tsan})
   add_dependencies(${t} mugshotd)
 endforeach()
 # --- end reliability tests ---

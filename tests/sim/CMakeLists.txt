@@ -6,4 +6,9 @@ mugshot_add_test(sim_test
     scene_test.cc
     dataset_test.cc
   LIBS mugshot::sim pcl_io nlohmann_json::nlohmann_json
-  LABELS sim)
+  LABELS sim
+  # Whole data sets rendered twice or more (1-3 min each under ASan); the
+  # other render and dataset cases run the same code under it.
+  ASAN_EXCLUDE RenderTest.SameSeedSameBytesDifferentSeedDifferent
+               DatasetTest.SingleObjectViewsWithConsistentGroundTruth
+               SceneTest.EveryPaperObjectRendersAtItsSize)
