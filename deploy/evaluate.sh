@@ -14,11 +14,15 @@
 # sequence, so in 4-1 it is an object the server never saw),
 # wrgbd-1-4-off / wrgbd-4-1-off (the same with rejection off),
 # wrgbd-unknown (apple_1 and ball_1, the first of each kind, never
-# uploaded) and wrgbd-scene-1-4 (the whole crop sent, the server segments);
+# uploaded), wrgbd-scene-1-4 (the whole crop sent, the server segments)
+# and wrgbd-sides (both sequences, trained on the first half of each turn
+# and tested on the other half);
 # mosd: the segmentation of the 45 labelled mOSD learn frames (mosd/ and
 # mosd/more/) beside PCL's segmenters (the per-frame pictures stay in
 # docs/evaluation/mosd/frames/, not committed: they show the data).
-# Default: all. MUGSHOT_DATA_DIR overrides the data path.
+# Default: all. MUGSHOT_DATA_DIR overrides the data path. Each scenario has
+# bars (the `bars` table below) that its figures must keep: a missed one
+# still writes the docs, and the script then exits 3 naming the scenarios.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="$PWD"
@@ -27,7 +31,8 @@ if [ "${1:-}" = "--views" ]; then views="$2"; shift 2; fi
 scenarios=("$@")
 [ ${#scenarios[@]} -gt 0 ] || scenarios=(paper kitchen multi unknown shift wrgbd mosd)
 shifts=(shift-noisy shift-qvga shift-d435 shift-far)
-wrgbds=(wrgbd-1-4 wrgbd-4-1 wrgbd-1-4-off wrgbd-4-1-off wrgbd-unknown wrgbd-scene-1-4)
+wrgbds=(wrgbd-1-4 wrgbd-4-1 wrgbd-1-4-off wrgbd-4-1-off wrgbd-unknown wrgbd-scene-1-4
+        wrgbd-sides)
 expanded=()
 for s in "${scenarios[@]}"; do
   case "$s" in
@@ -64,6 +69,28 @@ synth() {  # synth NAME ARGS...
   [ -f "$work/$name/manifest.json" ] || "$mugshot" synth "$@" --overwrite "$work/$name"
 }
 
+# The bars each full-size figure must keep (a regression guard, just below
+# what the code reaches; eval_small.sh guards a subset in CI). A missed bar
+# still writes its report, and the run then exits 3 naming it.
+declare -A bars=(
+  [paper]="vfh+geometry+color>=0.99"
+  [kitchen]="vfh+geometry+color>=0.98"
+  [multi]="vfh+geometry+color>=0.97"
+  [unknown]="unknown>=0.95 known>=0.99"
+  [shift-noisy]="vfh+geometry+color>=0.95"
+  [shift-qvga]="vfh+geometry+color>=0.97"
+  [shift-d435]="vfh+geometry+color>=0.93"
+  [shift-far]="vfh+geometry+color>=0.97"
+  [wrgbd-1-4]="known>=0.84"
+  [wrgbd-4-1]="known>=0.79"
+  [wrgbd-1-4-off]="known>=0.85"
+  [wrgbd-4-1-off]="known>=0.83"
+  [wrgbd-unknown]="known>=0.80"
+  [wrgbd-scene-1-4]="known>=0.57"
+  [wrgbd-sides]="known>=0.94"
+  [mosd]="coverage>=0.97 miou>=0.93"
+)
+missed=()
 pre=()
 for s in "${scenarios[@]}"; do
   out="docs/evaluation/$s"
@@ -107,8 +134,11 @@ for s in "${scenarios[@]}"; do
     wrgbd-*)
       # wrgbd-<train>-<test>[-off], wrgbd-unknown, wrgbd-scene-<train>-<test>
       kind=cluster unknown=on extra=() tr=1 te=4
+      trv="" tev=""
       case "$s" in
         wrgbd-unknown) extra=(--holdout apple_1,ball_1) ;;
+        wrgbd-sides) tr=both te=both
+           trv="_[14]_([1-9]|[1-9][0-9])_crop" tev="_[14]_[12][0-9][0-9]_crop" ;;
         wrgbd-scene-*) kind=scene; tr="${s#wrgbd-scene-}"; te="${tr#*-}"; tr="${tr%%-*}" ;;
         *) rest="${s#wrgbd-}"; tr="${rest%%-*}"; rest="${rest#*-}"; te="${rest%%-*}"
            [ "${rest#*-}" = off ] && unknown=off ;;
@@ -117,8 +147,9 @@ for s in "${scenarios[@]}"; do
       [ "$kind" = scene ] && title="$title, the whole crop sent (the server segments it)"
       [ "$unknown" = off ] && title="$title, unknown rejection off"
       [ "$s" = wrgbd-unknown ] && title="$title, apple_1 and ball_1 never uploaded"
-      cmd=(eval --train "$data/wrgbd" --train-views "_${tr}_[0-9]+_crop"
-           --test "$data/wrgbd" --test-views "_${te}_[0-9]+_crop" --kind "$kind"
+      [ "$s" = wrgbd-sides ] && title="wrgbd (real Kinect look-alikes): trained on both sequences, frames 1-96 of each turn; tested on frames 101-206, the other sides"
+      cmd=(eval --train "$data/wrgbd" --train-views "${trv:-_${tr}_[0-9]+_crop}"
+           --test "$data/wrgbd" --test-views "${tev:-_${te}_[0-9]+_crop}" --kind "$kind"
            --metrics chi2 --unknown "$unknown" "${extra[@]}" --title "$title")
       ;;
     mosd)
@@ -133,9 +164,14 @@ for s in "${scenarios[@]}"; do
   start_server
   if [ ${#pre[@]} -gt 0 ]; then "$mugshot" "${pre[@]}" >/dev/null; fi
   pre=()
-  "$mugshot" --timeout 120 "${cmd[@]}" --report "$out" >/dev/null
+  checks=()
+  for b in ${bars[$s]:-}; do checks+=(--check "$b"); done
+  rc=0
+  "$mugshot" --timeout 120 "${cmd[@]}" "${checks[@]}" --report "$out" >/dev/null || rc=$?
+  [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+  [ "$rc" -eq 0 ] || missed+=("$s")
   stop_server
-  { printf 'mugshot'; printf ' %q' "${cmd[@]}" --report "$out"; printf '\n'; } > "$out/COMMAND"
+  { printf 'mugshot'; printf ' %q' "${cmd[@]}" "${checks[@]}" --report "$out"; printf '\n'; } > "$out/COMMAND"
 done
 
 {
@@ -160,8 +196,11 @@ done
     echo
     echo "Leave-sequence-out: trained on one camera elevation (sequence 1 about"
     echo "30 degrees above the turntable, 4 about 60), tested on the other, so"
-    echo "the figures measure generalisation to a new viewpoint. Every"
-    echo "threshold comes from the training views. Full reports below."
+    echo "the figures measure generalisation to a new viewpoint. wrgbd-sides"
+    echo "trains on both elevations but only the first half of each turntable"
+    echo "turn, and tests on the other half: sides never seen, under lighting"
+    echo "the training saw. Every threshold comes from the training views."
+    echo "Full reports below."
     echo
     python3 - docs/evaluation/wrgbd-*/report.json <<'PY'
 import json, sys, os
@@ -239,3 +278,7 @@ PY
   done
 } > docs/EVALUATION.md
 echo "wrote docs/EVALUATION.md"
+if [ ${#missed[@]} -gt 0 ]; then
+  echo "evaluate: bars missed in: ${missed[*]} (see each report's checks)" >&2
+  exit 3
+fi
