@@ -250,47 +250,60 @@ TEST_F(HostileTest, AnOrdinaryFrameIsAnsweredBesideTwoLargeHostileOnes) {
   }
 }
 
-// A database an older version wrote, with a view stored under the reserved
-// name: the server starts, serves every other view, and DeleteView repairs
-// it.
+// A server with one stored view and --shutdown-grace-s `grace`, a frame of
+// random depth, and how long that frame takes it alone (the yardstick for
+// when SIGTERM comes).
+struct ShutdownCase {
+  Server s;
+  v1::ClassifyRequest frame;
+  double alone_s = 0.0;
+
+  void Start(const std::string& grace, uint32_t width, uint32_t height) {
+    std::string error;
+    ASSERT_TRUE(s.Start({"--workers", "2", "--shutdown-grace-s", grace},
+                        &error))
+        << error;
+    v1::AddViewResponse added;
+    ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
+    *frame.mutable_cloud() = FrameCloud(NoiseFrame(width, height));
+    const auto t0 = Clock::now();
+    v1::ClassifyResponse resp;
+    auto ctx = CtxFor(120.0);
+    ASSERT_TRUE(s.stub->Classify(ctx.get(), frame, &resp).ok());
+    alone_s = SecondsSince(t0);
+  }
+
+  // Sends the frame again, and SIGTERM `share` of alone_s later; returns
+  // the call's status.
+  grpc::Status ClassifyThenTerminate(double share) {
+    auto call = std::async(std::launch::async, [this] {
+      v1::ClassifyResponse resp;
+      auto ctx = CtxFor(120.0);
+      return s.stub->Classify(ctx.get(), frame, &resp);
+    });
+    std::this_thread::sleep_for(
+        std::chrono::milliseconds(static_cast<int64_t>(1000 * alone_s * share)));
+    EXPECT_EQ(kill(s.process.pid(), SIGTERM), 0);
+    return call.get();
+  }
+};
+
 // SIGTERM while a Classify runs: within --shutdown-grace-s the call is
 // answered, the process exits 0, and the database opens again with its
 // views (issue 23 item 6).
 TEST(ShutdownTest, SigtermLetsAnInFlightClassifyFinishAndExitsCleanly) {
-  Server s;
-  std::string error;
-  ASSERT_TRUE(s.Start({"--workers", "2", "--shutdown-grace-s", "120"}, &error))
-      << error;
-  v1::AddViewResponse added;
-  ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
-  v1::ClassifyRequest noisy;
-  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(960, 720));
-  // How long the frame takes alone: SIGTERM then comes a third of the way
-  // in, when the call is surely running.
-  const auto t_full = Clock::now();
-  {
-    v1::ClassifyResponse resp;
-    auto ctx = CtxFor(120.0);
-    ASSERT_TRUE(s.stub->Classify(ctx.get(), noisy, &resp).ok());
-  }
-  const double full_s = SecondsSince(t_full);
-  auto call = std::async(std::launch::async, [&] {
-    v1::ClassifyResponse resp;
-    auto ctx = CtxFor(120.0);
-    return s.stub->Classify(ctx.get(), noisy, &resp);
-  });
-  std::this_thread::sleep_for(
-      std::chrono::milliseconds(static_cast<int64_t>(1000 * full_s / 3)));
-  ASSERT_EQ(kill(s.process.pid(), SIGTERM), 0);
-  const grpc::Status st = call.get();
+  ShutdownCase c;
+  ASSERT_NO_FATAL_FAILURE(c.Start("120", 640, 480));
+  const grpc::Status st = c.ClassifyThenTerminate(1.0 / 3.0);
   EXPECT_TRUE(st.ok()) << st.error_code() << " " << st.error_message();
   // The idle channel would hold the graceful shutdown; Stop drops it and
   // waits for the exit.
-  EXPECT_EQ(s.Stop(), 0) << "mugshotd did not exit cleanly";
+  EXPECT_EQ(c.s.Stop(), 0) << "mugshotd did not exit cleanly";
 
   // A new server on the same file serves the stored view.
   testing::ServerProcess again;
-  ASSERT_TRUE(again.Start(s.dir + "/t.db", {}, &error)) << error;
+  std::string error;
+  ASSERT_TRUE(again.Start(c.s.dir + "/t.db", {}, &error)) << error;
   auto stub = v1::Mugshot::NewStub(grpc::CreateChannel(
       again.address(), grpc::InsecureChannelCredentials()));
   v1::ListObjectsResponse list;
@@ -306,37 +319,21 @@ TEST(ShutdownTest, SigtermLetsAnInFlightClassifyFinishAndExitsCleanly) {
 // Past the grace period the running call is cancelled, and the process
 // still exits 0, well before the call would have finished.
 TEST(ShutdownTest, SigtermPastTheGracePeriodCancelsTheCallAndExitsCleanly) {
-  Server s;
-  std::string error;
-  ASSERT_TRUE(s.Start({"--workers", "2", "--shutdown-grace-s", "0.2"}, &error))
-      << error;
-  v1::AddViewResponse added;
-  ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
-  v1::ClassifyRequest noisy;
-  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(1280, 960));
-  const auto t_full = Clock::now();
-  {
-    v1::ClassifyResponse resp;
-    auto ctx = CtxFor(120.0);
-    ASSERT_TRUE(s.stub->Classify(ctx.get(), noisy, &resp).ok());
-  }
-  const double full_s = SecondsSince(t_full);
-  auto call = std::async(std::launch::async, [&] {
-    v1::ClassifyResponse resp;
-    auto ctx = CtxFor(120.0);
-    return s.stub->Classify(ctx.get(), noisy, &resp);
-  });
-  std::this_thread::sleep_for(
-      std::chrono::milliseconds(static_cast<int64_t>(1000 * full_s / 5)));
-  const auto t_term = Clock::now();
-  ASSERT_EQ(kill(s.process.pid(), SIGTERM), 0);
-  const grpc::Status st = call.get();
+  ShutdownCase c;
+  ASSERT_NO_FATAL_FAILURE(c.Start("0.2", 960, 720));
+  const auto t0 = Clock::now();
+  const grpc::Status st = c.ClassifyThenTerminate(0.2);
   EXPECT_FALSE(st.ok());
-  EXPECT_EQ(s.Stop(), 0) << "mugshotd did not exit cleanly";
-  EXPECT_LT(SecondsSince(t_term), 0.2 + 0.6 * full_s)
-      << "the frame alone takes " << full_s << " s";
+  EXPECT_EQ(c.s.Stop(), 0) << "mugshotd did not exit cleanly";
+  // SIGTERM at 0.2 alone_s, the grace 0.2 s, then the cancelled call stops
+  // at its next poll: far sooner than the 1.0 alone_s the call would take.
+  EXPECT_LT(SecondsSince(t0), 0.2 + 0.8 * c.alone_s)
+      << "the frame alone takes " << c.alone_s << " s";
 }
 
+// A database an older version wrote, with a view stored under the reserved
+// name: the server starts, serves every other view, and DeleteView repairs
+// it.
 TEST(HostileStartupTest, AnUnindexableRowIsSkippedAndCanBeDeleted) {
   Server writer;
   std::string error;
