@@ -36,10 +36,13 @@ mugshot_add_test(hostile_test
        mugshot::db gRPC::grpc++
   LABELS integration server
   TIMEOUT 300
-  # Wall-clock bounds on the deadline's effect, which ASan's slowdown moves.
+  # Wall-clock bounds on the deadline's effect, which ASan's slowdown moves;
+  # the shutdown cases time SIGTERM by a random-depth frame's cost, minutes
+  # under ASan (every other integration test stops its server by SIGTERM).
   ASAN_EXCLUDE HostileTest.ALargeNoisyFrameStopsAtItsDeadline
                HostileTest.AnOrdinaryFrameIsAnsweredBesideTwoLargeHostileOnes
                HostileTest.DegenerateClustersAnswerWithinTheirDeadline
+               ShutdownTest.SigtermLetsAnInFlightClassifyFinishAndExitsCleanly
                ShutdownTest.SigtermPastTheGracePeriodCancelsTheCallAndExitsCleanly)
 add_dependencies(hostile_test mugshotd)
 
