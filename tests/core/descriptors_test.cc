@@ -12,13 +12,15 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "golden.h"
 #include "test_data.h"
 
 namespace mugshot {
@@ -524,20 +526,19 @@ TEST(FingerprintTest, DescriptorsOfASeededClusterMatchTheirVersionsGolden) {
   const std::size_t at = fingerprint.find(key);
   ASSERT_NE(at, std::string::npos) << fingerprint;
   const int version = std::atoi(fingerprint.c_str() + at + key.size());
-  const std::filesystem::path golden =
-      std::filesystem::path(MUGSHOT_SOURCE_DIR) / "tests/core/golden" /
-      ("descriptors_v" + std::to_string(version) + ".txt");
-  if (const char* w = std::getenv("MUGSHOT_WRITE_GOLDEN"); w && *w == '1') {
-    std::filesystem::create_directories(golden.parent_path());
-    std::ofstream out(golden);
-    out.precision(9);
-    for (double v : values) out << v << "\n";
-    ASSERT_TRUE(out.good()) << golden;
-  }
-  std::ifstream in(golden);
-  ASSERT_TRUE(in) << "no golden descriptors for descriptor_version " << version
-                  << " (" << golden << "): bump the version only together "
-                  << "with the golden file (see this test's comment)";
+  const std::string relative =
+      "core/golden/descriptors_v" + std::to_string(version) + ".txt";
+  const std::filesystem::path golden = testing::GoldenPath(relative);
+  std::ostringstream fresh;
+  fresh.precision(9);
+  for (double v : values) fresh << v << "\n";
+  const std::optional<std::string> text =
+      testing::ReadGolden(relative, fresh.str());
+  ASSERT_TRUE(text) << "no golden descriptors for descriptor_version "
+                    << version << " (" << golden
+                    << "): bump the version only together with the golden "
+                    << "file (see this test's comment)";
+  std::istringstream in(*text);
   std::vector<double> expected;
   for (double v; in >> v;) expected.push_back(v);
   ASSERT_EQ(expected.size(), values.size()) << golden;

@@ -12,13 +12,12 @@
 
 #include <google/protobuf/descriptor.h>
 
-#include <algorithm>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
+#include <optional>
 #include <set>
+#include <sstream>
 #include <string>
 
+#include "golden.h"
 #include "mugshot/v1/mugshot.pb.h"
 
 namespace {
@@ -86,16 +85,14 @@ std::set<std::string> Schema() {
 }
 
 TEST(ProtoCompatTest, TheV1SchemaKeepsEveryNumberTypeAndMethod) {
-  const std::filesystem::path golden =
-      std::filesystem::path(MUGSHOT_SOURCE_DIR) /
-      "tests/wire/golden/mugshot_v1_schema.txt";
+  const std::string golden = "wire/golden/mugshot_v1_schema.txt";
   const std::set<std::string> now = Schema();
-  if (const char* w = std::getenv("MUGSHOT_WRITE_GOLDEN"); w && *w == '1') {
-    std::ofstream out(golden);
-    for (const std::string& line : now) out << line << "\n";
-  }
-  std::ifstream in(golden);
-  ASSERT_TRUE(in) << "missing " << golden;
+  std::string fresh;
+  for (const std::string& line : now) fresh += line + "\n";
+  const std::optional<std::string> text =
+      mugshot::testing::ReadGolden(golden, fresh);
+  ASSERT_TRUE(text) << "missing " << mugshot::testing::GoldenPath(golden);
+  std::istringstream in(*text);
   std::set<std::string> pinned;
   for (std::string line; std::getline(in, line);) {
     if (!line.empty()) pinned.insert(line);

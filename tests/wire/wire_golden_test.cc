@@ -8,40 +8,22 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <iterator>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "golden.h"
 #include "mugshot/wire/codec.h"
 
 namespace mugshot::wire {
 namespace {
 
-std::filesystem::path GoldenPath(const std::string& name) {
-  return std::filesystem::path(MUGSHOT_SOURCE_DIR) / "tests/wire/golden" /
-         name;
-}
-
-bool Writing() {
-  const char* w = std::getenv("MUGSHOT_WRITE_GOLDEN");
-  return w != nullptr && *w == '1';
-}
-
-// The committed bytes of `name`; with MUGSHOT_WRITE_GOLDEN=1, `fresh` is
-// written there first.
+// The committed bytes of tests/wire/golden/<name> (see golden.h).
 std::string Golden(const std::string& name, const std::string& fresh) {
-  const auto path = GoldenPath(name);
-  if (Writing()) {
-    std::filesystem::create_directories(path.parent_path());
-    std::ofstream(path, std::ios::binary) << fresh;
-  }
-  std::ifstream in(path, std::ios::binary);
-  EXPECT_TRUE(in) << "missing " << path;
-  return std::string(std::istreambuf_iterator<char>(in),
-                     std::istreambuf_iterator<char>());
+  const std::optional<std::string> bytes =
+      testing::ReadGolden("wire/golden/" + name, fresh);
+  EXPECT_TRUE(bytes) << "missing " << testing::GoldenPath("wire/golden/" + name);
+  return bytes.value_or("");
 }
 
 // Depth counts chosen to hit every RVL case: runs of zeros, small and large
