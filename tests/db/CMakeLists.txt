@@ -5,3 +5,9 @@ mugshot_add_test(database_test
   LIBS mugshot::db PkgConfig::SQLITE3 Threads::Threads
   LABELS db
   TSAN)
+
+# Files written by released versions (tests/db/golden), opened by this one.
+mugshot_add_test(release_compat_test
+  SOURCES release_compat_test.cc
+  LIBS mugshot::db
+  LABELS db)
