@@ -58,59 +58,57 @@ DepthNoise FitPlaneNoise(const Cloud& scene, const Eigen::Vector4f& plane,
 // HalvesRule also merges two clusters that are the two halves of one
 // footprint: a mug seen from above splits into its outer front wall and its
 // inner back wall when its inside bottom lies within the "above the table"
-// cut and the rim between them drops out (depth edges, low resolution);
-// the two footprints are opposite arcs that do not overlap (grazing-angle
-// dropout shortens both). They merge when the farther cluster is hollow
-// towards the sensor (ConcavityTowardSensor >= min_concavity: the inside
-// of a wall) and the nearer is convex (<= -front_concavity: an outer wall;
-// a box's flat front is not) and clearly less hollow than the farther (by
-// min_contrast: noise flattens a small front wall's arc, it does not make
-// the two alike), their hulls lie within max(touch_gap_m, gap_share x the
-// shorter's length), their tops (highest point above the plane) differ by
-// at most max(top_tolerance_m, top_share x the taller), the hull of both
-// is no longer (minimum-area rectangle) than max_growth x the longer
-// alone, and across the line of sight the shorter of the two extents lies
-// at least min_across_overlap within the longer (the inside of the back
-// wall lies between the front wall's ends; a handle may stick out on one
-// side). Two objects side by side or one behind the other make a longer
-// union or extents side by side; a small object against a tall one fails
-// the tops. touch_gap_m = 0 turns the rule off.
-// Coincident silhouettes: two halves that pass the concavity and the tops
-// also merge, whatever their gap and growth, when across the front wall's
-// line of sight the union is at most (1 + max_silhouette_excess) x as wide
-// as the wider half (both walls end at the object's silhouette; a handle
-// widens the front one, not the union) and the narrower half at least
-// min_silhouette_width_ratio x as wide (a can before a bowl's inside is
-// narrower: 0.44 x for 6.6 cm against 15 cm; split mugs were >= 0.55 x),
-// their tops differ by at most silhouette_top_share x the taller (split
-// mugs: <= 0.15 x), along it the union is at most
-// max_depth_ratio x that width deep (a round object is as deep as it is
-// wide; a handle and the noise add up to about as much again), and their
-// hulls are within max_gap_ratio x that width. From 60-65 degrees above a
-// noisy sensor a small mug's front wall keeps only its middle (its union
-// with the inside was up to 1.96 x the longer half, its gap up to 0.74 x
-// its width); two objects one behind the other are about twice as deep as
-// wide or further apart (2.75 and 2.78 x, gaps 1.0-1.3 x), and side by
-// side they are twice as wide (development sets: `mugshot synth` seeds
-// 21-23 of the noisy and d435 sensors, and the kinect sensor's seed-8
-// paper and seed-9 three-per-scene sets).
-// max_depth_ratio = 0 turns this part off.
+// cut and the rim between them drops out. The two footprints are opposite
+// arcs that do not overlap. Two tests, each of which merges:
+// - adjacent halves: the farther cluster is hollow towards the sensor (the
+//   inside of a wall), the nearer convex (an outer wall) and clearly less
+//   hollow, their hulls close, their tops alike, their union no longer
+//   than either alone by much, and the shorter lying within the longer
+//   across the line of sight (a handle may stick out on one side);
+// - coincident silhouettes: two halves that pass the concavity and the tops
+//   and share the object's silhouette across the front wall's line of
+//   sight, whatever their gap and growth (a far mug seen steeply from above
+//   keeps only the middle of its front wall).
+// Two objects side by side make a union twice as wide; one behind the other
+// is about twice as deep as wide; a small object against a tall one fails
+// the tops. Where each default comes from: docs/design/segmentation.md,
+// "The halves rule". Lengths in metres, shares and ratios unitless.
 struct HalvesRule {
+  // Largest gap between the two hulls that still counts as touching; 0
+  // turns the rule off.
   float touch_gap_m = 0.0f;
+  // The gap may also reach this share of the shorter half's length.
   float gap_share = 0.6f;
+  // The two tops (highest point above the plane) may differ by this much...
   float top_tolerance_m = 0.01f;
-  // Noise eats the rim of the front wall first: its top may be well below
-  // the inside's.
+  // ...or by this share of the taller: noise eats the rim of the front wall
+  // first, so its top may be well below the inside's.
   float top_share = 0.45f;
+  // The union's minimum-area rectangle may be at most this times as long as
+  // the longer half alone.
   float max_growth = 1.5f;
+  // ConcavityTowardSensor the farther half must reach (the inside of a wall).
   float min_concavity = 0.03f;
+  // The nearer half's concavity must be at most minus this (an outer wall;
+  // a box's flat front is not).
   float front_concavity = 0.01f;
+  // The farther half must be this much more hollow than the nearer: noise
+  // flattens a small front wall's arc, it does not make the two alike.
   float min_contrast = 0.06f;
+  // Across the line of sight, this share of the shorter extent must lie
+  // within the longer.
   float min_across_overlap = 0.8f;
+  // Coincident silhouettes: the union at most (1 + this) times as wide as
+  // the wider half across the front wall's line of sight.
   float max_silhouette_excess = 0.1f;
+  // ...the narrower half at least this times as wide as the wider.
   float min_silhouette_width_ratio = 0.5f;
+  // ...their tops within this share of the taller.
   float silhouette_top_share = 0.2f;
+  // ...the union at most this times as deep (along the line of sight) as it
+  // is wide; 0 turns the coincident-silhouette test off.
   float max_depth_ratio = 2.0f;
+  // ...and the hulls within this times that width of each other.
   float max_gap_ratio = 0.75f;
 };
 
