@@ -35,7 +35,9 @@ else
   tiny_flag=""
 fi
 
-echo "== machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
+echo "== machine: $(nproc) cores, $cpu"
 echo "== load: $(uptime)"
 for b in knn_bench wire_bench scene_bench; do
   echo "== $b"
@@ -54,7 +56,16 @@ else
   echo "loadgen skipped: sensor data not found in $data"
 fi
 echo "== load after: $(uptime)"
-if [ "$tiny" = 0 ] && command -v python3 >/dev/null; then
+# What performance_doc.py says about the run: the machine and its load.
+commit="$(git -C "$(dirname "$0")" rev-parse --short HEAD 2>/dev/null || echo unknown)"
+cat > "$out/meta.json" <<EOF
+{"date": "$(date -u +%Y-%m-%d)", "commit": "$commit", "cores": $(nproc),
+ "cpu": "$cpu", "load_before": "$load_before",
+ "load_after": "$(cut -d' ' -f1-3 /proc/loadavg)"}
+EOF
+if command -v python3 >/dev/null; then
+  # The tiny run writes them too, so CTest's smoke run checks the generators.
   python3 "$(dirname "$0")/summarize.py" "$out" > "$out/summary.md"
-  echo "== summary: $out/summary.md"
+  python3 "$(dirname "$0")/performance_doc.py" "$out" > "$out/PERFORMANCE.md"
+  echo "== summary: $out/summary.md, $out/PERFORMANCE.md"
 fi
