@@ -2,6 +2,8 @@
 # main.cc and the tests link.
 add_library(mugshot_server STATIC
   service.cc
+  add_views.cc
+  call_util.cc
   convert.cc
   text.cc
   startup.cc

@@ -74,6 +74,7 @@ class MugshotService final : public ServiceBase {
   grpc::ServerUnaryReactor* AddView(grpc::CallbackServerContext* ctx,
                                     const grpc::ByteBuffer* request,
                                     grpc::ByteBuffer* response) override;
+  // Defined in add_views.cc.
   grpc::ServerReadReactor<grpc::ByteBuffer>* AddViews(
       grpc::CallbackServerContext* ctx, grpc::ByteBuffer* response) override;
   grpc::ServerUnaryReactor* ListObjects(
