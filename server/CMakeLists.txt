@@ -17,11 +17,11 @@ add_library(mugshot_server STATIC
 )
 add_library(mugshot::server ALIAS mugshot_server)
 # The headers sit beside their sources; they expose the proto, core, wire and
-# db types and gRPC's server API.
+# db types, gRPC's server API and (access.h) CLI11's App.
 target_include_directories(mugshot_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mugshot_server
   PUBLIC mugshot::proto mugshot::core mugshot::wire mugshot::db
-    gRPC::grpc++
+    gRPC::grpc++ CLI11::CLI11
   PRIVATE spdlog::spdlog OpenSSL::Crypto Threads::Threads)
 target_compile_options(mugshot_server PRIVATE -Wall -Wextra)
 
