@@ -1,3 +1,7 @@
+// mugshotd's start-up on the model database: the descriptor settings check
+// and reindex, the two-thread load of every view, the preparation of the
+// models, and the prepared-models snapshot read at start and written at
+// start and shutdown.
 #include "startup.h"
 
 #include <spdlog/spdlog.h>
@@ -19,6 +23,7 @@
 
 #include "convert.h"
 #include "mugshot/wire/codec.h"
+#include "text.h"
 
 namespace mugshot::server {
 namespace {
@@ -67,6 +72,27 @@ Status Reindex(db::Database& db, const DescriptorOptions& options,
     }
   }
   return OkStatus();
+}
+
+// The views LoadModels left out, each by id, object and reason (the first
+// kListed of them), so that the operator can delete or reindex them.
+void LogSkipped(const db::Database& db, const LoadReport& load) {
+  if (load.skipped.empty()) return;
+  constexpr std::size_t kListed = 20;
+  spdlog::error(
+      "database {}: {} stored views cannot be indexed by this version and "
+      "are NOT served; delete each with `mugshot delete-view ID` (and "
+      "re-add it under a valid name), or run mugshotd --reindex if its "
+      "descriptors are stale:",
+      db.path(), load.skipped.size());
+  for (std::size_t i = 0; i < load.skipped.size() && i < kListed; ++i) {
+    const auto& v = load.skipped[i];
+    spdlog::error("  view {} of \"{}\": {}", v.id, Printable(v.object),
+                  v.reason.message());
+  }
+  if (load.skipped.size() > kListed) {
+    spdlog::error("  ... and {} more", load.skipped.size() - kListed);
+  }
 }
 
 }  // namespace
@@ -275,6 +301,46 @@ Status SavePrepared(db::Database& db, const ModelSet& models,
   }
   spdlog::info("prepared-models snapshot saved ({} bytes)", data.size());
   return OkStatus();
+}
+
+Status StartModels(db::Database& db, const DescriptorOptions& descriptors,
+                   const ClassifyOptions& classify, bool reindex,
+                   ModelSet& models, std::optional<std::string>* start_key) {
+  *start_key = std::nullopt;
+  std::size_t reindexed = 0;
+  MUGSHOT_RETURN_IF_ERROR(
+      CheckDescriptorSettings(db, descriptors, reindex, &reindexed));
+  if (reindex) spdlog::info("reindexed {} views", reindexed);
+
+  LoadReport load;
+  MUGSHOT_RETURN_IF_ERROR(LoadModels(db, models, &load));
+  const std::size_t loaded = load.loaded;
+  spdlog::info("database {}: {} views loaded", db.path(), loaded);
+  LogSkipped(db, load);
+
+  // A restart of unchanged views takes the index's lists and the
+  // calibration back from the database instead of recomputing them.
+  auto prepared_key = PreparedKey(db, descriptors);
+  if (prepared_key.ok() && loaded > 0) {
+    RestorePrepared(db, models, *prepared_key);
+  }
+  const bool was_prepared = models.IsPrepared(classify);
+  MUGSHOT_RETURN_IF_ERROR(PrepareModels(models, classify));
+  if (prepared_key.ok() && loaded > 0 && !was_prepared) {
+    (void)SavePrepared(db, models, *prepared_key);
+  }
+  if (prepared_key.ok()) *start_key = std::move(prepared_key).value();
+  return OkStatus();
+}
+
+void SaveChangedPrepared(db::Database& db, const ModelSet& models,
+                         const DescriptorOptions& descriptors,
+                         const std::optional<std::string>& start_key) {
+  if (auto key = PreparedKey(db, descriptors);
+      key.ok() && (!start_key.has_value() || *key != *start_key) &&
+      models.size() > 0) {
+    (void)SavePrepared(db, models, *key);
+  }
 }
 
 }  // namespace mugshot::server

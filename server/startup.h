@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -75,5 +76,24 @@ void RestorePrepared(db::Database& db, ModelSet& models,
 // full disk) is logged and returned; the server runs on without it.
 Status SavePrepared(db::Database& db, const ModelSet& models,
                     const std::string& key);
+
+// mugshotd's start-up on an open database, in order: CheckDescriptorSettings
+// (with reindex), LoadModels (logging the views loaded and those skipped),
+// then the models prepared for `classify`: from the stored snapshot when it
+// fits the views, else by PrepareModels, saving the fresh snapshot. models
+// should be empty. *start_key receives the views' PreparedKey (nullopt when
+// it cannot be read), which SaveChangedPrepared compares at shutdown. An
+// error means the server must not start.
+Status StartModels(db::Database& db, const DescriptorOptions& descriptors,
+                   const ClassifyOptions& classify, bool reindex,
+                   ModelSet& models, std::optional<std::string>* start_key);
+
+// At shutdown, once nothing writes (so the key and the models agree): saves
+// the models' snapshot when the views changed since start_key (their
+// stored snapshot is gone with the change), so that the next start reads it
+// back. Does nothing for empty models or an unreadable key.
+void SaveChangedPrepared(db::Database& db, const ModelSet& models,
+                         const DescriptorOptions& descriptors,
+                         const std::optional<std::string>& start_key);
 
 }  // namespace mugshot::server

@@ -1,18 +1,22 @@
 // LoadModels (server/startup.cc) against a real SQLite file: it reads on one
 // thread and adds on another, in batches, and must fill the models exactly as
 // one thread adding every row in database order would, and stop at a
-// corrupt row with that row's id in the error.
+// corrupt row with that row's id in the error. StartModels and
+// SaveChangedPrepared: the prepared-models snapshot written at start-up and
+// shutdown, and taken back by the next start.
 #include "startup.h"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "mugshot/core/classifier.h"
+#include "mugshot/core/descriptors.h"
 #include "mugshot/db/database.h"
 #include "random_histograms.h"
 #include "server_process.h"
@@ -180,6 +184,102 @@ TEST(LoadModelsTest, AnUnreadableRowIsDataLoss) {
   EXPECT_EQ(s.code(), StatusCode::kDataLoss) << s.ToString();
   EXPECT_NE(s.message().find("view 300"), std::string::npos) << s.message();
   EXPECT_EQ(report.loaded, 299u);
+}
+
+// A database of n views whose descriptor settings are this build's, as
+// mugshotd leaves it: what StartModels accepts without --reindex.
+std::unique_ptr<db::Database> MakeServedDatabase(const std::string& path,
+                                                 int n) {
+  auto db = MakeDatabase(path, n);
+  if (db == nullptr) return nullptr;
+  EXPECT_TRUE(
+      db->PutSetting(kDescriptorSettingsKey, DescriptorOptions().Fingerprint())
+          .ok());
+  return db;
+}
+
+// The first start prepares the models and stores their snapshot under the
+// views' key; the next start's load takes that snapshot back whole.
+TEST(StartModelsTest, SavesTheSnapshotTheNextStartRestores) {
+  testing::TempDir tmp;
+  auto db = MakeServedDatabase((tmp.path() / "s.db").string(), kViews);
+  ASSERT_NE(db, nullptr);
+  const DescriptorOptions descriptors;
+  const ClassifyOptions classify;
+  ModelSet first;
+  std::optional<std::string> key;
+  const Status s = StartModels(*db, descriptors, classify, false, first, &key);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(first.size(), static_cast<std::size_t>(kViews));
+  EXPECT_TRUE(first.IsPrepared(classify));
+  auto want = PreparedKey(*db, descriptors);
+  ASSERT_TRUE(want.ok());
+  ASSERT_TRUE(key.has_value());
+  EXPECT_EQ(*key, *want);
+  auto entry = db->GetDerived(kPreparedEntry);
+  ASSERT_TRUE(entry.ok());
+  ASSERT_TRUE(entry->has_value());
+  EXPECT_EQ((*entry)->key, *key);
+  EXPECT_EQ((*entry)->data, first.SavePrepared());
+
+  ModelSet second;
+  LoadReport report;
+  ASSERT_TRUE(LoadModels(*db, second, &report).ok());
+  ASSERT_FALSE(second.IsPrepared(classify));
+  RestorePrepared(*db, second, *key);
+  EXPECT_TRUE(second.IsPrepared(classify));
+}
+
+// Stored views without descriptor settings: the start is refused, nothing
+// is loaded and no key is returned.
+TEST(StartModelsTest, RefusesViewsWithoutDescriptorSettings) {
+  testing::TempDir tmp;
+  auto db = MakeDatabase((tmp.path() / "n.db").string(), 10);
+  ASSERT_NE(db, nullptr);
+  ModelSet models;
+  std::optional<std::string> key = "stale";
+  const Status s = StartModels(*db, DescriptorOptions(), ClassifyOptions(),
+                               false, models, &key);
+  EXPECT_EQ(s.code(), StatusCode::kFailedPrecondition) << s.ToString();
+  EXPECT_EQ(models.size(), 0u);
+  EXPECT_FALSE(key.has_value());
+}
+
+// At shutdown the snapshot is written only when the views changed since the
+// start (or their key could not be read then), under the views' new key.
+TEST(StartModelsTest, SaveChangedPreparedWritesOnlyForChangedViews) {
+  testing::TempDir tmp;
+  auto db = MakeServedDatabase((tmp.path() / "c.db").string(), 100);
+  ASSERT_NE(db, nullptr);
+  const DescriptorOptions descriptors;
+  ModelSet models;
+  std::optional<std::string> key;
+  ASSERT_TRUE(
+      StartModels(*db, descriptors, ClassifyOptions(), false, models, &key)
+          .ok());
+  ASSERT_TRUE(key.has_value());
+  auto stored_key = [&db]() -> std::string {
+    auto entry = db->GetDerived(kPreparedEntry);
+    EXPECT_TRUE(entry.ok());
+    return entry.ok() && entry->has_value() ? (*entry)->key : "";
+  };
+
+  // Unchanged views: the stored entry (here a marker) stays.
+  ASSERT_TRUE(db->PutDerived(kPreparedEntry, "marker", "").ok());
+  SaveChangedPrepared(*db, models, descriptors, key);
+  EXPECT_EQ(stored_key(), "marker");
+  // No key at the start: saved under the views' key.
+  SaveChangedPrepared(*db, models, descriptors, std::nullopt);
+  EXPECT_EQ(stored_key(), *key);
+
+  // A view deleted while serving: saved under the new key.
+  ASSERT_TRUE(db->DeleteView(1).ok());
+  ASSERT_TRUE(models.RemoveView(1).ok());
+  SaveChangedPrepared(*db, models, descriptors, key);
+  auto changed = PreparedKey(*db, descriptors);
+  ASSERT_TRUE(changed.ok());
+  EXPECT_NE(*changed, *key);
+  EXPECT_EQ(stored_key(), *changed);
 }
 
 }  // namespace
