@@ -1,3 +1,7 @@
+// Requests into core types and results back into responses: the decoding
+// and validation of frames and packed clusters (a frame's colour decoding
+// and back-projection shared with a helper thread), the request options and
+// metadata rules, and the protobuf forms of results.
 #include "convert.h"
 
 #include "text.h"
@@ -55,9 +59,17 @@ StatusOr<wire::ColorCodec> ColorCodecOf(int e) {
   }
 }
 
-StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
-                                   const wire::Limits& limits,
-                                   std::size_t threads) {
+// The codecs a frame names.
+struct FrameCodecs {
+  wire::DepthCodec depth = wire::DepthCodec::kRvl;   // of frame.depth
+  wire::ColorCodec color = wire::ColorCodec::kNone;  // of frame.color
+};
+
+// A frame's size, intrinsics, depth unit and encodings checked against
+// limits, and its payloads present as its encodings say, before anything is
+// decoded. kInvalidArgument naming the field.
+StatusOr<FrameCodecs> CheckFrame(const v1::RgbdFrame& f,
+                                 const wire::Limits& limits) {
   if (f.width() == 0 || f.height() == 0) {
     return InvalidArgumentError(fmt::format(
         "frame width and height must be > 0 (got {}x{})", f.width(),
@@ -96,6 +108,35 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
     return InvalidArgumentError(
         "frame.color is set but color_encoding is COLOR_ENCODING_NONE");
   }
+  return FrameCodecs{depth_codec, color_codec};
+}
+
+// A width x height cloud for a frame's back-projection, its points
+// value-initialised, and sink pointed at their xyz and colour.
+Cloud::Ptr NewFrameCloud(uint32_t width, uint32_t height,
+                         wire::PointSink* sink) {
+  Cloud::Ptr cloud(new Cloud);
+  cloud->points.resize(static_cast<std::size_t>(width) * height);
+  Cloud& c = *cloud;
+  c.width = width;
+  c.height = height;
+  c.is_dense = false;
+  // Back-projected straight into the PCL points (colour is stored BGRA).
+  sink->xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);
+  sink->xyz_stride = sizeof(Point);
+  sink->rgb[0] = &c.points[0].r;
+  sink->rgb[1] = &c.points[0].g;
+  sink->rgb[2] = &c.points[0].b;
+  sink->rgb_stride = sizeof(Point);
+  return cloud;
+}
+
+StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
+                                   const wire::Limits& limits,
+                                   std::size_t threads) {
+  MUGSHOT_ASSIGN_OR_RETURN(const FrameCodecs codecs, CheckFrame(f, limits));
+  const wire::DepthCodec depth_codec = codecs.depth;
+  const wire::ColorCodec color_codec = codecs.color;
 
   wire::Intrinsics intr;
   intr.fx = f.fx();
@@ -176,22 +217,7 @@ StatusOr<DecodedCloud> DecodeFrame(const v1::RgbdFrame& f,
     // The cloud's allocation and PCL's value-initialisation of every point
     // (~10 MB at VGA) take place while the JPEG still decodes (it takes
     // longer than the depth), instead of after it.
-    if (depth.ok()) {
-      out.cloud.reset(new Cloud);
-      out.cloud->points.resize(static_cast<std::size_t>(f.width()) *
-                               f.height());
-      Cloud& c = *out.cloud;
-      c.width = f.width();
-      c.height = f.height();
-      c.is_dense = false;
-      // Back-projected straight into the PCL points (colour is stored BGRA).
-      sink.xyz = reinterpret_cast<unsigned char*>(&c.points[0].x);
-      sink.xyz_stride = sizeof(Point);
-      sink.rgb[0] = &c.points[0].r;
-      sink.rgb[1] = &c.points[0].g;
-      sink.rgb[2] = &c.points[0].b;
-      sink.rgb_stride = sizeof(Point);
-    }
+    if (depth.ok()) out.cloud = NewFrameCloud(f.width(), f.height(), &sink);
     if (shared) {
       std::unique_lock<std::mutex> lock(handoff.mu);
       handoff.go = depth.ok();
