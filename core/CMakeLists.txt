@@ -2,6 +2,7 @@
 # meta-classifier. PCL is PUBLIC because cloud.h exposes pcl::PointCloud;
 # FLANN is PRIVATE (index.h hides it behind a pimpl).
 add_library(mugshot_core
+  src/descriptor.cc
   src/metrics.cc
   src/segmentation.cc
   src/descriptors.cc

@@ -84,41 +84,6 @@ float NoiseMm(float range_m) {
   return 1.2f + 1.9f * z * z;
 }
 
-bool AllFiniteNonNegative(const std::vector<float>& v) {
-  for (float x : v) {
-    if (!std::isfinite(x) || x < 0.0f) return false;
-  }
-  return true;
-}
-
-Status ValidateDescriptor(const ViewDescriptor& d, const char* what) {
-  if (d.vfh.size() != static_cast<std::size_t>(kVfhBins)) {
-    return InvalidArgumentError(std::string(what) + ": vfh has " +
-                                std::to_string(d.vfh.size()) +
-                                " bins, expected " + std::to_string(kVfhBins));
-  }
-  if (!AllFiniteNonNegative(d.vfh)) {
-    return InvalidArgumentError(std::string(what) +
-                                ": vfh has a negative or non-finite bin");
-  }
-  if (d.color.size() % 3 != 0) {
-    return InvalidArgumentError(std::string(what) +
-                                ": colour length is not a multiple of 3");
-  }
-  if (!AllFiniteNonNegative(d.color)) {
-    return InvalidArgumentError(std::string(what) +
-                                ": colour has a negative or non-finite bin");
-  }
-  const Geometry& g = d.geometry;
-  if (!std::isfinite(g.height_m) || !std::isfinite(g.major_m) ||
-      !std::isfinite(g.minor_m) || !std::isfinite(d.range_m) ||
-      d.range_m < 0.0f) {
-    return InvalidArgumentError(std::string(what) +
-                                ": geometry or range is not finite");
-  }
-  return OkStatus();
-}
-
 struct Spread {
   float mm[3] = {0.0f, 0.0f, 0.0f};  // of height, major, minor
   float median_mm[3] = {0.0f, 0.0f, 0.0f};

@@ -29,6 +29,8 @@
 #include <unordered_map>
 #include <utility>
 
+#include "mugshot/core/descriptor.h"
+
 namespace mugshot::db {
 namespace {
 
@@ -176,33 +178,6 @@ std::string DeriveContentHash(const StoredView& v) {
   std::snprintf(buf, sizeof(buf), "fnv1a64:%016llx",
                 static_cast<unsigned long long>(h));
   return buf;
-}
-
-Status ValidateDescriptor(const ViewDescriptor& d) {
-  if (d.vfh.size() != static_cast<size_t>(kVfhBins)) {
-    return InvalidArgumentError("vfh has " + std::to_string(d.vfh.size()) +
-                                " values, want " + std::to_string(kVfhBins));
-  }
-  if (!AllFinite(d.vfh)) {
-    return InvalidArgumentError("vfh has non-finite values");
-  }
-  if (d.color.size() % 3 != 0) {
-    return InvalidArgumentError("color has " + std::to_string(d.color.size()) +
-                                " values, want a multiple of 3");
-  }
-  if (!AllFinite(d.color)) {
-    return InvalidArgumentError("color has non-finite values");
-  }
-  const Geometry& g = d.geometry;
-  if (!std::isfinite(g.height_m) || !std::isfinite(g.major_m) ||
-      !std::isfinite(g.minor_m)) {
-    return InvalidArgumentError("geometry has non-finite values");
-  }
-  if (!std::isfinite(d.range_m)) {
-    return InvalidArgumentError("range_m is not finite");
-  }
-  if (d.num_points < 0) return InvalidArgumentError("num_points is negative");
-  return OkStatus();
 }
 
 StatusOr<std::string> MetadataToJson(

@@ -8,15 +8,20 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <limits>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "mugshot/core/classifier.h"
+#include "mugshot/core/descriptor.h"
 
 namespace mugshot::db {
 namespace {
@@ -556,6 +561,131 @@ TEST_F(DatabaseTest, InvalidViewsAreRejectedAndLeaveDbUnchanged) {
   RawDb raw(path_);
   EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM views"), 0);
   EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM objects"), 0);
+}
+
+// A negative bin, which the classifier cannot index, is refused by every
+// write before anything reaches the file: AddView, AddViews,
+// UpdateDescriptor and a replicated add.
+TEST_F(DatabaseTest, NegativeBinIsRefusedAndNothingIsWritten) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  StoredView bad = MakeView("mug", 1);
+  bad.descriptor.vfh[17] = -0.25f;
+
+  auto added = db->AddView(bad);
+  EXPECT_EQ(added.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(added.status().message().find("vfh bin 17 is -0.25"),
+            std::string::npos)
+      << added.status();
+  auto batch = db->AddViews({bad});
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  ASSERT_EQ(batch->size(), 1u);
+  EXPECT_EQ((*batch)[0].status().code(), StatusCode::kInvalidArgument);
+  Change change;
+  change.seq = 1;
+  change.view_id = 1;
+  change.object = bad.object;
+  change.view = bad;
+  change.view->id = 1;
+  EXPECT_EQ(db->ApplyChange(change).status().code(),
+            StatusCode::kInvalidArgument);
+  {
+    RawDb raw(path_);
+    EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM views"), 0);
+    EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM objects"), 0);
+    EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM changes"), 0);
+  }
+
+  const StoredView good = MakeView("mug", 2);
+  auto stored = db->AddView(good);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  ViewDescriptor negative_colour = good.descriptor;
+  negative_colour.color[4] = -1.0f;
+  const Status updated = db->UpdateDescriptor(stored->view_id, negative_colour);
+  EXPECT_EQ(updated.code(), StatusCode::kInvalidArgument) << updated;
+  EXPECT_NE(updated.message().find("colour bin 4 is -1"), std::string::npos)
+      << updated;
+  auto row = db->GetView(stored->view_id, true);
+  ASSERT_TRUE(row.ok() && row->has_value());
+  ExpectSameView(good, **row, true);
+  RawDb raw(path_);
+  EXPECT_EQ(raw.QueryInt("SELECT COUNT(*) FROM changes"), 1);
+}
+
+// One table of descriptors through both gates: the store's AddView and the
+// classifier's Add and Classify give the same answer for each, so nothing
+// the store accepts fails to index.
+TEST_F(DatabaseTest, TheStoreAndTheClassifierAcceptAndRefuseTheSameCases) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    const char* name;
+    std::function<void(ViewDescriptor&)> mutate;
+    bool valid;
+  };
+  const std::vector<Case> cases = {
+      {"as made", [](ViewDescriptor&) {}, true},
+      {"zero bins",
+       [](ViewDescriptor& d) {
+         std::fill(d.vfh.begin(), d.vfh.end(), 0.0f);
+         std::fill(d.color.begin(), d.color.end(), 0.0f);
+       },
+       true},
+      {"negative zero bin", [](ViewDescriptor& d) { d.vfh[3] = -0.0f; }, true},
+      {"no colour", [](ViewDescriptor& d) { d.color.clear(); }, true},
+      {"range 0", [](ViewDescriptor& d) { d.range_m = 0.0f; }, true},
+      {"no points", [](ViewDescriptor& d) { d.num_points = 0; }, true},
+      {"negative vfh bin", [](ViewDescriptor& d) { d.vfh[17] = -0.25f; },
+       false},
+      {"tiny negative vfh bin", [](ViewDescriptor& d) { d.vfh[0] = -1e-38f; },
+       false},
+      {"nan vfh bin", [&](ViewDescriptor& d) { d.vfh[5] = nan; }, false},
+      {"inf vfh bin", [&](ViewDescriptor& d) { d.vfh[300] = inf; }, false},
+      {"short vfh", [](ViewDescriptor& d) { d.vfh.pop_back(); }, false},
+      {"long vfh", [](ViewDescriptor& d) { d.vfh.push_back(0.0f); }, false},
+      {"negative colour bin", [](ViewDescriptor& d) { d.color[4] = -1.0f; },
+       false},
+      {"nan colour bin", [&](ViewDescriptor& d) { d.color[0] = nan; }, false},
+      {"colour not 3n", [](ViewDescriptor& d) { d.color.pop_back(); }, false},
+      {"nan height", [&](ViewDescriptor& d) { d.geometry.height_m = nan; },
+       false},
+      {"inf major", [&](ViewDescriptor& d) { d.geometry.major_m = inf; },
+       false},
+      {"nan minor", [&](ViewDescriptor& d) { d.geometry.minor_m = nan; },
+       false},
+      {"negative range", [](ViewDescriptor& d) { d.range_m = -0.5f; }, false},
+      {"nan range", [&](ViewDescriptor& d) { d.range_m = nan; }, false},
+      {"negative points", [](ViewDescriptor& d) { d.num_points = -1; }, false},
+  };
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  ModelSet known;  // two good views, so that Classify gets to the query
+  ASSERT_TRUE(known.Add({1, "mug", MakeView("mug", 1).descriptor}).ok());
+  ASSERT_TRUE(known.Add({2, "bowl", MakeView("bowl", 2).descriptor}).ok());
+  ModelSet models;
+  int64_t next_id = 1;
+  for (const Case& c : cases) {
+    StoredView v = MakeView("mug", 3);
+    v.content_hash = c.name;  // distinct rows, so each case stores its own
+    c.mutate(v.descriptor);
+    const StatusCode want =
+        c.valid ? StatusCode::kOk : StatusCode::kInvalidArgument;
+    const Status stored = db->AddView(v).status();
+    const Status indexed = models.Add({next_id++, "mug", v.descriptor});
+    const Status classified =
+        known.Classify(v.descriptor, ClassifyOptions()).status();
+    EXPECT_EQ(stored.code(), want) << c.name << ": " << stored;
+    EXPECT_EQ(indexed.code(), want) << c.name << ": " << indexed;
+    EXPECT_EQ(classified.code(), want) << c.name << ": " << classified;
+    if (!c.valid) {  // refused for the same stated reason
+      EXPECT_EQ(indexed.message(), "view: " + stored.message()) << c.name;
+      EXPECT_EQ(classified.message(), "query: " + stored.message()) << c.name;
+    }
+  }
+  int64_t valid = 0;
+  for (const Case& c : cases) valid += c.valid ? 1 : 0;
+  EXPECT_EQ(*db->ViewCount(), valid);
+  EXPECT_EQ(models.size(), static_cast<std::size_t>(valid));
 }
 
 TEST_F(DatabaseTest, FileThatIsNotADatabaseIsDataLoss) {

@@ -118,7 +118,8 @@ class ModelSet {
   ModelSet(const ModelSet&) = delete;
   ModelSet& operator=(const ModelSet&) = delete;
 
-  // kInvalidArgument: bad descriptor lengths or an empty object name.
+  // kInvalidArgument: a descriptor ValidateDescriptor (descriptor.h)
+  // refuses, or an empty or reserved object name.
   // kAlreadyExists: the id is taken.
   Status Add(View view);
   // kNotFound when absent.

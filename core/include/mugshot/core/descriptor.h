@@ -1,9 +1,13 @@
-// Plain descriptor types shared by core, db and the service. No PCL here, so
-// db and the server's storage code do not pull PCL headers.
+// Plain descriptor types shared by core, db and the service, and the one
+// check of their shape (ValidateDescriptor). No PCL here, so db and the
+// server's storage code do not pull PCL headers.
 #pragma once
 
 #include <cstdint>
+#include <string_view>
 #include <vector>
+
+#include "mugshot/core/status.h"
 
 namespace mugshot {
 
@@ -37,5 +41,20 @@ struct ViewDescriptor {
   float range_m = 0.0f;
   int32_t num_points = 0;
 };
+
+// The rules every descriptor obeys wherever it enters (the store's AddView,
+// AddViews, UpdateDescriptor and ApplyChange; the classifier's Add and
+// Classify), so that what one accepts the other accepts too:
+//   vfh:   exactly kVfhBins bins, each finite and >= 0;
+//   color: a multiple of 3 values (0 allowed), each finite and >= 0;
+//   geometry: height_m, major_m and minor_m finite;
+//   range_m: finite and >= 0;
+//   num_points: >= 0.
+// NaN and +-Inf fail wherever a finite value is wanted. Sums (a histogram
+// summing to 1) are not checked: they hold only up to rounding.
+// Returns kInvalidArgument naming the first rule broken, with the offending
+// index and value, prefixed by `what` and ": " when `what` is not empty
+// ("query: vfh bin 3 is -0.5, want a finite value >= 0"). Pure, thread-safe.
+Status ValidateDescriptor(const ViewDescriptor& d, std::string_view what = {});
 
 }  // namespace mugshot

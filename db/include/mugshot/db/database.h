@@ -26,7 +26,10 @@ namespace mugshot::db {
 // object: opaque bytes to the store (stored and compared byte for byte);
 //   validating UTF-8 and length is the service's job.
 // created_unix_ms: 0 on AddView means "now".
-// Floats must be finite; the store rejects NaN/Inf with kInvalidArgument.
+// descriptor must pass ValidateDescriptor (descriptor.h), the classifier's
+// rules too, so that every stored view can be indexed; the other floats must
+// be finite. The store refuses anything else with kInvalidArgument before it
+// writes.
 struct StoredView {
   int64_t id = 0;
   std::string object;
@@ -90,10 +93,11 @@ struct DerivedEntry {
 // Durability: each write is its own transaction and is durable
 // (synchronous=FULL in WAL mode) when the method returns OK; AddViews makes
 // a whole batch one transaction (one fsync).
-// Errors: kInvalidArgument for bad arguments (empty name, wrong descriptor
-// length, NaN), kNotFound for missing objects/views, kUnavailable when SQLite
-// is busy, kDataLoss when the file or a stored row is corrupt (a row whose
-// blobs have impossible lengths names the view id), kInternal otherwise.
+// Errors: kInvalidArgument for bad arguments (empty name, a descriptor that
+// ValidateDescriptor refuses, NaN), kNotFound for missing objects/views,
+// kUnavailable when SQLite is busy, kDataLoss when the file or a stored row
+// is corrupt (a row whose blobs have impossible lengths names the view id),
+// kInternal otherwise.
 class Database {
  public:
   // Opens or creates the file, enables WAL and applies schema migrations
