@@ -3,6 +3,11 @@
 # database.h needs only core's PCL-free headers (descriptor.h, status.h).
 add_library(mugshot_db
   src/database.cc
+  src/schema.cc
+  src/statement.cc
+  src/view_rows.cc
+  src/view_store.cc
+  src/change_log.cc
 )
 add_library(mugshot::db ALIAS mugshot_db)
 target_include_directories(mugshot_db PUBLIC
