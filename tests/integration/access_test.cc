@@ -17,9 +17,9 @@
 #include <thread>
 #include <vector>
 
-#include "../support/server_process.h"
 #include "client_views.h"
 #include "mugshot/client/client.h"
+#include "server_process.h"
 
 namespace mugshot::client {
 namespace {

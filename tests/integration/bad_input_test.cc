@@ -508,10 +508,9 @@ TEST(StartupTest, MismatchedDescriptorSettingsNeedReindex) {
   const std::string dir = MakeTempDir();
   ASSERT_FALSE(dir.empty());
   const std::string db_path = dir + "/t.db";
-  std::string error;
   {
     ServerProcess p;
-    ASSERT_TRUE(p.Start(db_path, {}, &error)) << error;
+    ASSERT_TRUE(p.Start(db_path)) << p.log();
     auto channel = grpc::CreateChannel(p.address(),
                                        grpc::InsecureChannelCredentials());
     auto stub = v1::Mugshot::NewStub(channel);
@@ -533,12 +532,13 @@ TEST(StartupTest, MismatchedDescriptorSettingsNeedReindex) {
   }
   {
     ServerProcess refused;
-    EXPECT_FALSE(refused.Start(db_path, {}, &error));
-    EXPECT_NE(error.find("exited with status"), std::string::npos) << error;
+    EXPECT_FALSE(refused.Start(db_path));
+    EXPECT_NE(refused.log().find("exited with status"), std::string::npos)
+        << refused.log();
   }
   {
     ServerProcess reindexed;
-    ASSERT_TRUE(reindexed.Start(db_path, {"--reindex"}, &error)) << error;
+    ASSERT_TRUE(reindexed.Start(db_path, {"--reindex"})) << reindexed.log();
     auto channel = grpc::CreateChannel(reindexed.address(),
                                        grpc::InsecureChannelCredentials());
     auto stub = v1::Mugshot::NewStub(channel);

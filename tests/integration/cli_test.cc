@@ -15,9 +15,7 @@
 #include <string>
 #include <vector>
 
-// Spelled out: tests/integration/server_process.h (the server tests' own)
-// would shadow tests/support/server_process.h for a quoted include.
-#include "../support/server_process.h"
+#include "server_process.h"
 #include "synthetic_views.h"
 #include "test_data.h"
 

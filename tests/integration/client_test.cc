@@ -19,11 +19,9 @@
 #include "health_codec.h"
 #include "mugshot/client/client.h"
 #include "mugshot/client/pcl_adapter.h"
-// Spelled out: tests/integration/server_process.h (the server tests' own)
-// would shadow tests/support/server_process.h for a quoted include.
-#include "../support/server_process.h"
 #include "client_views.h"
 #include "mugshot/db/database.h"
+#include "server_process.h"
 #include "test_data.h"
 
 namespace mugshot::client {

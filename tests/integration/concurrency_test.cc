@@ -25,11 +25,11 @@
 #include <thread>
 #include <vector>
 
-#include "../support/server_process.h"
 #include "mugshot/client/client.h"
 #include "mugshot/core/descriptor.h"
 #include "mugshot/core/descriptors.h"
 #include "reliability_util.h"
+#include "server_process.h"
 
 namespace mugshot::testing {
 namespace {

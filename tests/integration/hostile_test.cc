@@ -302,8 +302,7 @@ TEST(ShutdownTest, SigtermLetsAnInFlightClassifyFinishAndExitsCleanly) {
 
   // A new server on the same file serves the stored view.
   testing::ServerProcess again;
-  std::string error;
-  ASSERT_TRUE(again.Start(c.s.dir + "/t.db", {}, &error)) << error;
+  ASSERT_TRUE(again.Start(c.s.dir + "/t.db")) << again.log();
   auto stub = v1::Mugshot::NewStub(grpc::CreateChannel(
       again.address(), grpc::InsecureChannelCredentials()));
   v1::ListObjectsResponse list;
@@ -362,7 +361,7 @@ TEST(HostileStartupTest, AnUnindexableRowIsSkippedAndCanBeDeleted) {
     bad_id = (*r)[0]->view_id;
   }
   testing::ServerProcess restarted;
-  ASSERT_TRUE(restarted.Start(db_path, {}, &error)) << error;
+  ASSERT_TRUE(restarted.Start(db_path)) << restarted.log();
   auto channel = grpc::CreateChannel(restarted.address(),
                                      grpc::InsecureChannelCredentials());
   auto stub = v1::Mugshot::NewStub(channel);

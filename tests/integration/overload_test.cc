@@ -22,9 +22,9 @@
 #include <thread>
 #include <vector>
 
-#include "../support/server_process.h"
 #include "mugshot/client/client.h"
 #include "reliability_util.h"
+#include "server_process.h"
 #include "synthetic.h"
 
 namespace mugshot::testing {

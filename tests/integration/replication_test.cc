@@ -15,10 +15,10 @@
 #include <thread>
 #include <vector>
 
-#include "../support/server_process.h"
 #include "mugshot/client/client.h"
 #include "mugshot/v1/mugshot.grpc.pb.h"
 #include "client_views.h"
+#include "server_process.h"
 
 namespace mugshot::client {
 namespace {

@@ -90,7 +90,10 @@ struct Server {
       *error = "mkdtemp failed";
       return false;
     }
-    if (!process.Start(dir + "/t.db", extra, error)) return false;
+    if (!process.Start(dir + "/t.db", extra)) {
+      *error = process.log();
+      return false;
+    }
     auto channel = grpc::CreateChannel(process.address(),
                                        grpc::InsecureChannelCredentials());
     stub = v1::Mugshot::NewStub(channel);

@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -203,7 +204,8 @@ class ServerProcess {
 
   // Starts mugshotd --listen 127.0.0.1:0 --db <db> [extra...] and waits
   // (up to `timeout`) for "mugshotd listening on HOST:PORT". False if the
-  // process exits or stays silent; log() then says why.
+  // process exits ("mugshotd exited with status N before listening") or
+  // stays silent; log() then says which, followed by its stderr.
   bool Start(const std::filesystem::path& db,
              const std::vector<std::string>& extra = {},
              std::chrono::seconds timeout = std::chrono::seconds(120)) {
@@ -250,8 +252,11 @@ class ServerProcess {
       char c;
       const ssize_t n = read(out_fd_, &c, 1);
       if (n <= 0) {
-        startup_error_ = "mugshotd exited before listening";
-        (void)Stop(SIGKILL);
+        // Its stdout closed: it is exiting. Its status says why (a refused
+        // database, a bad flag).
+        const int code = AwaitExit(deadline);
+        startup_error_ = "mugshotd exited with status " + std::to_string(code) +
+                         " before listening";
         return false;
       }
       if (c != '\n') {
@@ -286,11 +291,7 @@ class ServerProcess {
     int status = 0;
     while (waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
     }
-    pid_ = -1;
-    if (drain_.joinable()) drain_.join();  // EOF once the process is gone
-    if (out_fd_ >= 0) close(out_fd_);
-    out_fd_ = -1;
-    return ExitCodeOf(status);
+    return Reaped(status);
   }
 
   // SIGKILL, for crash-recovery tests.
@@ -315,6 +316,29 @@ class ServerProcess {
   }
 
  private:
+  // After waitpid returned the child's `status`: forgets the child, closes
+  // its stdout, and returns its exit code.
+  int Reaped(int status) {
+    pid_ = -1;
+    if (drain_.joinable()) drain_.join();  // EOF once the process is gone
+    if (out_fd_ >= 0) close(out_fd_);
+    out_fd_ = -1;
+    return ExitCodeOf(status);
+  }
+
+  // The exit code of a child that is exiting on its own; still running at
+  // `deadline`, it is killed (128 + SIGKILL).
+  int AwaitExit(std::chrono::steady_clock::time_point deadline) {
+    while (std::chrono::steady_clock::now() < deadline) {
+      int status = 0;
+      const pid_t r = waitpid(pid_, &status, WNOHANG);
+      if (r == pid_) return Reaped(status);
+      if (r < 0 && errno != EINTR) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return Stop(SIGKILL);
+  }
+
   pid_t pid_ = -1;
   int out_fd_ = -1;
   int port_ = 0;
