@@ -202,4 +202,18 @@ Status Database::IntegrityCheck() {
   return DataLossError(msg);
 }
 
+StatusOr<Database::Durability> Database::GetDurability() {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  Durability d;
+  {
+    MUGSHOT_ASSIGN_OR_RETURN(Stmt st, impl_->Prepare("PRAGMA journal_mode"));
+    const int rc = st.Step();
+    if (rc != SQLITE_ROW) return impl_->Error(rc, "read journal_mode");
+    d.journal_mode = ColumnText(st.get(), 0);
+  }
+  MUGSHOT_ASSIGN_OR_RETURN(int64_t sync, impl_->QueryInt("PRAGMA synchronous"));
+  d.synchronous = static_cast<int>(sync);
+  return d;
+}
+
 }  // namespace mugshot::db

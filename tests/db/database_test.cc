@@ -165,6 +165,23 @@ TEST_F(DatabaseTest, OpenCreatesSchemaInWalMode) {
   EXPECT_EQ(*db->ObjectCount(), 0);
 }
 
+// synchronous is a setting of each connection, not of the file, so only the
+// store's own connection can say it: a raw connection would report its own
+// default. FULL is what makes an acknowledged write survive a power loss.
+TEST_F(DatabaseTest, EveryWriteIsDurableWalWithSynchronousFull) {
+  auto db = OpenOrDie();
+  ASSERT_NE(db, nullptr);
+  auto d = db->GetDurability();
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->journal_mode, "wal");
+  EXPECT_EQ(d->synchronous, 2) << "PRAGMA synchronous is not FULL";
+  // A reopened file is configured the same way.
+  db.reset();
+  auto again = OpenOrDie();
+  ASSERT_NE(again, nullptr);
+  EXPECT_EQ(again->GetDurability()->synchronous, 2);
+}
+
 TEST_F(DatabaseTest, ReopenIsIdempotentAndKeepsEverything) {
   StoredView a = MakeView("mug", 1);
   StoredView b = MakeView("bowl", 2);

@@ -178,6 +178,16 @@ class Database {
   // nothing; kDataLoss listing the first problems otherwise.
   Status IntegrityCheck();
 
+  // What the connection's writes survive, as SQLite reports it (not as it
+  // was asked): journal_mode "wal" ("memory" for ":memory:") and
+  // synchronous 2 (FULL: a write that returned OK is on disk, power loss
+  // included) on every file this class opens.
+  struct Durability {
+    std::string journal_mode;
+    int synchronous = 0;  // 0 OFF, 1 NORMAL, 2 FULL, 3 EXTRA
+  };
+  StatusOr<Durability> GetDurability();
+
  private:
   struct Impl;
   explicit Database(std::unique_ptr<Impl> impl);
