@@ -10,6 +10,10 @@ add_library(mugshot_core
   src/index.cc
   src/index_kernels.cc
   src/classifier.cc
+  src/calibrate.cc
+  src/color_table.cc
+  src/geometry_spread.cc
+  src/prepared_snapshot.cc
   src/pipeline.cc
   src/cluster_filter.cc
   src/flying_pixels.cc
@@ -34,6 +38,8 @@ target_compile_options(mugshot_core PRIVATE -Wall -Wextra)
 # snapshots once at the next start, which costs seconds, where a stale one
 # would classify with another version's calibration.
 # CMAKE_CONFIGURE_DEPENDS re-runs the hash when one of the files changes.
+# Only prepared_snapshot.cc, which writes and checks the hash, is compiled
+# with it, so a change elsewhere recompiles that one file.
 get_target_property(_mugshot_prepared_sources mugshot_core SOURCES)
 file(GLOB _mugshot_prepared_headers CONFIGURE_DEPENDS
   RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
@@ -50,7 +56,7 @@ string(SHA256 _mugshot_prepared_hash "${_mugshot_prepared_hash}")
 string(SUBSTRING "${_mugshot_prepared_hash}" 0 16 _mugshot_prepared_hash)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
   ${_mugshot_prepared_sources})
-set_source_files_properties(src/classifier.cc PROPERTIES COMPILE_DEFINITIONS
+set_source_files_properties(src/prepared_snapshot.cc PROPERTIES COMPILE_DEFINITIONS
   "MUGSHOT_PREPARED_CODE=\"${_mugshot_prepared_hash}\"")
 
 add_subdirectory(wire)
