@@ -6,21 +6,34 @@
 //
 // Scoring of a candidate view c for a query q (lower is better):
 //   score = d_vfh / s_vfh                      (all stage settings)
-//         + d_geo / s_geo                      (vfh+geometry and up)
-//         + d_col / s_col                      (vfh+geometry+color)
+//         + w_geo * d_geo / s_geo              (vfh+geometry and up)
+//         + w_col * d_col / s_col              (vfh+geometry+color)
+// The candidates are the VFH-nearest views (k of them with VFH alone,
+// kShortlistFactor * k with the later stages), of which the best-scoring k
+// are kept.
+// d_vfh: the VFH distance by the options' metric.
 // d_geo: sqrt(sum_i w_i (diff_i / sigma_i)^2 / sum_i w_i) over height, major,
 //   minor with w = 2, 1, 1 (height is the steadiest dimension: it does not
 //   change with yaw or self-occlusion). sigma_i^2 = noise(z_q)^2 +
 //   noise(z_c)^2 + spread_i(object of c)^2, noise(z) = 1.2 mm + 1.9 mm/m^2 *
-//   (z - 0.4 m)^2 (Kinect-class depth noise at range z), spread_i = robust
-//   spread (1.4826 x median absolute deviation, see RobustSpreadMm) of
-//   dimension i over that object's stored views.
-// d_col: mean over the three colour blocks of -ln(BC) (BC = Bhattacharyya
-//   coefficient), capped at kMaxColorDistance. Neutral when either side has
-//   no colour (see ColorTerm).
+//   (max(z, 0.4 m) - 0.4 m)^2 (Kinect-class depth noise at range z),
+//   spread_i = robust spread (1.4826 x median absolute deviation, see
+//   RobustSpreadMm) of dimension i over that object's stored views; above a
+//   known plane major and minor add (0.2 x the larger extent)^2 (see
+//   kFootprintVisibilityShare). 0 when only one side's height is measured
+//   above a plane (see FillGeometry).
+// d_col: the minimum, over the stored views of c's object, of the mean over
+//   the three colour blocks of -ln(BC) (BC = Bhattacharyya coefficient),
+//   each capped at -ln(1e-3) (ObjectColor, ColorDistance). When it cannot
+//   be measured the colour term is w_col (what a typical same-object match
+//   costs) if the query has colour, 0 if it has none (see Score).
 // s_*: median, over the stored views v, of the stage distance between v and
-//   the same-object view nearest to v in VFH (what a new view of a known
-//   object typically scores), floored (see Calibrate).
+//   the same-object view nearest to v in VFH among the views visible to v
+//   (what a new view of a known object typically scores), floored (see
+//   Calibrate).
+// w_*: 2 AUC - 1 in [0, 1], AUC = how often the stage puts that same-object
+//   view closer than the VFH-nearest view of another object (see
+//   Calibrate).
 // The label is the object of the best-scoring candidate (= the object whose
 // best candidate scores lowest).
 #include "mugshot/core/classifier.h"
