@@ -71,8 +71,8 @@ double Weight(const std::vector<double>& votes) {
 
 // The views a calibration measures and, for each stored view, its object and
 // fold as one code. Built by SampleViews; read-only (and so safe to share
-// between the passes' threads) afterwards. Refers to the FoldTable it was
-// built from only while being built.
+// between the passes' threads) afterwards; holds copies, no reference to
+// the store or the FoldTable.
 struct CalibrationSample {
   // The sampled views' ids, ascending.
   std::vector<int64_t> ids;
@@ -119,6 +119,9 @@ struct CalibrationSample {
   }
 };
 
+// The sample of store's views (every view up to kMaxCalibrationViews, else
+// that many drawn with a fixed seed) with their VFH, and the codes of every
+// stored view by the objects of store and their folds.
 CalibrationSample SampleViews(const ModelStore& store, const FoldTable& folds) {
   const auto& views = store.views;
   const auto& by_object = store.by_object;
@@ -173,11 +176,11 @@ CalibrationSample SampleViews(const ModelStore& store, const FoldTable& folds) {
 // What the passes read: the store, the options calibrated, the sample and
 // the store's tables. References only; valid while Calibrate runs.
 struct CalibrationInputs {
-  const ModelStore& store;
-  const ClassifyOptions& opt;
-  const CalibrationSample& sample;
-  const ColorTable& colors;
-  const SpreadTable& spreads;
+  const ModelStore& store;          // the views calibrated on
+  const ClassifyOptions& opt;       // metric, stages and k calibrated for
+  const CalibrationSample& sample;  // SampleViews(store, its folds)
+  const ColorTable& colors;         // store's colour table
+  const SpreadTable& spreads;       // store's geometry spreads
 };
 
 // The scale pass's figures, in sample order: the stage distances between a

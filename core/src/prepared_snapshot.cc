@@ -33,6 +33,7 @@ std::string PreparedCode() {
          (internal::HasAvx2Fma() ? "+avx2" : "+portable");
 }
 
+// Appends values' bytes in host order to a buffer it owns until Take.
 class ByteWriter {
  public:
   template <typename T>
