@@ -341,8 +341,8 @@ Status ModelSet::Add(View view) {
   MUGSHOT_RETURN_IF_ERROR(im.index.Add(view.id, view.descriptor.vfh));
   const std::string object = view.object;
   const int64_t id = view.id;
-  // The index keeps the VFH (1.2 KB per view); a second copy here was a
-  // quarter of the server's memory per view.
+  // The index keeps the VFH (1.2 KB per view); a second copy here would be
+  // a quarter of the server's memory per view.
   std::vector<float>().swap(view.descriptor.vfh);
   im.views.emplace(id, std::move(view));
   auto& ids = im.by_object[object];
@@ -401,8 +401,8 @@ Status ModelSet::Prepare(const ClassifyOptions& options) const {
   if (impl_->views.empty()) return OkStatus();
   MUGSHOT_RETURN_IF_ERROR(impl_->index.Prepare());
   (void)impl_->GetCalibration(options);
-  // Calibration builds it too, unless the calibration came from a snapshot
-  // (LoadPrepared): then the first Classify would (~0.15 s at 100k views).
+  // Calibration builds the tables too, unless the calibration came from a
+  // snapshot (LoadPrepared): then the first Classify would build them.
   if (internal::UsesColor(options.stages)) (void)impl_->GetColorTable();
   if (internal::UsesGeometry(options.stages)) (void)impl_->GetSpreadTable();
   return OkStatus();
