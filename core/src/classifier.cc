@@ -45,9 +45,7 @@
 #include <limits>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
-#include <shared_mutex>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -61,6 +59,7 @@
 #include "geometry_spread.h"
 #include "mugshot/core/index.h"
 #include "prepared_snapshot.h"
+#include "sync.h"
 
 namespace mugshot {
 namespace {
@@ -209,55 +208,56 @@ StatusOr<std::vector<Candidate>> Score(
 // and what is derived from them once per generation (the calibrations and
 // tables, guarded by cache_mu).
 struct ModelSet::Impl : internal::ModelStore {
-  // Writer preference over glibc's reader-preferring rwlock: writers hold
-  // the turnstile while waiting for mu, readers pass through it first.
-  mutable std::mutex turnstile;
-  mutable std::shared_mutex mu;
+  // Guards the ModelStore: Add, Remove and LoadPrepared hold it
+  // exclusively, every reader shared; writers go first (sync.h).
+  mutable internal::WriterPriorityMutex mu;
 
   // Calibration cache, keyed by (metric, stages, k). Guarded by cache_mu,
   // which is only ever taken while holding mu (shared or exclusive), so the
   // lock order is always mu -> cache_mu.
-  mutable std::mutex cache_mu;
-  mutable std::map<std::tuple<int, int, int>, internal::Calibration> cache;
+  mutable internal::Mutex cache_mu;
+  mutable std::map<std::tuple<int, int, int>, internal::Calibration> cache
+      GUARDED_BY(cache_mu);
   // The colour table (guarded by cache_mu), shared by calibration and every
   // Classify until the next change: without it each Classify's ObjectColor
   // would scan every view of each candidate object.
-  mutable PerGeneration<internal::ColorTable> color_table;
+  mutable PerGeneration<internal::ColorTable> color_table GUARDED_BY(cache_mu);
   // The robust geometry spreads (guarded by cache_mu).
-  mutable PerGeneration<internal::SpreadTable> spread_table;
+  mutable PerGeneration<internal::SpreadTable> spread_table
+      GUARDED_BY(cache_mu);
   // The views' viewpoint folds (guarded by cache_mu).
-  mutable PerGeneration<internal::FoldTable> fold_table;
+  mutable PerGeneration<internal::FoldTable> fold_table GUARDED_BY(cache_mu);
 
-  // Call with cache_mu held.
-  std::shared_ptr<const internal::FoldTable> FoldTableLocked() const {
+  std::shared_ptr<const internal::FoldTable> FoldTableLocked() const
+      REQUIRES(cache_mu) {
     return fold_table.Get(generation,
                           [this] { return internal::BuildFoldTable(*this); });
   }
 
-  // Call with cache_mu held.
-  std::shared_ptr<const internal::ColorTable> ColorTableLocked() const {
+  std::shared_ptr<const internal::ColorTable> ColorTableLocked() const
+      REQUIRES(cache_mu) {
     return color_table.Get(generation,
                            [this] { return internal::BuildColorTable(*this); });
   }
 
   std::shared_ptr<const internal::ColorTable> GetColorTable() const {
-    std::lock_guard lock(cache_mu);
+    internal::MutexLock lock(&cache_mu);
     return ColorTableLocked();
   }
 
-  // Call with cache_mu held.
-  std::shared_ptr<const internal::SpreadTable> SpreadTableLocked() const {
+  std::shared_ptr<const internal::SpreadTable> SpreadTableLocked() const
+      REQUIRES(cache_mu) {
     return spread_table.Get(
         generation, [this] { return internal::BuildSpreadTable(*this); });
   }
 
   std::shared_ptr<const internal::SpreadTable> GetSpreadTable() const {
-    std::lock_guard lock(cache_mu);
+    internal::MutexLock lock(&cache_mu);
     return SpreadTableLocked();
   }
 
   internal::Calibration GetCalibration(const ClassifyOptions& opt) const {
-    std::lock_guard lock(cache_mu);
+    internal::MutexLock lock(&cache_mu);
     const auto key = std::make_tuple(static_cast<int>(opt.metric),
                                      static_cast<int>(opt.stages), opt.k);
     auto it = cache.find(key);
@@ -279,7 +279,7 @@ struct ModelSet::Impl : internal::ModelStore {
 
   void Changed() {
     ++generation;
-    std::lock_guard lock(cache_mu);
+    internal::MutexLock lock(&cache_mu);
     cache.clear();
     color_table.Reset();
     spread_table.Reset();
@@ -296,9 +296,7 @@ Status ModelSet::Add(View view) {
     return InvalidArgumentError("\"unknown\" is reserved and cannot name an object");
   }
   MUGSHOT_RETURN_IF_ERROR(ValidateDescriptor(view.descriptor, "view"));
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   if (im.views.count(view.id) != 0) {
     return AlreadyExistsError("view " + std::to_string(view.id) +
@@ -324,9 +322,7 @@ Status ModelSet::Add(View view) {
 }
 
 Status ModelSet::RemoveView(int64_t id) {
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   auto it = im.views.find(id);
   if (it == im.views.end()) {
@@ -343,9 +339,7 @@ Status ModelSet::RemoveView(int64_t id) {
 }
 
 std::size_t ModelSet::RemoveObject(const std::string& object) {
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   auto it = im.by_object.find(object);
   if (it == im.by_object.end()) return 0;
@@ -362,8 +356,7 @@ std::size_t ModelSet::RemoveObject(const std::string& object) {
 
 Status ModelSet::Prepare(const ClassifyOptions& options) const {
   if (options.k < 1) return InvalidArgumentError("k must be at least 1");
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   if (impl_->views.empty()) return OkStatus();
   MUGSHOT_RETURN_IF_ERROR(impl_->index.Prepare());
   (void)impl_->GetCalibration(options);
@@ -375,17 +368,14 @@ Status ModelSet::Prepare(const ClassifyOptions& options) const {
 }
 
 void ModelSet::Reserve(std::size_t views) {
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   impl_->index.Reserve(views);
   impl_->views.reserve(views);
 }
 
 bool ModelSet::IsPrepared(const ClassifyOptions& options) const {
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
-  std::lock_guard cl(impl_->cache_mu);
+  internal::ReaderLock lock(&impl_->mu);
+  internal::MutexLock cl(&impl_->cache_mu);
   auto it = impl_->cache.find(std::make_tuple(static_cast<int>(options.metric),
                                               static_cast<int>(options.stages),
                                               options.k));
@@ -395,14 +385,13 @@ bool ModelSet::IsPrepared(const ClassifyOptions& options) const {
 }
 
 std::string ModelSet::SavePrepared() const {
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   const Impl& im = *impl_;
   internal::PreparedSnapshot snapshot;
   snapshot.views = static_cast<uint64_t>(im.views.size());
   snapshot.lists = im.index.ExportLists();
   {
-    std::lock_guard cl(im.cache_mu);
+    internal::MutexLock cl(&im.cache_mu);
     for (const auto& [key, cal] : im.cache) {
       if (cal.generation != im.generation) continue;
       snapshot.calibrations.push_back(
@@ -420,9 +409,7 @@ Status ModelSet::LoadPrepared(std::string_view bytes) {
   const std::optional<VfhIndex::Lists>& lists = snapshot->lists;
   std::vector<internal::PreparedCalibration>& cals = snapshot->calibrations;
 
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   if (views != im.views.size()) {
     return InvalidArgumentError("prepared-models snapshot of " +
@@ -432,7 +419,7 @@ Status ModelSet::LoadPrepared(std::string_view bytes) {
   // The lists last checked (ImportLists validates before it changes
   // anything), so a refused snapshot leaves the calibrations alone too.
   if (lists) MUGSHOT_RETURN_IF_ERROR(im.index.ImportLists(*lists));
-  std::lock_guard cl(im.cache_mu);
+  internal::MutexLock cl(&im.cache_mu);
   for (internal::PreparedCalibration& p : cals) {
     p.cal.generation = im.generation;
     im.cache[std::make_tuple(p.metric, p.stages, p.k)] = p.cal;
@@ -441,12 +428,12 @@ Status ModelSet::LoadPrepared(std::string_view bytes) {
 }
 
 std::size_t ModelSet::size() const {
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   return impl_->views.size();
 }
 
 std::vector<std::string> ModelSet::Objects() const {
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   std::vector<std::string> out;
   for (const auto& [name, ids] : impl_->by_object) out.push_back(name);
   return out;
@@ -469,8 +456,7 @@ StatusOr<Recognition> ModelSet::Classify(const ViewDescriptor& query,
     return InvalidArgumentError("min_confidence must be in [0, 1]");
   }
   MUGSHOT_RETURN_IF_ERROR(ValidateDescriptor(query, "query"));
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   const Impl& im = *impl_;
   if (im.views.empty()) {
     return FailedPreconditionError("the model set is empty");

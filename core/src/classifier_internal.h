@@ -25,7 +25,10 @@ struct SpreadTable;
 // The stored views of a ModelSet and the VFH index over them.
 // Ownership: holds copies of the views; a view's VFH lives only in the index
 // (View::descriptor.vfh is empty, see ModelSet::Add).
-// Thread-safety: none of its own; ModelSet::Impl guards it with its mu.
+// Thread-safety: none of its own; ModelSet::Impl guards it with its mu (a
+// WriterPriorityMutex). Its fields carry no GUARDED_BY: the calibration
+// passes read them inside ParallelChunks' lambdas, on threads the analysis
+// cannot follow, while the caller holds mu shared.
 struct ModelStore {
   std::unordered_map<int64_t, ModelSet::View> views;
   // Ids of each object's views, ascending.
