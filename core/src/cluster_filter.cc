@@ -93,8 +93,7 @@ ComponentLabels LabelComponents(const Cloud& cluster, float tolerance_m) {
             d2 += d * d;
           }
           if (d2 > tol2) continue;
-          const int a = FindRoot(parent, i), b = FindRoot(parent, it->second);
-          if (a != b) parent[std::max(a, b)] = std::min(a, b);
+          JoinLowerRoot(parent, i, it->second);
         }
       }
     }
