@@ -4,6 +4,10 @@
 add_library(mugshot_core
   src/metrics.cc
   src/segmentation.cc
+  src/voxel_grid.cc
+  src/plane_frame.cc
+  src/plane_candidates.cc
+  src/plane_ransac.cc
   src/descriptors.cc
   src/planar.cc
   src/scene_refine.cc

@@ -23,12 +23,15 @@ inline int FindRoot(std::vector<int>& parent, int i) {
 
 // Joins the sets of a and b under the lower of their roots, so that which
 // node roots a set does not depend on the order of the joins.
-inline void JoinLowerRoot(std::vector<int>& parent, int a, int b) {
+inline void JoinLowerRoot(int* parent, int a, int b) {
   a = FindRoot(parent, a);
   b = FindRoot(parent, b);
   if (a == b) return;
   if (a > b) std::swap(a, b);
   parent[b] = a;
+}
+inline void JoinLowerRoot(std::vector<int>& parent, int a, int b) {
+  JoinLowerRoot(parent.data(), a, b);
 }
 
 }  // namespace mugshot::internal
