@@ -8,6 +8,7 @@ add_library(mugshot_core
   src/plane_frame.cc
   src/plane_candidates.cc
   src/plane_ransac.cc
+  src/segment_voxels.cc
   src/descriptors.cc
   src/planar.cc
   src/scene_refine.cc
