@@ -9,6 +9,8 @@ add_library(mugshot_core
   src/plane_candidates.cc
   src/plane_ransac.cc
   src/segment_voxels.cc
+  src/organized_planes.cc
+  src/segment_organized.cc
   src/descriptors.cc
   src/planar.cc
   src/scene_refine.cc
