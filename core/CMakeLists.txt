@@ -5,6 +5,13 @@ add_library(mugshot_core
   src/descriptor.cc
   src/metrics.cc
   src/segmentation.cc
+  src/voxel_grid.cc
+  src/plane_frame.cc
+  src/plane_candidates.cc
+  src/plane_ransac.cc
+  src/segment_voxels.cc
+  src/organized_planes.cc
+  src/segment_organized.cc
   src/descriptors.cc
   src/planar.cc
   src/scene_refine.cc
