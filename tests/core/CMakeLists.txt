@@ -59,3 +59,7 @@ mugshot_add_test(occlusion_join_test SOURCES occlusion_join_test.cc
   LIBS mugshot::core)
 target_include_directories(occlusion_join_test PRIVATE
   ${PROJECT_SOURCE_DIR}/core/src ${PROJECT_SOURCE_DIR}/tests/support)
+# The annotated locks of ModelSet and VfhIndex (core/src/sync.h, internal).
+mugshot_add_test(sync_test SOURCES sync_test.cc LIBS mugshot::core Threads::Threads
+  TSAN)
+target_include_directories(sync_test PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
