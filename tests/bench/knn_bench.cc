@@ -2,6 +2,9 @@
 // search with the matching distance, in the same process. Views are
 // perturbations of PCL's real VFH descriptors (vfh-kitchen) when present,
 // random normalised histograms otherwise; fixed seeds either way.
+// knn/mugshot runs the index's default approximate search (the clustered
+// lists), knn/mugshot_kdtree the same index with Options::Approximate::kKdTree
+// (only at sizes above exact_search_max, where the two differ).
 // Counters: recall@10 of each searcher against an exact scan with
 // mugshot::HistogramDistance (ties make FLANN's recall slightly < 1 at most).
 #include <benchmark/benchmark.h>
@@ -33,6 +36,8 @@ struct Dataset {
   std::vector<float> views;    // n * kDim
   std::vector<float> queries;  // q * kDim
   std::unique_ptr<VfhIndex> index;
+  // The same views in a kKdTree index, built by the first kd-tree case.
+  std::unique_ptr<VfhIndex> kdtree_index;
   // Exact top-k ids per metric and query.
   std::map<Metric, std::vector<std::vector<int64_t>>> exact;
 };
@@ -79,6 +84,21 @@ double Recall(const std::vector<int64_t>& exact,
   return static_cast<double>(hit) / exact.size();
 }
 
+// An index over d's views (ids 0..n-1); aborts when an Add fails.
+std::unique_ptr<VfhIndex> MakeIndex(const Dataset& d,
+                                    const VfhIndex::Options& options) {
+  auto index = std::make_unique<VfhIndex>(kDim, options);
+  for (std::size_t i = 0; i < d.n; ++i) {
+    std::vector<float> v(&d.views[i * kDim], &d.views[(i + 1) * kDim]);
+    Status s = index->Add(static_cast<int64_t>(i), v);
+    if (!s.ok()) {
+      std::fprintf(stderr, "VfhIndex::Add failed: %s\n", s.ToString().c_str());
+      std::abort();
+    }
+  }
+  return index;
+}
+
 // One dataset alive at a time: the cases are registered size-major, so the
 // 100k views (~120 MB per copy) are built once and freed before nothing else
 // needs them.
@@ -108,15 +128,7 @@ Dataset& GetDataset(std::size_t n, std::size_t q) {
       Perturb(real[(i * 7) % real.size()], rng, 0.5f, &d->queries[i * kDim]);
     }
   }
-  d->index = std::make_unique<VfhIndex>(kDim);
-  for (std::size_t i = 0; i < n; ++i) {
-    std::vector<float> v(&d->views[i * kDim], &d->views[(i + 1) * kDim]);
-    Status s = d->index->Add(static_cast<int64_t>(i), v);
-    if (!s.ok()) {
-      std::fprintf(stderr, "VfhIndex::Add failed: %s\n", s.ToString().c_str());
-      std::abort();
-    }
-  }
+  d->index = MakeIndex(*d, VfhIndex::Options());
   for (Metric m : {Metric::kChi2, Metric::kKL, Metric::kL2}) {
     auto& e = d->exact[m];
     for (std::size_t i = 0; i < q; ++i) {
@@ -128,8 +140,17 @@ Dataset& GetDataset(std::size_t n, std::size_t q) {
 }
 
 void BM_VfhIndex(benchmark::State& state, std::size_t n, std::size_t q,
-                 Metric m) {
+                 Metric m, VfhIndex::Options::Approximate approximate) {
   Dataset& d = GetDataset(n, q);
+  VfhIndex* index = d.index.get();
+  if (approximate == VfhIndex::Options::Approximate::kKdTree) {
+    if (!d.kdtree_index) {
+      VfhIndex::Options options;
+      options.approximate = approximate;
+      d.kdtree_index = MakeIndex(d, options);
+    }
+    index = d.kdtree_index.get();
+  }
   std::vector<std::vector<float>> queries;
   for (std::size_t i = 0; i < q; ++i) {
     queries.emplace_back(&d.queries[i * kDim], &d.queries[(i + 1) * kDim]);
@@ -137,7 +158,7 @@ void BM_VfhIndex(benchmark::State& state, std::size_t n, std::size_t q,
   // Recall first, outside the timed loop; it also triggers any lazy build.
   double recall = 0;
   for (std::size_t i = 0; i < q; ++i) {
-    auto r = d.index->Search(queries[i], kK, m);
+    auto r = index->Search(queries[i], kK, m);
     if (!r.ok()) {
       state.SkipWithError(r.status().ToString().c_str());
       return;
@@ -148,7 +169,7 @@ void BM_VfhIndex(benchmark::State& state, std::size_t n, std::size_t q,
   }
   std::size_t i = 0;
   for (auto _ : state) {
-    auto r = d.index->Search(queries[i], kK, m);
+    auto r = index->Search(queries[i], kK, m);
     benchmark::DoNotOptimize(r);
     i = (i + 1) % q;
   }
@@ -303,8 +324,15 @@ int main(int argc, char** argv) {
       const std::string suffix =
           std::string(MetricName(m)) + "/" + std::to_string(n);
       benchmark::RegisterBenchmark(("knn/mugshot/" + suffix).c_str(),
-                                   bench::BM_VfhIndex, n, q, m)
+                                   bench::BM_VfhIndex, n, q, m,
+                                   VfhIndex::Options::Approximate::kClusters)
           ->Unit(benchmark::kMicrosecond);
+      if (n > VfhIndex::Options().exact_search_max) {
+        benchmark::RegisterBenchmark(
+            ("knn/mugshot_kdtree/" + suffix).c_str(), bench::BM_VfhIndex, n, q,
+            m, VfhIndex::Options::Approximate::kKdTree)
+            ->Unit(benchmark::kMicrosecond);
+      }
       benchmark::RegisterBenchmark(("knn/flann_linear/" + suffix).c_str(),
                                    bench::BM_FlannLinear, n, q, m)
           ->Unit(benchmark::kMicrosecond);
