@@ -1,6 +1,6 @@
 # mugshot::core - segmentation, descriptors, metrics, kNN index and the
 # meta-classifier. PCL is PUBLIC because cloud.h exposes pcl::PointCloud;
-# FLANN is PRIVATE (index.h hides it behind a pimpl).
+# FLANN is PRIVATE (only src/index_kdtree.cc includes it).
 add_library(mugshot_core
   src/metrics.cc
   src/segmentation.cc
@@ -8,7 +8,11 @@ add_library(mugshot_core
   src/planar.cc
   src/scene_refine.cc
   src/index.cc
+  src/index_clusters.cc
+  src/index_exact.cc
+  src/index_kdtree.cc
   src/index_kernels.cc
+  src/index_rows.cc
   src/classifier.cc
   src/pipeline.cc
   src/cluster_filter.cc

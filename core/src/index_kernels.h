@@ -1,5 +1,5 @@
-// Dense float kernels of the clustered index (index.cc). Private to
-// mugshot_core.
+// Dense float kernels of the clustered index (index_clusters.cc) and of
+// the exact distances (index_rows.cc). Private to mugshot_core.
 //
 // The list build assigns every stored view to its nearest k-means centroid
 // (at 100k views: 8 Lloyd passes over a 10k sample, then 100k rows, each
@@ -15,7 +15,7 @@
 // nearest centroids are within float rounding of each other may be listed
 // under the other one. Either is a valid k-means assignment; the lists only
 // decide what a probe reads first, and every returned distance is computed
-// exactly afterwards (VfhIndex::Impl::Exact). Ties are broken towards the
+// exactly afterwards (internal::IndexRows::Exact). Ties are broken towards the
 // lowest centroid index on both paths.
 //
 // Thread-safety: every function is pure (reads its inputs, writes only its

@@ -37,23 +37,47 @@ struct Neighbor {
 class VfhIndex {
  public:
   struct Options {
-    // Exact scans cost ~0.4 us per stored view (~1.6 ms at 4096); the
-    // clustered path ~0.1 ms at 10k and ~0.3 ms at 100k, recall@10 >= 0.99.
+    // Up to this many live views every search scans them all: exact, and
+    // at a few thousand views a few milliseconds.
     std::size_t exact_search_max = 4096;
-    // How searches above exact_search_max run. kClusters: an inverted file
-    // over the sqrt (Hellinger) vectors: k-means lists (about sqrt(N), built
-    // on first use with a fixed seed, the stored rows then renumbered in
-    // list order so a list is contiguous; rows added later join their
-    // nearest list), the cluster_probes nearest lists (to sqrt(q)) scanned
-    // with a proxy (-sqrt(q).sqrt(x); |x - q|^2 for L2), the best
-    // max(rerank, 4k) re-ranked with the exact metric.
-    // kKdTree: FLANN randomized kd-trees (the old path; recall@10 ~0.5 at
-    // 100k VFH views).
+    // How searches above exact_search_max run. Both report the exact
+    // metric's distances; they differ in which neighbours they find and how
+    // fast. Per top-10 search, median CPU time and recall@10 against an
+    // exact scan (perturbed vfh-kitchen views, knn/mugshot = kClusters,
+    // knn/mugshot_kdtree = kKdTree, default options), measured by
+    //   knn_bench --benchmark_filter='knn/mugshot(_kdtree)?/.*/(10000|100000)$'
+    //     --benchmark_min_time=0.05 --benchmark_repetitions=3
+    //     --benchmark_report_aggregates_only=true
+    //   views  metric  kClusters: CPU, recall   kKdTree: CPU, recall
+    //   10k    chi2    0.051 ms, 1.00           0.36 ms, 0.73
+    //   10k    KL      0.090 ms, 1.00           0.90 ms, 0.72
+    //   10k    L2      0.068 ms, 1.00           0.22 ms, 0.79
+    //   100k   chi2    0.24 ms, 1.00            0.47 ms, 0.43
+    //   100k   KL      0.29 ms, 1.00            1.0 ms, 0.42
+    //   100k   L2      0.32 ms, 0.99            0.35 ms, 0.57
+    // kClusters: an inverted file over the sqrt (Hellinger) vectors: k-means
+    // lists (about sqrt(N), built on first use with a fixed seed, the stored
+    // rows then renumbered in list order so a list is contiguous; rows added
+    // later join their nearest list), the cluster_probes nearest lists (to
+    // sqrt(q)) scanned with a proxy (-sqrt(q).sqrt(x); |x - q|^2 for L2),
+    // the best max(rerank, 4k) re-ranked with the exact metric.
+    // kKdTree: FLANN randomized kd-trees over the raw vectors, kdtree_count
+    // of them per family of metrics that rank alike (L1 and HIK, L2,
+    // Bhattacharyya, chi2, KL; built on a family's first search, grown by
+    // Add), searched for the k nearest within kdtree_checks leaf visits and
+    // re-ranked with the exact metric; a filtered search drops the rejected
+    // ids from those k, so it may return fewer. FLANN draws the trees'
+    // splits at random: recall varies slightly from one build to the next.
     enum class Approximate { kClusters, kKdTree };
+    // The search above exact_search_max.
     Approximate approximate = Approximate::kClusters;
+    // kClusters: lists scanned per search (L2 scans a third more).
     int cluster_probes = 12;
+    // kClusters: proxy candidates re-ranked exactly (at least 4k).
     std::size_t rerank = 64;
+    // kKdTree: randomized trees per metric family.
     int kdtree_count = 4;
+    // kKdTree: leaf visits per search (FLANN's SearchParams::checks).
     int kdtree_checks = 512;
   };
 
