@@ -5,6 +5,11 @@ add_library(mugshot_core
   src/metrics.cc
   src/segmentation.cc
   src/descriptors.cc
+  src/color_histogram.cc
+  src/geometry.cc
+  src/normals.cc
+  src/vfh.cc
+  src/voxel_centroids.cc
   src/planar.cc
   src/scene_refine.cc
   src/index.cc

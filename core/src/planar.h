@@ -1,4 +1,4 @@
-// Internal 2D geometry helpers shared by descriptors.cc (ComputeGeometry
+// Internal 2D geometry helpers shared by geometry.cc (ComputeGeometry
 // extents) and pipeline.cc (plane box). Private to mugshot_core; not
 // installed and not part of the public API.
 //

@@ -1,6 +1,10 @@
 # Core library tests. Each file is owned by the engineer of the code it tests.
 mugshot_add_test(metrics_test SOURCES metrics_test.cc LIBS mugshot::core)
 mugshot_add_test(descriptors_test SOURCES descriptors_test.cc LIBS mugshot::core)
+# The normals and the VFH with the caller's normals (core/src/normals.h,
+# vfh.h, internal).
+target_include_directories(descriptors_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/core/src)
 mugshot_add_test(segmentation_test SOURCES segmentation_test.cc LIBS mugshot::core)
 mugshot_add_test(index_test SOURCES index_test.cc LIBS mugshot::core TSAN)
 mugshot_add_test(classifier_test SOURCES classifier_test.cc LIBS mugshot::core

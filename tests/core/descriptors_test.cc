@@ -21,10 +21,15 @@
 #include <vector>
 
 #include "golden.h"
+#include "normals.h"
 #include "test_data.h"
+#include "vfh.h"
 
 namespace mugshot {
 namespace {
+
+using internal::ComputeNormals;
+using internal::ComputeVfh;
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 

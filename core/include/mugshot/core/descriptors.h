@@ -100,37 +100,16 @@ struct DescriptorOptions {
 // voxel grid leaves fewer than kMinClusterPoints points, the VFH uses every
 // point instead, or an even stride of kMaxDenseFallbackPoints of them when
 // there are more (a degenerate cloud: coincident points cost O(n^2) in the
-// normals' neighbourhoods otherwise). Normals come from the full-resolution neighbourhood, oriented
-// to the origin. color is empty when every point is black (r = g = b = 0),
-// which is how colourless (XYZ-only) clouds arrive.
+// normals' neighbourhoods otherwise). Normals come from the neighbourhood
+// that normal_support_leaf_m selects, oriented to the origin. color is empty
+// when every point is black (r = g = b = 0), which is how colourless
+// (XYZ-only) clouds arrive.
 // Thread-safe: one set of PCL estimators per call.
 inline constexpr int kMinClusterPoints = 30;
 inline constexpr std::size_t kMaxDenseFallbackPoints = 2048;
 StatusOr<ViewDescriptor> ComputeDescriptors(
     const Cloud& cluster, const std::optional<Eigen::Vector4f>& plane,
     const DescriptorOptions& options);
-
-// The normals ComputeDescriptors uses: for each query point, the plane of
-// the `surface` points strictly closer than radius_m, oriented towards the
-// origin (the sensor); curvature as PCL defines it. Equal, up to float
-// rounding, to pcl::NormalEstimation with a KdTree radius search on the same
-// surface (same neighbour set; the covariance is summed in a different order
-// and precision). NaN surface points are ignored; a NaN query, or one with
-// fewer than 3 neighbours, gets a NaN normal (as PCL). Output: one normal
-// per query, same order. Errors: kInvalidArgument for a non-finite or
-// non-positive radius. Thread-safe.
-StatusOr<pcl::PointCloud<pcl::Normal>> ComputeNormals(const Cloud& queries,
-                                                      const Cloud& surface,
-                                                      float radius_m);
-
-// VFH of a cluster with the caller's normals (one per point, same order),
-// viewpoint at the origin. Points with a NaN position or normal are skipped;
-// fewer than 3 usable points -> kInvalidArgument. renormalize=false returns
-// the raw histogram in PCL's VFHSignature308 layout and scale (blocks of
-// ~100 with normalize_bins); true applies epsilon smoothing, sum 1.
-StatusOr<std::vector<float>> ComputeVfh(
-    const Cloud& cluster, const pcl::PointCloud<pcl::Normal>& normals,
-    const DescriptorOptions& options, bool renormalize);
 
 // Geometry in the plane frame (see descriptor.h). NaN points are skipped;
 // an empty cloud gives all zeros. A degenerate plane (zero or non-finite
