@@ -10,9 +10,7 @@
 #include <cmath>
 #include <exception>
 #include <memory>
-#include <mutex>
 #include <numeric>
-#include <shared_mutex>
 #include <string>
 #include <utility>
 
@@ -37,11 +35,11 @@ struct VfhIndex::Impl : internal::IndexRows {
 
   const Options options;
 
-  // glibc's rwlock prefers readers, so a steady stream of searches would
-  // starve Add/Remove. Writers hold `turnstile` while they wait for `mu`;
-  // readers pass through it first, so they queue behind a waiting writer.
-  mutable std::mutex turnstile;
-  mutable std::shared_mutex mu;
+  // Held exclusively by every change (Add, Remove, Reserve, Prepare,
+  // ImportLists), shared by every search; a waiting change goes before
+  // searches that arrive after it, so a steady stream of searches cannot
+  // starve Add and Remove (sync.h).
+  mutable internal::WriterPriorityMutex mu;
 
   // At most exact_search_max live views: `exact`. Above it the one
   // options.approximate names: `clusters` (kClusters) or `kdtree`
@@ -65,13 +63,13 @@ struct VfhIndex::Impl : internal::IndexRows {
 
   // Drops every structure built over the rows (and the ln table); each is
   // rebuilt lazily. Call with mu held exclusively and tree_mu held.
-  void DropAll() {
+  void DropAll() REQUIRES(tree_mu) {
     for (internal::IndexStrategy* s : strategies()) s->Drop();
     log_values.reset();
   }
 
   // Drops the dead rows, the live ones keeping their order.
-  void Compact() {
+  void Compact() REQUIRES(tree_mu) {
     std::vector<uint32_t> order;
     order.reserve(live());
     for (std::size_t r = 0; r < ids.size(); ++r) {
@@ -88,7 +86,7 @@ struct VfhIndex::Impl : internal::IndexRows {
   // exclusively and tree_mu held; every other structure keyed by row is
   // dropped (the installed lists too: Prepare and ImportLists replace
   // them).
-  void Reorder(Clusters* c) {
+  void Reorder(Clusters* c) REQUIRES(tree_mu) {
     std::vector<uint32_t> order;
     order.reserve(live());
     for (auto& list : c->rows) {
@@ -107,7 +105,7 @@ struct VfhIndex::Impl : internal::IndexRows {
   // held. An exception (out of memory) drops every tree and list, leaving
   // an index that rebuilds them lazily, and comes back as INTERNAL.
   Status InstallClusters(std::unique_ptr<Clusters> c,
-                         bool raw_centroids_known) {
+                         bool raw_centroids_known) REQUIRES(tree_mu) {
     try {
       Reorder(c.get());
       if (!raw_centroids_known) c->ComputeRawCentroids(values.data());
@@ -152,9 +150,7 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
   for (std::size_t i = 0; i < descriptor.size(); ++i) {
     s[i] = std::sqrt(descriptor[i]);
   }
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   if (im.row_of.count(id) != 0) {
     return AlreadyExistsError("descriptor id " + std::to_string(id) +
@@ -167,7 +163,7 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
     im.ids.push_back(id);
     im.dead.push_back(0);
     im.row_of[id] = row;
-    std::lock_guard tl(im.tree_mu);
+    internal::MutexLock tl(&im.tree_mu);
     for (internal::IndexStrategy* strategy : im.strategies()) {
       strategy->RowAdded(im, row, moved);
     }
@@ -182,7 +178,7 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
     }
   } catch (const std::exception& e) {
     // Leave a consistent state: the trees are rebuilt on demand.
-    std::lock_guard tl(im.tree_mu);
+    internal::MutexLock tl(&im.tree_mu);
     im.DropAll();
     return InternalError(std::string("index add failed: ") + e.what());
   }
@@ -190,9 +186,7 @@ Status VfhIndex::Add(int64_t id, const std::vector<float>& descriptor) {
 }
 
 Status VfhIndex::Remove(int64_t id) {
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   auto it = im.row_of.find(id);
   if (it == im.row_of.end()) {
@@ -203,7 +197,7 @@ Status VfhIndex::Remove(int64_t id) {
   im.row_of.erase(it);
   im.dead[row] = 1;
   ++im.dead_count;
-  std::lock_guard tl(im.tree_mu);
+  internal::MutexLock tl(&im.tree_mu);
   try {
     // Compaction copies every live row once; doing it only when half the
     // rows are dead keeps Remove amortised O(1).
@@ -241,9 +235,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::Search(
 }
 
 void VfhIndex::Reserve(std::size_t views) {
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   try {
     const bool moved = im.values.Reserve(views);
@@ -252,7 +244,7 @@ void VfhIndex::Reserve(std::size_t views) {
     im.dead.reserve(views);
     im.row_of.reserve(views);
     if (moved) {
-      std::lock_guard tl(im.tree_mu);
+      internal::MutexLock tl(&im.tree_mu);
       for (internal::IndexStrategy* strategy : im.strategies()) {
         strategy->StorageMoved();
       }
@@ -263,8 +255,7 @@ void VfhIndex::Reserve(std::size_t views) {
 }
 
 StatusOr<std::vector<float>> VfhIndex::Descriptor(int64_t id) const {
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   const Impl& im = *impl_;
   auto it = im.row_of.find(id);
   if (it == im.row_of.end()) {
@@ -279,11 +270,10 @@ bool VfhIndex::NeedsLists() const {
   if (impl_->options.approximate != Options::Approximate::kClusters) {
     return false;
   }
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   // The lists may be built by another reader under tree_mu (the fallback
   // in ClusteredSearch::Search), so they are read under tree_mu too.
-  std::lock_guard tl(impl_->tree_mu);
+  internal::MutexLock tl(&impl_->tree_mu);
   return impl_->live() > impl_->options.exact_search_max &&
          !impl_->clusters.lists();
 }
@@ -293,11 +283,9 @@ Status VfhIndex::Prepare() const {
   // rows (Impl::Reorder); concurrent searches wait for it instead of each
   // building.
   if (!NeedsLists()) return OkStatus();
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
-  std::lock_guard tl(im.tree_mu);
+  internal::MutexLock tl(&im.tree_mu);
   if (im.live() > im.options.exact_search_max && !im.clusters.lists()) {
     std::unique_ptr<Clusters> c;
     try {
@@ -312,10 +300,9 @@ Status VfhIndex::Prepare() const {
 }
 
 std::optional<VfhIndex::Lists> VfhIndex::ExportLists() const {
-  { std::lock_guard gate(impl_->turnstile); }
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   const Impl& im = *impl_;
-  std::lock_guard tl(im.tree_mu);
+  internal::MutexLock tl(&im.tree_mu);
   const Clusters* c = im.clusters.lists();
   if (c == nullptr) return std::nullopt;
   Lists out;
@@ -359,9 +346,7 @@ Status VfhIndex::ImportLists(const Lists& lists) {
                                 std::to_string(listed) + ", not the " +
                                 std::to_string(lists.ids.size()) + " ids");
   }
-  std::unique_lock gate(impl_->turnstile);
-  std::unique_lock lock(impl_->mu);
-  gate.unlock();
+  internal::WriterLock lock(&impl_->mu);
   Impl& im = *impl_;
   if (lists.ids.size() != im.live()) {
     return InvalidArgumentError("lists: " + std::to_string(lists.ids.size()) +
@@ -396,7 +381,7 @@ Status VfhIndex::ImportLists(const Lists& lists) {
       c->rows[j].push_back(static_cast<uint32_t>(it->second));
     }
   }
-  std::lock_guard tl(im.tree_mu);
+  internal::MutexLock tl(&im.tree_mu);
   im.DropAll();
   return im.InstallClusters(std::move(c), /*raw_centroids_known=*/true);
 }
@@ -423,8 +408,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
     }
   }
 
-  { std::lock_guard gate(im.turnstile); }
-  std::shared_lock lock(im.mu);
+  internal::ReaderLock lock(&im.mu);
   std::vector<Neighbor> out;
   const std::size_t live = im.live();
   if (live == 0) return out;
@@ -438,7 +422,7 @@ StatusOr<std::vector<Neighbor>> VfhIndex::SearchImpl(
 }
 
 std::size_t VfhIndex::size() const {
-  std::shared_lock lock(impl_->mu);
+  internal::ReaderLock lock(&impl_->mu);
   return impl_->live();
 }
 

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
-#include <mutex>
 #include <numeric>
 #include <random>
 #include <string>
@@ -126,7 +125,7 @@ StatusOr<std::vector<Neighbor>> ClusteredSearch::Search(
   const IndexRows& im = rows;
   const Clusters* cl = nullptr;
   try {
-    std::lock_guard tl(im.tree_mu);
+    internal::MutexLock tl(&im.tree_mu);
     // Every metric probes the sqrt-space lists (see SearchLists); normally
     // built (and the rows reordered) by VfhIndex::Prepare before the
     // search, here only when a writer dropped them or crossed

@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <exception>
-#include <mutex>
 #include <string>
 
 namespace mugshot {
@@ -16,7 +15,7 @@ StatusOr<std::vector<Neighbor>> ExactScan::Search(
   const IndexRows& im = rows;
   if (metric == Metric::kKL) {
     try {
-      std::lock_guard tl(im.tree_mu);
+      internal::MutexLock tl(&im.tree_mu);
       if (!im.log_values) im.BuildLogs();
     } catch (const std::exception& e) {
       return InternalError(std::string("building the ln table failed: ") +

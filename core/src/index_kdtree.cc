@@ -12,7 +12,6 @@
 #include <cmath>
 #include <exception>
 #include <limits>
-#include <mutex>
 #include <string>
 
 namespace mugshot {
@@ -202,7 +201,7 @@ StatusOr<std::vector<Neighbor>> KdTreeForest::Search(
   const Family fam = FamilyOf(metric);
   const Tree* tree = nullptr;
   try {
-    std::lock_guard tl(im.tree_mu);
+    internal::MutexLock tl(&im.tree_mu);
     auto& slot = forests_->trees[fam];
     if (!slot) {
       slot = MakeTree(fam, const_cast<Matrix&>(im.values).data(), im.ids.size(),

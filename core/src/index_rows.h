@@ -6,11 +6,11 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <mutex>
 #include <unordered_map>
 #include <vector>
 
 #include "mugshot/core/metrics.h"
+#include "sync.h"
 
 namespace mugshot {
 namespace internal {
@@ -77,7 +77,7 @@ struct IndexRows {
   // Guards creation/destruction of the lazily built structures while a
   // search holds only the shared lock. They are mutated (grown, points
   // removed) only under the exclusive lock, when no search runs.
-  mutable std::mutex tree_mu;
+  mutable Mutex tree_mu;
   // Row r holds the descriptor of ids[r]; dead rows (removed) stay in place
   // until compaction so that FLANN's row numbers remain valid.
   Matrix values;
@@ -89,8 +89,9 @@ struct IndexRows {
   // index is small enough for exact scans (built on the first exact KL
   // search, extended by Add, dropped above exact_search_max): above it only
   // the <= max(rerank, 4k) re-ranked rows need it, computed on the fly,
-  // which saves 1.2 KB per view. Guarded by tree_mu like the strategies'
-  // structures.
+  // which saves 1.2 KB per view. Created under tree_mu (BuildLogs), then
+  // read without it while the shared lock is held: it is reset only under
+  // the exclusive lock, so it carries no GUARDED_BY.
   mutable std::unique_ptr<Matrix> log_values;
   std::vector<int64_t> ids;
   std::vector<char> dead;
@@ -100,8 +101,8 @@ struct IndexRows {
   // ln of each of the dim values at v into out; -inf where a value is 0.
   static void LogRow(const float* v, int dim, float* out);
 
-  // Builds log_values for every row; call with tree_mu held.
-  void BuildLogs() const;
+  // Builds log_values for every row.
+  void BuildLogs() const REQUIRES(tree_mu);
 
   std::size_t live() const { return ids.size() - dead_count; }
 
