@@ -2,10 +2,22 @@
 # read .pcd/.ply) and the image libraries (16-bit depth PNG/TIFF, colour).
 add_executable(mugshot
   main.cc
+  command.cc
+  input_flags.cc
+  json_output.cc
+  add_view.cc
+  bulk_upload.cc
+  classify.cc
+  list.cc
+  delete.cc
+  delete_view.cc
+  info.cc
+  health.cc
   input.cc
   crop_input.cc
   image_io.cc
   synth.cc
+  eval_command.cc
   eval.cc
   report.cc
   baselines.cc
