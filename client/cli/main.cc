@@ -137,16 +137,18 @@ bool LoadSecurity(Globals* g) {
 }
 
 // CLI11 reports an unknown command as "a subcommand is required"; this names
-// it. Prints the problem and returns false.
+// it. The command is the first argument that is neither an option nor the
+// value of a global option that takes one (CLI11's own options say which do).
+// Prints the problem and returns false.
 bool CheckCommandName(CLI::App* app, int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--server" || a == "--timeout" || a == "--tls-ca" ||
-        a == "--tls-cert" || a == "--tls-key" || a == "--token-file") {
-      ++i;  // its value
+    if (a.empty()) continue;
+    if (a[0] == '-') {
+      const CLI::Option* opt = app->get_option_no_throw(a);
+      if (opt != nullptr && opt->get_items_expected_min() > 0) ++i;  // value
       continue;
     }
-    if (a.empty() || a[0] == '-') continue;
     bool known = false;
     for (const CLI::App* sub :
          app->get_subcommands([](CLI::App*) { return true; })) {
