@@ -19,6 +19,8 @@ add_executable(mugshot
   synth.cc
   eval_command.cc
   eval.cc
+  eval_checks.cc
+  eval_baselines.cc
   report.cc
   baselines.cc
   seg_eval.cc

@@ -1,3 +1,5 @@
+// `mugshot eval` (eval.h): loads the datasets, trains the server, classifies
+// every test sample under every setting and writes the report, pass by pass.
 #include "eval.h"
 
 #include <nlohmann/json.hpp>
@@ -5,22 +7,20 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <limits>
 #include <map>
 #include <optional>
 #include <regex>
 #include <set>
 #include <sstream>
 #include <string>
-#include <unordered_set>
 #include <vector>
 
 #include "baselines.h"
+#include "eval_internal.h"
 #include "input.h"
 #include "mugshot/client/client.h"
 #include "report.h"
@@ -37,21 +37,13 @@ constexpr int kExitServer = 1;
 constexpr int kExitUsage = 2;
 constexpr int kExitCheck = 3;
 
-// Predictions that are not object names.
-constexpr const char* kMissed = "(missed)";
-constexpr const char* kUnknown = "unknown";
-
-struct GroundTruth {
-  std::string label;
-  bool distractor = false;
-  std::vector<int32_t> pixels;  // sorted; empty for labelled-tree files
-};
-
-struct Sample {
-  std::string file;
-  std::vector<GroundTruth> objects;
-  bool single_object() const { return objects.size() == 1; }
-};
+using internal::CheckResult;
+using internal::CheckSpec;
+using internal::GroundTruth;
+using internal::kMissed;
+using internal::kUnknown;
+using internal::Sample;
+using internal::Tally;
 
 std::vector<int32_t> DecodeRle(const json& rle) {
   std::vector<int32_t> out;
@@ -61,30 +53,6 @@ std::vector<int32_t> DecodeRle(const json& rle) {
     for (int32_t k = 0; k < len; ++k) out.push_back(start + k);
   }
   return out;
-}
-
-// The 308-bin descriptor PCL wrote beside a cluster (`x.pcd` ->
-// `x_vfh.pcd`, one point with a `vfh` field, ASCII), or nullopt.
-std::optional<std::vector<float>> ReadPclVfh(const std::string& cluster) {
-  fs::path p(cluster);
-  p.replace_filename(p.stem().string() + "_vfh.pcd");
-  std::ifstream in(p);
-  if (!in) return std::nullopt;
-  std::string line;
-  bool has_vfh = false;
-  while (std::getline(in, line)) {
-    if (line.rfind("FIELDS", 0) == 0) has_vfh = line.find("vfh") != line.npos;
-    if (line.rfind("DATA", 0) == 0) {
-      if (line.find("ascii") == line.npos) return std::nullopt;
-      break;
-    }
-  }
-  if (!has_vfh) return std::nullopt;
-  std::vector<float> h;
-  float v = 0;
-  while (h.size() < 308 && in >> v) h.push_back(v);
-  if (h.size() != 308) return std::nullopt;
-  return h;
 }
 
 // Reads a dataset folder (see eval.h); errors go to `error`.
@@ -165,65 +133,6 @@ struct Setting {
   std::string key() const { return stages + "/" + metric; }
 };
 
-// Per-setting tallies.
-struct Tally {
-  // confusion[truth][prediction] counts, truth = object label.
-  std::map<std::string, std::map<std::string, int>> confusion;
-  int known_total = 0, known_correct = 0;
-  int unknown_total = 0, unknown_correct = 0;  // held-out objects
-  int distractor_total = 0, distractor_rejected = 0;
-  std::vector<double> latency_ms;         // client wall time per request
-  std::vector<double> server_latency_ms;  // server total_ms
-  std::vector<ReportError> errors;
-  // (confidence, right) of every returned label, for the calibration error.
-  std::vector<std::pair<double, bool>> confidences;
-
-  void Add(const std::string& truth, const std::string& pred, bool holdout,
-           bool distractor) {
-    if (distractor) {
-      ++distractor_total;
-      if (pred == kUnknown || pred == kMissed) ++distractor_rejected;
-      return;
-    }
-    ++confusion[truth][pred];
-    if (holdout) {
-      ++unknown_total;
-      if (pred == kUnknown) ++unknown_correct;
-    } else {
-      ++known_total;
-      if (pred == truth) ++known_correct;
-    }
-  }
-  double accuracy() const {
-    const int total = known_total + unknown_total;
-    return total ? double(known_correct + unknown_correct) / total : 0.0;
-  }
-  double known_accuracy() const {
-    return known_total ? double(known_correct) / known_total : 0.0;
-  }
-  double unknown_rate() const {
-    return unknown_total ? double(unknown_correct) / unknown_total : 0.0;
-  }
-  // Mean of the per-class recognition rates (the paper's "mean").
-  double mean_recognition(const std::set<std::string>& holdout) const {
-    double sum = 0;
-    int n = 0;
-    for (const auto& [truth, row] : confusion) {
-      int total = 0, ok = 0;
-      const std::string want = holdout.count(truth) ? kUnknown : truth;
-      for (const auto& [pred, c] : row) {
-        total += c;
-        if (pred == want) ok += c;
-      }
-      if (total) {
-        sum += double(ok) / total;
-        ++n;
-      }
-    }
-    return n ? sum / n : 0.0;
-  }
-};
-
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
@@ -302,92 +211,40 @@ std::vector<std::string> Expand(const std::vector<std::string>& items,
   return uniq;
 }
 
-struct CheckResult {
-  std::string check;
-  bool passed = false;
-  std::string detail;
+// What RunEval's passes hand on to each other, filled in the order they run.
+struct EvalRun {
+  std::vector<std::string> stages;   // the stage settings swept
+  std::vector<std::string> metrics;  // the metrics swept
+  std::vector<CheckSpec> checks;     // one per --check, in their order
+  // --holdout, and the test objects that have no training views.
+  std::set<std::string> holdout;
+  std::vector<Sample> train;  // with leave_one_out, the test samples
+  std::vector<Sample> test;   // at most --max-samples of them
+  bool unknown_on = false;    // unknown rejection while classifying
+  std::vector<int> train_index;  // positions in `train` that were uploaded
+  // The baselines' descriptors of each uploaded sample (same order), and of
+  // each test sample.
+  std::vector<BaselineFeatures> train_features, test_features;
+  std::vector<int64_t> view_ids;  // the server's id of each uploaded sample
 };
 
-// One --check bar, parsed before anything is evaluated.
-//   "order", "baseline": kOrder, kBaseline;
-//   "[mean:]STAGES>=X": accuracy (or mean recognition) of a stage setting;
-//   "unknown>=X", "known>=X": the full cascade's unknown rejection rate and
-//   known-object accuracy. X is a share in [0, 1].
-struct CheckSpec {
-  enum class Kind { kOrder, kBaseline, kBar };
-  Kind kind = Kind::kBar;
-  bool mean = false;    // mean recognition instead of accuracy
-  std::string subject;  // a stage setting, "unknown" or "known"
-  double bar = 0.0;
-};
-
-// nullopt, with *error saying what is wrong, for anything else: a bar that
-// is not a number (atof would read "abc" as 0, a bar that always passes),
-// outside [0, 1], or an unknown subject.
-std::optional<CheckSpec> ParseCheck(const std::string& c,
-                                    const std::vector<std::string>& stages,
-                                    std::string* error) {
-  CheckSpec spec;
-  if (c == "order" || c == "baseline") {
-    spec.kind = c == "order" ? CheckSpec::Kind::kOrder
-                             : CheckSpec::Kind::kBaseline;
-    return spec;
-  }
-  const std::size_t ge = c.find(">=");
-  if (ge == std::string::npos) {
-    *error = "expected 'order', 'baseline' or SUBJECT>=X";
-    return std::nullopt;
-  }
-  const std::string number = c.substr(ge + 2);
-  const std::optional<double> bar = ParseCheckBar(number);
-  if (!bar) {
-    *error = "the bar '" + number + "' is not a number in [0, 1]";
-    return std::nullopt;
-  }
-  spec.bar = *bar;
-  spec.subject = c.substr(0, ge);
-  if (spec.subject.rfind("mean:", 0) == 0) {
-    spec.mean = true;
-    spec.subject = spec.subject.substr(5);
-  }
-  const bool rate = spec.subject == "unknown" || spec.subject == "known";
-  const bool stage = std::find(stages.begin(), stages.end(), spec.subject) !=
-                     stages.end();
-  if ((rate && spec.mean) || (!rate && !stage)) {
-    *error = "'" + spec.subject +
-             "' is not unknown, known, or [mean:]vfh, vfh+geometry, "
-             "vfh+geometry+color";
-    return std::nullopt;
-  }
-  return spec;
-}
-
-}  // namespace
-
-std::optional<double> ParseCheckBar(const std::string& text) {
-  char* end = nullptr;
-  const double bar = std::strtod(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size() ||
-      !(bar >= 0.0 && bar <= 1.0)) {
-    return std::nullopt;
-  }
-  return bar;
-}
-
-int RunEval(const EvalFlags& flags) {
+// Expands --stages and --metrics and checks them, --matrix-metric, the
+// choice of --train or --leave-one-out and every --check; prints the
+// problem and returns kExitUsage.
+int ParseSweep(const EvalFlags& flags, EvalRun* run) {
   const std::vector<std::string> kStages = {"vfh", "vfh+geometry",
                                             "vfh+geometry+color"};
   const std::vector<std::string> kMetrics = {"l1", "l2",   "bhattacharyya",
                                              "kl", "chi2", "hik"};
-  const std::vector<std::string> stages = Expand(flags.stages, kStages);
-  const std::vector<std::string> metrics = Expand(flags.metrics, kMetrics);
-  for (const std::string& s : stages) {
+  run->stages = Expand(flags.stages, kStages);
+  run->metrics = Expand(flags.metrics, kMetrics);
+  for (const std::string& s : run->stages) {
     if (!mc::ParseStages(s)) {
       std::cerr << "mugshot: eval: unknown stages '" << s << "'\n";
       return kExitUsage;
     }
   }
-  for (const std::string& m : metrics) {
+  for (const std::string& m : run->metrics) {
     if (!mc::ParseMetric(m)) {
       std::cerr << "mugshot: eval: unknown metric '" << m << "'\n";
       return kExitUsage;
@@ -402,18 +259,23 @@ int RunEval(const EvalFlags& flags) {
     std::cerr << "mugshot: eval: give --train DIR, or --leave-one-out\n";
     return kExitUsage;
   }
-  std::vector<CheckSpec> checks;
   for (const std::string& c : flags.checks) {
     std::string why;
-    auto spec = ParseCheck(c, kStages, &why);
+    auto spec = internal::ParseCheck(c, kStages, &why);
     if (!spec) {
       std::cerr << "mugshot: eval: bad --check '" << c << "': " << why << "\n";
       return kExitUsage;
     }
-    checks.push_back(*spec);
+    run->checks.push_back(*spec);
   }
-  std::set<std::string> holdout(flags.holdout.begin(), flags.holdout.end());
+  run->holdout.insert(flags.holdout.begin(), flags.holdout.end());
+  return kExitOk;
+}
 
+// Reads the test and training datasets with their view filters, widens the
+// holdout to the objects the training set lacks and decides the unknown
+// rejection; prints the problem and returns kExitUsage.
+int LoadSplit(const EvalFlags& flags, EvalRun* run) {
   std::optional<std::regex> train_re, test_re;
   try {
     if (!flags.train_views.empty()) train_re.emplace(flags.train_views);
@@ -429,7 +291,8 @@ int RunEval(const EvalFlags& flags) {
     std::cerr << "mugshot: eval: " << error << "\n";
     return kExitUsage;
   }
-  std::vector<Sample> train;
+  std::vector<Sample>& train = run->train;
+  std::set<std::string>& holdout = run->holdout;
   if (!flags.leave_one_out) {
     auto t = LoadDataset(flags.train_dir, train_re ? &*train_re : nullptr,
                          &error);
@@ -459,107 +322,97 @@ int RunEval(const EvalFlags& flags) {
       }
     }
   }
-  bool unknown_on = !holdout.empty();
-  if (flags.unknown == "on") unknown_on = true;
-  if (flags.unknown == "off") unknown_on = false;
+  run->unknown_on = !holdout.empty();
+  if (flags.unknown == "on") run->unknown_on = true;
+  if (flags.unknown == "off") run->unknown_on = false;
   if (flags.max_samples > 0 && test->size() > size_t(flags.max_samples)) {
     test->resize(flags.max_samples);
   }
+  run->test = std::move(*test);
+  return kExitOk;
+}
 
-  mc::ClientOptions copts = flags.client_options;
-  copts.timeout = std::chrono::milliseconds(
-      static_cast<int64_t>(flags.timeout_s * 1000));
-  auto client = mc::Client::Create(flags.server, copts);
-
-  if (flags.reset) {
-    auto objs = client->ListObjects();
-    if (!objs.ok()) {
-      std::cerr << "mugshot: eval: " << flags.server << ": "
-                << objs.status().ToString() << "\n";
+// --reset: deletes every object the server stores; kExitServer on failure.
+int DeleteEveryObject(const EvalFlags& flags, mc::Client* client) {
+  auto objs = client->ListObjects();
+  if (!objs.ok()) {
+    std::cerr << "mugshot: eval: " << flags.server << ": "
+              << objs.status().ToString() << "\n";
+    return kExitServer;
+  }
+  for (const mc::ObjectInfo& o : *objs) {
+    auto d = client->DeleteObject(o.name);
+    if (!d.ok()) {
+      std::cerr << "mugshot: eval: delete " << o.name << ": "
+                << d.status().ToString() << "\n";
       return kExitServer;
     }
-    for (const mc::ObjectInfo& o : *objs) {
-      auto d = client->DeleteObject(o.name);
-      if (!d.ok()) {
-        std::cerr << "mugshot: eval: delete " << o.name << ": "
-                  << d.status().ToString() << "\n";
-        return kExitServer;
-      }
-    }
   }
+  return kExitOk;
+}
 
-  mc::PclAdapterOptions load_opts;
-  load_opts.color_encoding = mc::ColorEncoding::kPng;  // lossless for eval
-  load_opts.kind = flags.kind == "scene"     ? mc::CloudKind::kScene
-                   : flags.kind == "cluster" ? mc::CloudKind::kCluster
-                                             : mc::CloudKind::kAuto;
-
-  // --- Training: single-object samples of objects not held out.
-  std::vector<int> train_index;  // positions in `train` that were uploaded
-  // The baselines' descriptors of each uploaded sample (same order), and of
-  // each test sample.
-  std::vector<BaselineFeatures> train_features, test_features;
-  std::vector<int64_t> view_ids;
-  {
-    std::vector<int> wanted;
-    for (size_t i = 0; i < train.size(); ++i) {
-      const Sample& s = train[i];
-      if (!s.single_object() || s.objects[0].distractor) continue;
-      if (holdout.count(s.objects[0].label)) continue;
-      wanted.push_back(static_cast<int>(i));
-    }
-    size_t pos = 0;
-    bool load_failed = false;
-    std::string load_error;
-    auto next = [&](mc::ViewUpload* out) -> bool {
-      if (pos >= wanted.size()) return false;
-      const Sample& s = train[wanted[pos++]];
-      auto cloud = LoadCloudFile(s.file, load_opts);
-      if (!cloud.ok()) {
-        load_failed = true;
-        load_error = s.file + ": " + cloud.status().message();
-        return false;
-      }
-      out->object = s.objects[0].label;
-      train_features.push_back(ComputeBaselineFeatures(*cloud));
-      out->cloud = std::move(*cloud);
-      out->metadata = {{"file", fs::path(s.file).filename().string()}};
-      return true;
-    };
-    mc::CallOptions call;
-    call.timeout = std::chrono::milliseconds(
-        static_cast<int64_t>(std::max(60.0, flags.timeout_s) * 1000 *
-                             std::max<size_t>(1, wanted.size() / 20)));
-    std::cerr << "eval: training on " << wanted.size() << " views\n";
-    auto bulk = client->AddViews(next, {}, call);
-    if (load_failed) {
-      std::cerr << "mugshot: eval: " << load_error << "\n";
-      return kExitUsage;
-    }
-    if (!bulk.ok()) {
-      std::cerr << "mugshot: eval: upload: " << bulk.status().ToString()
-                << "\n";
-      return kExitServer;
-    }
-    for (const std::string& e : bulk->errors) {
-      std::cerr << "eval: training view rejected: " << e << "\n";
-    }
-    train_index = wanted;
-    view_ids = bulk->view_ids;
+// Uploads the training samples (single-object samples of objects not held
+// out) in one stream and computes their baseline descriptors; kExitUsage
+// for an unreadable file, kExitServer when the upload fails.
+int Train(const EvalFlags& flags, const mc::PclAdapterOptions& load_opts,
+          mc::Client* client, EvalRun* run) {
+  const std::vector<Sample>& train = run->train;
+  std::vector<int> wanted;
+  for (size_t i = 0; i < train.size(); ++i) {
+    const Sample& s = train[i];
+    if (!s.single_object() || s.objects[0].distractor) continue;
+    if (run->holdout.count(s.objects[0].label)) continue;
+    wanted.push_back(static_cast<int>(i));
   }
-
-  // Leave-one-out needs the id of the view each test sample became.
-  std::map<int, int64_t> sample_view;
-  for (size_t i = 0; i < train_index.size() && i < view_ids.size(); ++i) {
-    sample_view[train_index[i]] = view_ids[i];
+  size_t pos = 0;
+  bool load_failed = false;
+  std::string load_error;
+  auto next = [&](mc::ViewUpload* out) -> bool {
+    if (pos >= wanted.size()) return false;
+    const Sample& s = train[wanted[pos++]];
+    auto cloud = LoadCloudFile(s.file, load_opts);
+    if (!cloud.ok()) {
+      load_failed = true;
+      load_error = s.file + ": " + cloud.status().message();
+      return false;
+    }
+    out->object = s.objects[0].label;
+    run->train_features.push_back(ComputeBaselineFeatures(*cloud));
+    out->cloud = std::move(*cloud);
+    out->metadata = {{"file", fs::path(s.file).filename().string()}};
+    return true;
+  };
+  mc::CallOptions call;
+  call.timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(std::max(60.0, flags.timeout_s) * 1000 *
+                           std::max<size_t>(1, wanted.size() / 20)));
+  std::cerr << "eval: training on " << wanted.size() << " views\n";
+  auto bulk = client->AddViews(next, {}, call);
+  if (load_failed) {
+    std::cerr << "mugshot: eval: " << load_error << "\n";
+    return kExitUsage;
   }
+  if (!bulk.ok()) {
+    std::cerr << "mugshot: eval: upload: " << bulk.status().ToString()
+              << "\n";
+    return kExitServer;
+  }
+  for (const std::string& e : bulk->errors) {
+    std::cerr << "eval: training view rejected: " << e << "\n";
+  }
+  run->train_index = wanted;
+  run->view_ids = bulk->view_ids;
+  return kExitOk;
+}
 
+// Every stage setting with every metric, and with matrix_metric.
+std::vector<Setting> Settings(const EvalFlags& flags, const EvalRun& run) {
   std::vector<Setting> settings;
-  for (const std::string& st : stages) {
-    for (const std::string& m : metrics) settings.push_back({st, m});
+  for (const std::string& st : run.stages) {
+    for (const std::string& m : run.metrics) settings.push_back({st, m});
   }
   // The confusion matrices use matrix_metric; make sure it is swept.
-  for (const std::string& st : stages) {
+  for (const std::string& st : run.stages) {
     Setting s{st, flags.matrix_metric};
     if (std::none_of(settings.begin(), settings.end(), [&](const Setting& x) {
           return x.key() == s.key();
@@ -567,12 +420,72 @@ int RunEval(const EvalFlags& flags) {
       settings.push_back(s);
     }
   }
-  std::map<std::string, Tally> tallies;
-  std::set<std::string> labels;
-  for (const Sample& s : *test) {
-    for (const GroundTruth& gt : s.objects) {
-      if (!gt.distractor) labels.insert(gt.label);
+  return settings;
+}
+
+// Classifies one sample (encoded: its cloud, or why it cannot be sent)
+// under one setting and adds the result to the setting's tally; kExitServer
+// when the server is down or too slow, which ends the evaluation.
+int ClassifySetting(const Sample& s, const Setting& set,
+                    const StatusOr<mc::EncodedCloud>& encoded,
+                    bool unknown_on, const std::set<std::string>& holdout,
+                    mc::Client* client, std::map<std::string, Tally>* tallies) {
+  mc::ClassifyOptions o;
+  o.metric = *mc::ParseMetric(set.metric);
+  o.stages = *mc::ParseStages(set.stages);
+  o.disable_unknown = !unknown_on;
+  o.include_indices = true;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto r = encoded.ok() ? client->Classify(*encoded, o)
+                        : StatusOr<mc::ClassifyResult>(encoded.status());
+  const double ms = std::chrono::duration<double, std::milli>(
+                        std::chrono::steady_clock::now() - t0)
+                        .count();
+  Tally& t = (*tallies)[set.key()];
+  std::vector<Prediction> preds;
+  if (!r.ok()) {
+    // A scene the server cannot read counts every object as missed.
+    std::cerr << "eval: " << s.file << " [" << set.key()
+              << "]: " << r.status().ToString() << "\n";
+    if (r.status().code() == StatusCode::kUnavailable ||
+        r.status().code() == StatusCode::kDeadlineExceeded) {
+      return kExitServer;
     }
+    preds.assign(s.objects.size(), Prediction{kMissed, 0, 0});
+  } else {
+    preds = Predictions(s, *r);
+    t.server_latency_ms.push_back(r->timings.total_ms);
+  }
+  t.latency_ms.push_back(ms);
+  for (size_t k = 0; k < s.objects.size(); ++k) {
+    const GroundTruth& gt = s.objects[k];
+    const bool held = holdout.count(gt.label) > 0;
+    t.Add(gt.label, preds[k].label, held, gt.distractor);
+    const std::string& want = held ? std::string(kUnknown) : gt.label;
+    if (!gt.distractor && preds[k].label != kMissed) {
+      t.confidences.emplace_back(preds[k].confidence,
+                                 preds[k].label == want);
+    }
+    if (!gt.distractor && preds[k].label != want) {
+      t.errors.push_back(
+          {s.file, gt.label, preds[k].label, preds[k].overlap});
+    }
+  }
+  return kExitOk;
+}
+
+// Classifies every test sample under every setting into *tallies; with
+// leave_one_out each sample's own view is deleted from the server first and
+// added back after. kExitUsage for an unreadable file, kExitServer when the
+// server fails.
+int ClassifyAll(const EvalFlags& flags, const mc::PclAdapterOptions& load_opts,
+                const std::vector<Setting>& settings, mc::Client* client,
+                EvalRun* run, std::map<std::string, Tally>* tallies) {
+  const std::vector<Sample>* test = &run->test;
+  // Leave-one-out needs the id of the view each test sample became.
+  std::map<int, int64_t> sample_view;
+  for (size_t i = 0; i < run->train_index.size() && i < run->view_ids.size(); ++i) {
+    sample_view[run->train_index[i]] = run->view_ids[i];
   }
 
   std::cerr << "eval: classifying " << test->size() << " samples x "
@@ -599,52 +512,14 @@ int RunEval(const EvalFlags& flags) {
         removed_id = it->second;
       }
     }
-    test_features.push_back(ComputeBaselineFeatures(*cloud));
+    run->test_features.push_back(ComputeBaselineFeatures(*cloud));
     // Compressed once for all settings (lossless PNG colour is slow to
     // encode); an input the client cannot encode fails every setting alike.
     const StatusOr<mc::EncodedCloud> encoded = mc::Client::Encode(*cloud);
     for (const Setting& set : settings) {
-      mc::ClassifyOptions o;
-      o.metric = *mc::ParseMetric(set.metric);
-      o.stages = *mc::ParseStages(set.stages);
-      o.disable_unknown = !unknown_on;
-      o.include_indices = true;
-      const auto t0 = std::chrono::steady_clock::now();
-      auto r = encoded.ok() ? client->Classify(*encoded, o)
-                            : StatusOr<mc::ClassifyResult>(encoded.status());
-      const double ms = std::chrono::duration<double, std::milli>(
-                            std::chrono::steady_clock::now() - t0)
-                            .count();
-      Tally& t = tallies[set.key()];
-      std::vector<Prediction> preds;
-      if (!r.ok()) {
-        // A scene the server cannot read counts every object as missed.
-        std::cerr << "eval: " << s.file << " [" << set.key()
-                  << "]: " << r.status().ToString() << "\n";
-        if (r.status().code() == StatusCode::kUnavailable ||
-            r.status().code() == StatusCode::kDeadlineExceeded) {
-          return kExitServer;
-        }
-        preds.assign(s.objects.size(), Prediction{kMissed, 0, 0});
-      } else {
-        preds = Predictions(s, *r);
-        t.server_latency_ms.push_back(r->timings.total_ms);
-      }
-      t.latency_ms.push_back(ms);
-      for (size_t k = 0; k < s.objects.size(); ++k) {
-        const GroundTruth& gt = s.objects[k];
-        const bool held = holdout.count(gt.label) > 0;
-        t.Add(gt.label, preds[k].label, held, gt.distractor);
-        const std::string& want = held ? std::string(kUnknown) : gt.label;
-        if (!gt.distractor && preds[k].label != kMissed) {
-          t.confidences.emplace_back(preds[k].confidence,
-                                     preds[k].label == want);
-        }
-        if (!gt.distractor && preds[k].label != want) {
-          t.errors.push_back(
-              {s.file, gt.label, preds[k].label, preds[k].overlap});
-        }
-      }
+      const int rc = ClassifySetting(s, set, encoded, run->unknown_on,
+                                     run->holdout, client, tallies);
+      if (rc != kExitOk) return rc;
     }
     if (removed_id != 0) {
       mc::ViewUpload v;
@@ -661,113 +536,75 @@ int RunEval(const EvalFlags& flags) {
       std::cerr << "eval: " << done << "/" << test->size() << "\n";
     }
   }
+  return kExitOk;
+}
 
-  // --- PCL's tutorial method on the same split, when PCL's descriptors
-  // are there (vfh-kitchen). Single-object samples of non-held-out objects
-  // train it, as they train the server.
-  std::optional<BaselineEntry> baseline;
-  {
-    std::vector<std::pair<std::string, std::vector<float>>> db;
-    std::vector<int> db_sample;
-    for (int i : train_index) {
-      if (auto h = ReadPclVfh(train[i].file)) {
-        db.emplace_back(train[i].objects[0].label, std::move(*h));
-        db_sample.push_back(i);
-      }
-    }
-    Tally t;
-    int n = 0;
-    for (size_t si = 0; si < test->size() && !db.empty(); ++si) {
-      const Sample& s = (*test)[si];
-      if (!s.single_object() || s.objects[0].distractor) continue;
-      auto q = ReadPclVfh(s.file);
-      if (!q) continue;
-      double best = std::numeric_limits<double>::infinity();
-      std::string pred = kMissed;
-      for (size_t j = 0; j < db.size(); ++j) {
-        if (flags.leave_one_out && db_sample[j] == static_cast<int>(si)) {
-          continue;
-        }
-        const double d = ChiSquare(*q, db[j].second);
-        if (d < best) {
-          best = d;
-          pred = db[j].first;
-        }
-      }
-      t.Add(s.objects[0].label, pred, holdout.count(s.objects[0].label) > 0,
-            false);
-      ++n;
-    }
-    if (n > 0) {
-      baseline = BaselineEntry{
-          "PCL tutorial: PCL's VFH (`*_vfh.pcd`), chi2, 1-NN", n,
-          t.accuracy(), t.mean_recognition(holdout)};
+// The report's figures of one setting's tally.
+ReportEntry EntryOf(const Tally& t, const std::set<std::string>& holdout) {
+  ReportEntry e;
+  e.accuracy = t.accuracy();
+  e.mean_recognition = t.mean_recognition(holdout);
+  e.known_accuracy = t.known_accuracy();
+  e.unknown_rate = t.unknown_rate();
+  e.known_total = t.known_total;
+  e.unknown_total = t.unknown_total;
+  e.distractor_total = t.distractor_total;
+  e.distractor_rejected = t.distractor_rejected;
+  e.latency_p50_ms = Quantile(t.latency_ms, 0.5);
+  e.latency_p95_ms = Quantile(t.latency_ms, 0.95);
+  e.server_p50_ms = Quantile(t.server_latency_ms, 0.5);
+  e.server_p95_ms = Quantile(t.server_latency_ms, 0.95);
+  e.confusion = t.confusion;
+  e.errors = t.errors;
+  // Expected calibration error over ten equal-width confidence bins.
+  e.reliability.assign(kReliabilityBins, ReliabilityBin{});
+  for (const auto& [conf, right] : t.confidences) {
+    const int b = std::clamp(static_cast<int>(conf * kReliabilityBins), 0,
+                             kReliabilityBins - 1);
+    ReliabilityBin& bin = e.reliability[b];
+    bin.confidence += conf;
+    bin.accuracy += right ? 1.0 : 0.0;
+    ++bin.count;
+  }
+  for (ReliabilityBin& bin : e.reliability) {
+    if (bin.count == 0) continue;
+    bin.confidence /= bin.count;
+    bin.accuracy /= bin.count;
+    e.ece += std::fabs(bin.accuracy - bin.confidence) * bin.count /
+             double(t.confidences.size());
+  }
+  return e;
+}
+
+// The report of the run: the split, the baselines, and an entry per
+// setting (its key "stages/metric"); the checks come later.
+Report BuildReport(const EvalFlags& flags, const EvalRun& run,
+                   const std::map<std::string, Tally>& tallies,
+                   const std::optional<BaselineEntry>& baseline,
+                   const std::vector<BaselineEntry>& plain_baselines) {
+  std::set<std::string> labels;
+  for (const Sample& s : run.test) {
+    for (const GroundTruth& gt : s.objects) {
+      if (!gt.distractor) labels.insert(gt.label);
     }
   }
-
-  // --- The plain baselines on the same split: PCL's VFH computed here, and
-  // a colour histogram, each chi2 1-NN (baselines.h).
-  std::vector<BaselineEntry> plain_baselines;
-  {
-    struct Kind {
-      const char* method;
-      const std::vector<float> BaselineFeatures::*field;
-    };
-    for (const Kind& kind :
-         {Kind{"PCL's VFH (pcl::VFHEstimation, 3 cm normals), chi2, 1-NN",
-               &BaselineFeatures::pcl_vfh},
-          Kind{"RGB histogram (16 bins per channel), chi2, 1-NN",
-               &BaselineFeatures::color}}) {
-      Tally t;
-      int n = 0;
-      for (size_t si = 0; si < test->size() && si < test_features.size(); ++si) {
-        const Sample& s = (*test)[si];
-        if (!s.single_object() || s.objects[0].distractor) continue;
-        const std::vector<float>& q = test_features[si].*kind.field;
-        if (q.empty()) continue;
-        double best = std::numeric_limits<double>::infinity();
-        std::string pred = kMissed;
-        for (size_t j = 0; j < train_features.size(); ++j) {
-          if (flags.leave_one_out && train_index[j] == static_cast<int>(si)) {
-            continue;
-          }
-          const std::vector<float>& m = train_features[j].*kind.field;
-          if (m.size() != q.size()) continue;
-          const double d = ChiSquare(q, m);
-          if (d < best) {
-            best = d;
-            pred = train[train_index[j]].objects[0].label;
-          }
-        }
-        t.Add(s.objects[0].label, pred, holdout.count(s.objects[0].label) > 0,
-              false);
-        ++n;
-      }
-      if (n > 0) {
-        plain_baselines.push_back(BaselineEntry{
-            kind.method, n, t.accuracy(), t.mean_recognition(holdout)});
-      }
-    }
-  }
-
-  // --- Report
   Report report;
   report.title = flags.title.empty() ? "mugshot evaluation" : flags.title;
   report.server = flags.server;
   report.train = flags.leave_one_out ? "(leave-one-view-out)" : flags.train_dir;
   report.test = flags.test_dir;
-  report.train_views = static_cast<int>(train_index.size());
-  report.test_samples = static_cast<int>(test->size());
-  report.unknown_enabled = unknown_on;
-  report.holdout.assign(holdout.begin(), holdout.end());
+  report.train_views = static_cast<int>(run.train_index.size());
+  report.test_samples = static_cast<int>(run.test.size());
+  report.unknown_enabled = run.unknown_on;
+  report.holdout.assign(run.holdout.begin(), run.holdout.end());
   report.matrix_metric = flags.matrix_metric;
   if (baseline) report.baselines.push_back(*baseline);
   report.baselines.insert(report.baselines.end(), plain_baselines.begin(),
                           plain_baselines.end());
-  report.stages = stages;
-  report.metrics = metrics;
+  report.stages = run.stages;
+  report.metrics = run.metrics;
   std::vector<std::string> cols(labels.begin(), labels.end());
-  for (const std::string& h : holdout) {
+  for (const std::string& h : run.holdout) {
     cols.erase(std::remove(cols.begin(), cols.end(), h), cols.end());
   }
   report.rows.assign(labels.begin(), labels.end());
@@ -775,94 +612,60 @@ int RunEval(const EvalFlags& flags) {
   report.columns.push_back(kUnknown);
   report.columns.push_back(kMissed);
   for (const auto& [key, t] : tallies) {
-    ReportEntry e;
-    e.accuracy = t.accuracy();
-    e.mean_recognition = t.mean_recognition(holdout);
-    e.known_accuracy = t.known_accuracy();
-    e.unknown_rate = t.unknown_rate();
-    e.known_total = t.known_total;
-    e.unknown_total = t.unknown_total;
-    e.distractor_total = t.distractor_total;
-    e.distractor_rejected = t.distractor_rejected;
-    e.latency_p50_ms = Quantile(t.latency_ms, 0.5);
-    e.latency_p95_ms = Quantile(t.latency_ms, 0.95);
-    e.server_p50_ms = Quantile(t.server_latency_ms, 0.5);
-    e.server_p95_ms = Quantile(t.server_latency_ms, 0.95);
-    e.confusion = t.confusion;
-    e.errors = t.errors;
-    // Expected calibration error over ten equal-width confidence bins.
-    e.reliability.assign(kReliabilityBins, ReliabilityBin{});
-    for (const auto& [conf, right] : t.confidences) {
-      const int b = std::clamp(static_cast<int>(conf * kReliabilityBins), 0,
-                               kReliabilityBins - 1);
-      ReliabilityBin& bin = e.reliability[b];
-      bin.confidence += conf;
-      bin.accuracy += right ? 1.0 : 0.0;
-      ++bin.count;
+    report.entries[key] = EntryOf(t, run.holdout);
+  }
+  return report;
+}
+
+}  // namespace
+
+int RunEval(const EvalFlags& flags) {
+  EvalRun run;
+  if (const int rc = ParseSweep(flags, &run); rc != kExitOk) return rc;
+  if (const int rc = LoadSplit(flags, &run); rc != kExitOk) return rc;
+
+  mc::ClientOptions copts = flags.client_options;
+  copts.timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(flags.timeout_s * 1000));
+  auto client = mc::Client::Create(flags.server, copts);
+
+  if (flags.reset) {
+    if (const int rc = DeleteEveryObject(flags, client.get()); rc != kExitOk) {
+      return rc;
     }
-    for (ReliabilityBin& bin : e.reliability) {
-      if (bin.count == 0) continue;
-      bin.confidence /= bin.count;
-      bin.accuracy /= bin.count;
-      e.ece += std::fabs(bin.accuracy - bin.confidence) * bin.count /
-               double(t.confidences.size());
-    }
-    report.entries[key] = std::move(e);
   }
 
-  // --- Checks
-  std::vector<CheckResult> results;
-  auto entry = [&](const std::string& st) -> const ReportEntry* {
-    auto it = report.entries.find(st + "/" + flags.matrix_metric);
-    return it == report.entries.end() ? nullptr : &it->second;
-  };
-  for (std::size_t ci = 0; ci < checks.size(); ++ci) {
-    const CheckSpec& spec = checks[ci];
-    CheckResult cr{flags.checks[ci], false, ""};
-    char buf[160];
-    if (spec.kind == CheckSpec::Kind::kOrder) {
-      const ReportEntry* a = entry("vfh");
-      const ReportEntry* b = entry("vfh+geometry");
-      const ReportEntry* d = entry("vfh+geometry+color");
-      if (!a || !b || !d) {
-        cr.detail = "needs all three stage settings";
-      } else {
-        cr.passed = a->mean_recognition < b->mean_recognition &&
-                    b->mean_recognition < d->mean_recognition;
-        std::snprintf(buf, sizeof(buf), "%.4f < %.4f < %.4f",
-                      a->mean_recognition, b->mean_recognition,
-                      d->mean_recognition);
-        cr.detail = buf;
-      }
-    } else if (spec.kind == CheckSpec::Kind::kBaseline) {
-      // The full meta-classifier must beat PCL's tutorial method.
-      const ReportEntry* d = entry("vfh+geometry+color");
-      if (!d || !baseline) {
-        cr.detail = !d ? "needs vfh+geometry+color" : "no PCL descriptors";
-      } else {
-        cr.passed = d->accuracy > baseline->accuracy;
-        std::snprintf(buf, sizeof(buf), "%.4f > %.4f (PCL tutorial)",
-                      d->accuracy, baseline->accuracy);
-        cr.detail = buf;
-      }
-    } else {
-      const bool rate = spec.subject == "unknown" || spec.subject == "known";
-      const ReportEntry* e = entry(rate ? "vfh+geometry+color" : spec.subject);
-      if (!e && rate) e = entry(stages.back());
-      if (!e) {
-        cr.detail = "setting not evaluated";
-      } else {
-        const double value = spec.subject == "unknown" ? e->unknown_rate
-                             : spec.subject == "known" ? e->known_accuracy
-                             : spec.mean               ? e->mean_recognition
-                                                       : e->accuracy;
-        cr.passed = value >= spec.bar;
-        std::snprintf(buf, sizeof(buf), "%.4f (bar %.4f)", value, spec.bar);
-        cr.detail = buf;
-      }
-    }
-    results.push_back(cr);
+  mc::PclAdapterOptions load_opts;
+  load_opts.color_encoding = mc::ColorEncoding::kPng;  // lossless for eval
+  load_opts.kind = flags.kind == "scene"     ? mc::CloudKind::kScene
+                   : flags.kind == "cluster" ? mc::CloudKind::kCluster
+                                             : mc::CloudKind::kAuto;
+  if (const int rc = Train(flags, load_opts, client.get(), &run);
+      rc != kExitOk) {
+    return rc;
   }
+
+  const std::vector<Setting> settings = Settings(flags, run);
+  std::map<std::string, Tally> tallies;
+  if (const int rc =
+          ClassifyAll(flags, load_opts, settings, client.get(), &run, &tallies);
+      rc != kExitOk) {
+    return rc;
+  }
+
+  // PCL's tutorial method on the same split, when PCL's descriptors are
+  // there (vfh-kitchen), and the plain baselines: PCL's VFH computed here
+  // and a colour histogram, each chi2 1-NN (baselines.h).
+  const std::optional<BaselineEntry> baseline = internal::PclTutorialBaseline(
+      run.train, run.train_index, run.test, run.holdout, flags.leave_one_out);
+  const std::vector<BaselineEntry> plain_baselines = internal::PlainBaselines(
+      run.train, run.train_index, run.train_features, run.test,
+      run.test_features, run.holdout, flags.leave_one_out);
+
+  Report report = BuildReport(flags, run, tallies, baseline, plain_baselines);
+  const std::vector<CheckResult> results =
+      internal::EvaluateChecks(run.checks, flags.checks, report,
+                               flags.matrix_metric, run.stages, baseline);
   for (const CheckResult& cr : results) {
     report.checks.push_back({cr.check, cr.passed, cr.detail});
   }
