@@ -212,9 +212,11 @@ std::string Fixed(double v, int digits) {
   return b;
 }
 
-}  // namespace
-
-int RunSegmentationEval(const EvalFlags& flags) {
+// Checks --test, --test-views and --check and creates the report folder;
+// *files: the frames to score, *report: the report folder or empty. Prints
+// the problem and returns kExitUsage.
+int PrepareSegmentationEval(const EvalFlags& flags,
+                            std::vector<fs::path>* files, fs::path* report) {
   if (flags.test_dir.empty()) {
     std::cerr << "mugshot: eval --segmentation: give --test DIR\n";
     return kExitUsage;
@@ -226,10 +228,8 @@ int RunSegmentationEval(const EvalFlags& flags) {
     std::cerr << "mugshot: eval: --test-views: " << e.what() << "\n";
     return kExitUsage;
   }
-  const bool baselines = flags.seg_baselines != "off";
-  const std::vector<fs::path> files =
-      FrameFiles(flags.test_dir, views ? &*views : nullptr);
-  if (files.empty()) {
+  *files = FrameFiles(flags.test_dir, views ? &*views : nullptr);
+  if (files->empty()) {
     std::cerr << "mugshot: eval: " << flags.test_dir
               << ": no .pcd frames (matching --test-views)\n";
     return kExitUsage;
@@ -244,102 +244,90 @@ int RunSegmentationEval(const EvalFlags& flags) {
       return kExitUsage;
     }
   }
-  fs::path report = flags.report_dir.empty() ? fs::path() : fs::path(flags.report_dir);
-  if (!report.empty()) {
+  *report = flags.report_dir.empty() ? fs::path() : fs::path(flags.report_dir);
+  if (!report->empty()) {
     std::error_code ec;
-    fs::create_directories(report / "frames", ec);
+    fs::create_directories(*report / "frames", ec);
     if (ec) {
-      std::cerr << "mugshot: eval: " << report.string() << ": " << ec.message() << "\n";
+      std::cerr << "mugshot: eval: " << report->string() << ": " << ec.message() << "\n";
       return kExitUsage;
     }
   }
+  return kExitOk;
+}
 
-  mc::ClientOptions copts = flags.client_options;
-  copts.timeout = std::chrono::milliseconds(
-      static_cast<int64_t>(flags.timeout_s * 1000));
-  auto client = mc::Client::Create(flags.server, copts);
+// Segments one frame through the server and each PCL segmenter, scores
+// them into *server and *pcl (kSegBaselines' order), draws the frame's
+// picture into report/frames when report is not empty, and prints a line.
+// kExitUsage for an unreadable frame, kExitServer when the server fails.
+int SegmentFrame(const fs::path& file, const fs::path& report,
+                 mc::Client* client, MethodTally* server,
+                 std::vector<MethodTally>* pcl) {
+  std::string error;
+  auto frame = LoadLabelledFrame(file, &error);
+  if (!frame) {
+    std::cerr << "mugshot: eval: " << file.string() << ": " << error << "\n";
+    return kExitUsage;
+  }
+  mc::PclAdapterOptions load;
+  load.kind = mc::CloudKind::kScene;
+  auto cloud = LoadCloudFile(file.string(), load);
+  if (!cloud.ok()) {
+    std::cerr << "mugshot: eval: " << file.string() << ": "
+              << cloud.status().message() << "\n";
+    return kExitUsage;
+  }
+  mc::ClassifyOptions o;
+  o.include_indices = true;
+  o.max_objects = kMaxObjects;
+  o.stages = mc::Stages::kVfh;
+  o.disable_unknown = true;
+  auto r = client->Classify(*cloud, o);
+  if (!r.ok()) {
+    std::cerr << "mugshot: eval: " << file.string() << ": "
+              << r.status().ToString() << "\n";
+    if (r.status().code() == StatusCode::kFailedPrecondition) {
+      std::cerr << "mugshot: eval: --segmentation classifies through the "
+                   "server: add a view of any object first\n";
+    }
+    return kExitServer;
+  }
+  std::vector<std::vector<int>> segments;
+  for (const mc::ObjectResult& obj : r->objects) {
+    segments.emplace_back(obj.indices.begin(), obj.indices.end());
+  }
+  const FrameScore score = ScoreSegmentation(frame->truth, segments);
+  const std::string name = file.filename().string();
+  server->Add(name, score, r->timings.segmentation_ms);
+  if (!report.empty()) {
+    const std::string pic =
+        (report / "frames" / (file.stem().string() + ".png")).string();
+    Status st = WriteFramePicture(pic, *frame, segments, score);
+    if (!st.ok()) std::cerr << "mugshot: eval: " << pic << ": " << st.message() << "\n";
+  }
+  std::string line = name + ": mugshotd " + std::to_string(score.covered()) +
+                     "/" + std::to_string(score.objects.size()) + " IoU " +
+                     Fixed(score.mean_iou(), 2);
+  for (std::size_t b = 0; b < pcl->size(); ++b) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto segs = SegmentWithPcl(kSegBaselines[b], frame->points);
+    const double ms = std::chrono::duration<double, std::milli>(
+                          std::chrono::steady_clock::now() - t0).count();
+    const FrameScore s = ScoreSegmentation(frame->truth, segs);
+    (*pcl)[b].Add(name, s, ms);
+    line += "; " + std::to_string(s.covered()) + " IoU " + Fixed(s.mean_iou(), 2);
+  }
+  std::cerr << line << "\n";
+  return kExitOk;
+}
 
-  MethodTally server;
-  server.name = "mugshotd";
-  std::vector<MethodTally> pcl;
-  if (baselines) {
-    for (SegBaseline b : kSegBaselines) {
-      pcl.emplace_back();
-      pcl.back().name = SegBaselineName(b);
-    }
-  }
-  std::cerr << "eval: segmenting " << files.size() << " frames\n";
-  for (const fs::path& file : files) {
-    std::string error;
-    auto frame = LoadLabelledFrame(file, &error);
-    if (!frame) {
-      std::cerr << "mugshot: eval: " << file.string() << ": " << error << "\n";
-      return kExitUsage;
-    }
-    mc::PclAdapterOptions load;
-    load.kind = mc::CloudKind::kScene;
-    auto cloud = LoadCloudFile(file.string(), load);
-    if (!cloud.ok()) {
-      std::cerr << "mugshot: eval: " << file.string() << ": "
-                << cloud.status().message() << "\n";
-      return kExitUsage;
-    }
-    mc::ClassifyOptions o;
-    o.include_indices = true;
-    o.max_objects = kMaxObjects;
-    o.stages = mc::Stages::kVfh;
-    o.disable_unknown = true;
-    auto r = client->Classify(*cloud, o);
-    if (!r.ok()) {
-      std::cerr << "mugshot: eval: " << file.string() << ": "
-                << r.status().ToString() << "\n";
-      if (r.status().code() == StatusCode::kFailedPrecondition) {
-        std::cerr << "mugshot: eval: --segmentation classifies through the "
-                     "server: add a view of any object first\n";
-      }
-      return kExitServer;
-    }
-    std::vector<std::vector<int>> segments;
-    for (const mc::ObjectResult& obj : r->objects) {
-      segments.emplace_back(obj.indices.begin(), obj.indices.end());
-    }
-    const FrameScore score = ScoreSegmentation(frame->truth, segments);
-    const std::string name = file.filename().string();
-    server.Add(name, score, r->timings.segmentation_ms);
-    if (!report.empty()) {
-      const std::string pic =
-          (report / "frames" / (file.stem().string() + ".png")).string();
-      Status st = WriteFramePicture(pic, *frame, segments, score);
-      if (!st.ok()) std::cerr << "mugshot: eval: " << pic << ": " << st.message() << "\n";
-    }
-    std::string line = name + ": mugshotd " + std::to_string(score.covered()) +
-                       "/" + std::to_string(score.objects.size()) + " IoU " +
-                       Fixed(score.mean_iou(), 2);
-    for (std::size_t b = 0; b < pcl.size(); ++b) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const auto segs = SegmentWithPcl(kSegBaselines[b], frame->points);
-      const double ms = std::chrono::duration<double, std::milli>(
-                            std::chrono::steady_clock::now() - t0).count();
-      const FrameScore s = ScoreSegmentation(frame->truth, segs);
-      pcl[b].Add(name, s, ms);
-      line += "; " + std::to_string(s.covered()) + " IoU " + Fixed(s.mean_iou(), 2);
-    }
-    std::cerr << line << "\n";
-  }
-
-  // --- Report
-  std::vector<const MethodTally*> all{&server};
-  for (const MethodTally& t : pcl) all.push_back(&t);
-  const MethodTally* best = nullptr;
-  for (const MethodTally& t : pcl) {
-    if (!best || t.coverage() > best->coverage() ||
-        (t.coverage() == best->coverage() && t.mean_iou() > best->mean_iou())) {
-      best = &t;
-    }
-  }
+// report.md: the method table, then a row per frame of the server's.
+std::string SegmentationMarkdown(const EvalFlags& flags, std::size_t frames,
+                                 const std::vector<const MethodTally*>& all,
+                                 const MethodTally& server) {
   std::ostringstream md;
   md << "# " << (flags.title.empty() ? "Segmentation" : flags.title) << "\n\n";
-  md << files.size() << " labelled frames from `" << flags.test_dir << "`";
+  md << frames << " labelled frames from `" << flags.test_dir << "`";
   if (!flags.test_views.empty()) md << " matching `" << flags.test_views << "`";
   md << ". Every ground-truth object is scored by its best overlap (IoU) "
         "with a returned segment; it is covered at IoU >= "
@@ -376,9 +364,15 @@ int RunSegmentationEval(const EvalFlags& flags) {
        << Fixed(n ? iou / n : 0, 3) << " | " << ov << " | " << un
        << " | [png](frames/" << fs::path(file).stem().string() << ".png) |\n";
   }
+  return md.str();
+}
 
+// Judges each --check (already parsed by PrepareSegmentationEval) against
+// the server's tally and the best PCL segmenter (nullptr: none ran), prints
+// the verdicts and sets *failed when one is missed.
+json JudgeSegmentationChecks(const EvalFlags& flags, const MethodTally& server,
+                             const MethodTally* best, bool* failed) {
   json checks = json::array();
-  bool failed = false;
   for (const std::string& c : flags.checks) {
     bool ok = false;
     std::string detail;
@@ -396,11 +390,59 @@ int RunSegmentationEval(const EvalFlags& flags) {
       ok = v >= bar;
       detail = Fixed(v, 4);
     }
-    failed = failed || !ok;
+    *failed = *failed || !ok;
     checks.push_back({{"check", c}, {"passed", ok}, {"detail", detail}});
     std::cerr << "check " << c << ": " << (ok ? "ok" : "FAILED") << " ("
               << detail << ")\n";
   }
+  return checks;
+}
+
+}  // namespace
+
+int RunSegmentationEval(const EvalFlags& flags) {
+  std::vector<fs::path> files;
+  fs::path report;
+  if (const int rc = PrepareSegmentationEval(flags, &files, &report);
+      rc != kExitOk) {
+    return rc;
+  }
+  const bool baselines = flags.seg_baselines != "off";
+
+  mc::ClientOptions copts = flags.client_options;
+  copts.timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(flags.timeout_s * 1000));
+  auto client = mc::Client::Create(flags.server, copts);
+
+  MethodTally server;
+  server.name = "mugshotd";
+  std::vector<MethodTally> pcl;
+  if (baselines) {
+    for (SegBaseline b : kSegBaselines) {
+      pcl.emplace_back();
+      pcl.back().name = SegBaselineName(b);
+    }
+  }
+  std::cerr << "eval: segmenting " << files.size() << " frames\n";
+  for (const fs::path& file : files) {
+    const int rc = SegmentFrame(file, report, client.get(), &server, &pcl);
+    if (rc != kExitOk) return rc;
+  }
+
+  // --- Report
+  std::vector<const MethodTally*> all{&server};
+  for (const MethodTally& t : pcl) all.push_back(&t);
+  const MethodTally* best = nullptr;
+  for (const MethodTally& t : pcl) {
+    if (!best || t.coverage() > best->coverage() ||
+        (t.coverage() == best->coverage() && t.mean_iou() > best->mean_iou())) {
+      best = &t;
+    }
+  }
+  const std::string md_text =
+      SegmentationMarkdown(flags, files.size(), all, server);
+  bool failed = false;
+  const json checks = JudgeSegmentationChecks(flags, server, best, &failed);
   json out;
   out["frames"] = files.size();
   out["server"] = server.Summary();
@@ -413,11 +455,10 @@ int RunSegmentationEval(const EvalFlags& flags) {
   }
   out["checks"] = checks;
   if (!report.empty()) {
-    std::ofstream(report / "report.md") << md.str();
+    std::ofstream(report / "report.md") << md_text;
     std::ofstream(report / "report.json") << out.dump(2) << "\n";
   }
-  std::cout << md.str().substr(0, md.str().find("\n## Frames"));
-  (void)kExitOk;
+  std::cout << md_text.substr(0, md_text.find("\n## Frames"));
   return failed ? kExitCheck : kExitOk;
 }
 
