@@ -1,3 +1,5 @@
+// The report of `mugshot eval` (report.h): markdown, SVG heatmaps and
+// reliability diagrams, and report.json.
 #include "report.h"
 
 #include <nlohmann/json.hpp>
@@ -6,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <ostream>
 #include <set>
 #include <sstream>
 
@@ -56,6 +59,54 @@ double RowShare(const ReportEntry& e, const std::string& row,
   for (const auto& [c, n] : r->second) total += n;
   auto c = r->second.find(col);
   return total && c != r->second.end() ? double(c->second) / total : 0.0;
+}
+
+// The confusion matrix of one stage setting (entry e, of the matrix
+// metric), its distractors and its reliability table.
+void RenderConfusionSection(std::ostream& md, const Report& r,
+                            const std::string& st, const ReportEntry& e,
+                            bool with_images) {
+  md << "\n## Confusion matrix: " << st << " (" << r.matrix_metric
+     << "), % of each true object\n\n";
+  if (with_images) md << "![" << st << "](" << SvgName(st) << ")\n\n";
+  md << "| truth \\ predicted |";
+  for (const auto& c : r.columns) md << " " << c << " |";
+  md << "\n|---|";
+  for (size_t i = 0; i < r.columns.size(); ++i) md << "---|";
+  md << "\n";
+  for (const auto& row : r.rows) {
+    md << "| **" << row << "** |";
+    for (const auto& c : r.columns) {
+      const double v = RowShare(e, row, c);
+      md << " " << (v == 0 ? std::string("") : Fixed(100 * v, 1)) << " |";
+    }
+    md << "\n";
+  }
+  if (e.distractor_total) {
+    md << "\nDistractors rejected (unknown or not segmented): "
+       << e.distractor_rejected << "/" << e.distractor_total << "\n";
+  }
+  int returned = 0;
+  for (const ReliabilityBin& b : e.reliability) returned += b.count;
+  if (returned > 0) {
+    md << "\nConfidence calibration: expected calibration error (ECE) "
+       << Fixed(e.ece, 3) << " over " << returned
+       << " returned labels (10 equal-width bins).\n\n";
+    if (with_images) {
+      md << "![reliability " << st << "](" << SvgName(st, "reliability")
+         << ")\n\n";
+    }
+    md << "| confidence | labels | mean confidence | right |\n";
+    md << "|---|---|---|---|\n";
+    for (size_t b = 0; b < e.reliability.size(); ++b) {
+      const ReliabilityBin& bin = e.reliability[b];
+      if (bin.count == 0) continue;
+      md << "| " << Fixed(double(b) / e.reliability.size(), 1) << "-"
+         << Fixed(double(b + 1) / e.reliability.size(), 1) << " | "
+         << bin.count << " | " << Fixed(bin.confidence, 3) << " | "
+         << Pct(bin.accuracy) << " |\n";
+    }
+  }
 }
 
 }  // namespace
@@ -132,48 +183,7 @@ std::string RenderMarkdown(const Report& r, bool with_images) {
   for (const auto& st : r.stages) {
     auto it = r.entries.find(st + "/" + r.matrix_metric);
     if (it == r.entries.end()) continue;
-    const ReportEntry& e = it->second;
-    md << "\n## Confusion matrix: " << st << " (" << r.matrix_metric
-       << "), % of each true object\n\n";
-    if (with_images) md << "![" << st << "](" << SvgName(st) << ")\n\n";
-    md << "| truth \\ predicted |";
-    for (const auto& c : r.columns) md << " " << c << " |";
-    md << "\n|---|";
-    for (size_t i = 0; i < r.columns.size(); ++i) md << "---|";
-    md << "\n";
-    for (const auto& row : r.rows) {
-      md << "| **" << row << "** |";
-      for (const auto& c : r.columns) {
-        const double v = RowShare(e, row, c);
-        md << " " << (v == 0 ? std::string("") : Fixed(100 * v, 1)) << " |";
-      }
-      md << "\n";
-    }
-    if (e.distractor_total) {
-      md << "\nDistractors rejected (unknown or not segmented): "
-         << e.distractor_rejected << "/" << e.distractor_total << "\n";
-    }
-    int returned = 0;
-    for (const ReliabilityBin& b : e.reliability) returned += b.count;
-    if (returned > 0) {
-      md << "\nConfidence calibration: expected calibration error (ECE) "
-         << Fixed(e.ece, 3) << " over " << returned
-         << " returned labels (10 equal-width bins).\n\n";
-      if (with_images) {
-        md << "![reliability " << st << "](" << SvgName(st, "reliability")
-           << ")\n\n";
-      }
-      md << "| confidence | labels | mean confidence | right |\n";
-      md << "|---|---|---|---|\n";
-      for (size_t b = 0; b < e.reliability.size(); ++b) {
-        const ReliabilityBin& bin = e.reliability[b];
-        if (bin.count == 0) continue;
-        md << "| " << Fixed(double(b) / e.reliability.size(), 1) << "-"
-           << Fixed(double(b + 1) / e.reliability.size(), 1) << " | "
-           << bin.count << " | " << Fixed(bin.confidence, 3) << " | "
-           << Pct(bin.accuracy) << " |\n";
-      }
-    }
+    RenderConfusionSection(md, r, st, it->second, with_images);
   }
   // The errors of the full meta-classifier (the last stage setting), so a
   // reader can open the frames; every setting's list is in report.json.
