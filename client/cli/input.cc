@@ -147,22 +147,12 @@ bool HeaderLines(const std::string& head, const std::string& last,
   return false;
 }
 
-Status CheckPcdHeader(const std::string& path) {
-  uint64_t file_size = 0;
-  const std::string head = ReadPrefix(path, &file_size);
-  std::vector<std::vector<std::string>> lines;
-  size_t body = 0;
-  static const std::vector<std::string> kKeys = {
-      "VERSION", "FIELDS", "COLUMNS", "SIZE",   "TYPE",
-      "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS", "DATA"};
-  if (!HeaderLines(head, "DATA", kKeys, /*pcd=*/true, &lines, &body)) {
-    return InvalidArgumentError(
-        "not a PCD file (header has an unknown line or no DATA line)");
-  }
-  // PCL keeps parsing header keywords after DATA (until a line it does not
-  // know), so a body that starts like "COLUMNS..." empties the fields and
-  // crashes the reader. Refuse a body whose first non-empty, non-comment
-  // line PCL would take for a header line (its keywords match by prefix).
+// PCL keeps parsing header keywords after DATA (until a line it does not
+// know), so a body that starts like "COLUMNS..." empties the fields and
+// crashes the reader. Refuses a body whose first non-empty, non-comment
+// line PCL would take for a header line (its keywords match by prefix).
+// head: the file's prefix (ReadPrefix), body: the offset after DATA.
+Status CheckPcdBodyStart(const std::string& head, size_t body) {
   for (size_t pos = body;;) {
     if (pos >= head.size()) {
       if (head.size() == kMaxHeaderBytes) {
@@ -193,12 +183,30 @@ Status CheckPcdHeader(const std::string& path) {
     }
     break;
   }
-  std::vector<uint64_t> sizes, counts;
-  std::vector<std::string> types;
-  size_t fields = 0;
-  uint64_t width = 0, height = 1, points = 0;
-  bool have_width = false, have_points = false;
-  std::string data;
+  return OkStatus();
+}
+
+// The values of a PCD header's lines, as CheckPcdHeader checks them.
+struct PcdHeader {
+  std::vector<uint64_t> sizes, counts;         // SIZE and COUNT, per field
+  std::vector<std::string> types;              // TYPE, per field
+  size_t fields = 0;                           // FIELDS (or COLUMNS) count
+  uint64_t width = 0, height = 1, points = 0;  // WIDTH, HEIGHT, POINTS
+  bool have_width = false, have_points = false;  // WIDTH, POINTS given
+  std::string data;  // DATA: ascii, binary or binary_compressed
+};
+
+// Reads the tokenized header lines into *h; refuses a SIZE or COUNT value
+// outside 1-65535 and a WIDTH, HEIGHT or POINTS that is not one count.
+Status ReadPcdHeader(const std::vector<std::vector<std::string>>& lines,
+                     PcdHeader* h) {
+  std::vector<uint64_t>& sizes = h->sizes;
+  std::vector<uint64_t>& counts = h->counts;
+  std::vector<std::string>& types = h->types;
+  size_t& fields = h->fields;
+  uint64_t &width = h->width, &height = h->height, &points = h->points;
+  bool &have_width = h->have_width, &have_points = h->have_points;
+  std::string& data = h->data;
   for (const auto& t : lines) {
     const std::string& key = t[0];
     if (key == "FIELDS" || key == "COLUMNS") {
@@ -226,6 +234,34 @@ Status CheckPcdHeader(const std::string& path) {
       data = t.size() == 2 ? t[1] : "";
     }
   }
+  return OkStatus();
+}
+
+Status CheckPcdHeader(const std::string& path) {
+  uint64_t file_size = 0;
+  const std::string head = ReadPrefix(path, &file_size);
+  std::vector<std::vector<std::string>> lines;
+  size_t body = 0;
+  static const std::vector<std::string> kKeys = {
+      "VERSION", "FIELDS", "COLUMNS", "SIZE",   "TYPE",
+      "COUNT",   "WIDTH",  "HEIGHT",  "VIEWPOINT", "POINTS", "DATA"};
+  if (!HeaderLines(head, "DATA", kKeys, /*pcd=*/true, &lines, &body)) {
+    return InvalidArgumentError(
+        "not a PCD file (header has an unknown line or no DATA line)");
+  }
+  // PCL keeps parsing header keywords after DATA (until a line it does not
+  // know), so a body that starts like "COLUMNS..." empties the fields and
+  // crashes the reader.
+  if (Status st = CheckPcdBodyStart(head, body); !st.ok()) return st;
+  PcdHeader hdr;
+  if (Status st = ReadPcdHeader(lines, &hdr); !st.ok()) return st;
+  const std::vector<uint64_t>& sizes = hdr.sizes;
+  const std::vector<uint64_t>& counts = hdr.counts;
+  const std::vector<std::string>& types = hdr.types;
+  const size_t fields = hdr.fields;
+  const uint64_t width = hdr.width, height = hdr.height, points = hdr.points;
+  const bool have_width = hdr.have_width, have_points = hdr.have_points;
+  const std::string& data = hdr.data;
   if (fields == 0) return InvalidArgumentError("PCD header: no FIELDS");
   if (sizes.size() != fields || (!counts.empty() && counts.size() != fields)) {
     return InvalidArgumentError("PCD header: SIZE/COUNT do not match FIELDS");
@@ -279,7 +315,7 @@ Status CheckPcdHeader(const std::string& path) {
     // PCL allocates the body's declared raw size before it compares it with
     // the header's points, so the sizes are checked whenever a body is
     // there, even for a header of no points (HEIGHT 0 with a 4 GB "raw"
-    // size was a fuzzer's out-of-memory).
+    // size would allocate 4 GB).
     const bool sized = have >= 8 && head.size() >= body + 8;
     if (!sized && n != 0) {
       return InvalidArgumentError("PCD file: compressed body truncated");
@@ -312,29 +348,15 @@ int PlyTypeSize(const std::string& t) {
   return 0;
 }
 
-Status CheckPlyHeader(const std::string& path) {
-  uint64_t file_size = 0;
-  const std::string head = ReadPrefix(path, &file_size);
-  std::vector<std::vector<std::string>> lines;
-  std::vector<std::string> raw;
-  size_t body = 0;
-  if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
-    return InvalidArgumentError("not a PLY file (no 'ply' magic)");
-  }
-  static const std::vector<std::string> kKeys = {
-      "ply", "format", "element", "property", "obj_info", "end_header"};
-  if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body,
-                   &raw)) {
-    return InvalidArgumentError(
-        "not a PLY file (header has an unknown line or no end_header)");
-  }
-  for (size_t i = 1; i < lines.size(); ++i) {
-    if (lines[i][0] == "ply") return InvalidArgumentError("PLY header: bad line");
-  }
-  // The raw lines: PCL's obj_info handler splits them itself, on runs of
-  // ' ' and '\t' (boost::split), reads the values with atoi, and asserts
-  // that the first token is "obj_info", which fails on an indented line.
-  uint64_t cols = 0, rows = 0;  // obj_info num_cols / num_rows; 0 = not given
+// The raw lines: PCL's obj_info handler splits them itself, on runs of
+// ' ' and '\t' (boost::split), reads the values with atoi, and asserts
+// that the first token is "obj_info", which fails on an indented line.
+// Sets *cols and *rows from obj_info num_cols / num_rows (left as they are
+// when not given).
+Status ReadPlyObjInfo(const std::vector<std::string>& raw, uint64_t* cols_out,
+                      uint64_t* rows_out) {
+  uint64_t& cols = *cols_out;
+  uint64_t& rows = *rows_out;
   for (std::string line : raw) {
     if (!line.empty() && line.back() == '\r') {
       line.pop_back();  // atoi stops there
@@ -354,22 +376,71 @@ Status CheckPlyHeader(const std::string& path) {
     }
     (st[1] == "num_cols" ? cols : rows) = v;
   }
+  return OkStatus();
+}
+
+// PCL's colour handling of uchar vertex properties: red appends the rgb
+// field, blue writes it and moves on, alpha renames it to rgba. Anything
+// but red, green, blue[, alpha] in that order writes past a point. The
+// enumerators are in that order: the check below relies on it.
+enum class PlyColour { kNone, kRed, kGreen, kBlue, kAlpha };
+
+// Steps *colour by one vertex property line t (list: a list property):
+// refuses a colour property out of the order above.
+Status NextPlyColour(const std::vector<std::string>& t, bool list,
+                     PlyColour* colour_io) {
+  PlyColour& colour = *colour_io;
+  // Any other property may not come between red and blue; each colour
+  // property must follow the one before it in the enum.
+  const std::string& n = t.back();
+  PlyColour next = PlyColour::kNone;
+  if (!list && (t[1] == "uchar" || t[1] == "uint8")) {
+    if (n == "red" || n == "diffuse_red") next = PlyColour::kRed;
+    if (n == "green" || n == "diffuse_green") next = PlyColour::kGreen;
+    if (n == "blue" || n == "diffuse_blue") next = PlyColour::kBlue;
+    if (n == "alpha") next = PlyColour::kAlpha;
+  }
+  const bool in_order =
+      next == PlyColour::kNone
+          ? colour != PlyColour::kRed && colour != PlyColour::kGreen
+          : static_cast<int>(colour) == static_cast<int>(next) - 1;
+  if (!in_order) {
+    return InvalidArgumentError(
+        "PLY header: vertex colour must be uchar red, green, blue "
+        "[, alpha] in that order, once ('" +
+        n + "' is out of place)");
+  }
+  if (next != PlyColour::kNone) colour = next;
+  return OkStatus();
+}
+
+Status CheckPlyHeader(const std::string& path) {
+  uint64_t file_size = 0;
+  const std::string head = ReadPrefix(path, &file_size);
+  std::vector<std::vector<std::string>> lines;
+  std::vector<std::string> raw;
+  size_t body = 0;
+  if (head.compare(0, 4, "ply\n") != 0 && head.compare(0, 5, "ply\r\n") != 0) {
+    return InvalidArgumentError("not a PLY file (no 'ply' magic)");
+  }
+  static const std::vector<std::string> kKeys = {
+      "ply", "format", "element", "property", "obj_info", "end_header"};
+  if (!HeaderLines(head, "end_header", kKeys, /*pcd=*/false, &lines, &body,
+                   &raw)) {
+    return InvalidArgumentError(
+        "not a PLY file (header has an unknown line or no end_header)");
+  }
+  for (size_t i = 1; i < lines.size(); ++i) {
+    if (lines[i][0] == "ply") return InvalidArgumentError("PLY header: bad line");
+  }
+  uint64_t cols = 0, rows = 0;  // obj_info num_cols / num_rows; 0 = not given
+  if (Status st = ReadPlyObjInfo(raw, &cols, &rows); !st.ok()) return st;
   bool ascii = false, have_format = false;
   uint64_t need = 0, count = 0, record = 0;
   bool in_element = false, vertex = false;
   int vertex_elements = 0;
   uint64_t vertex_count = 0;
-  // PCL's colour handling of uchar vertex properties: red appends the rgb
-  // field, blue writes it and moves on, alpha renames it to rgba. Anything
-  // but red, green, blue[, alpha] in that order writes past a point. The
-  // enumerators are in that order: the check below relies on it.
-  enum class Colour {
-    kNone,
-    kRed,
-    kGreen,
-    kBlue,
-    kAlpha
-  } colour = Colour::kNone;
+  PlyColour colour = PlyColour::kNone;
   auto close_element = [&]() -> bool {
     if (in_element) {
       if (record != 0 && count > (kMaxFileBytes * 8) / record) return false;
@@ -423,34 +494,14 @@ Status CheckPlyHeader(const std::string& path) {
         return InvalidArgumentError("PLY header: unknown property type");
       }
       if (vertex) {
-        // Any other property may not come between red and blue; each colour
-        // property must follow the one before it in the enum.
-        const std::string& n = t.back();
-        Colour next = Colour::kNone;
-        if (!list && (t[1] == "uchar" || t[1] == "uint8")) {
-          if (n == "red" || n == "diffuse_red") next = Colour::kRed;
-          if (n == "green" || n == "diffuse_green") next = Colour::kGreen;
-          if (n == "blue" || n == "diffuse_blue") next = Colour::kBlue;
-          if (n == "alpha") next = Colour::kAlpha;
-        }
-        const bool in_order =
-            next == Colour::kNone
-                ? colour != Colour::kRed && colour != Colour::kGreen
-                : static_cast<int>(colour) == static_cast<int>(next) - 1;
-        if (!in_order) {
-          return InvalidArgumentError(
-              "PLY header: vertex colour must be uchar red, green, blue "
-              "[, alpha] in that order, once ('" +
-              n + "' is out of place)");
-        }
-        if (next != Colour::kNone) colour = next;
+        if (Status st = NextPlyColour(t, list, &colour); !st.ok()) return st;
       }
       // ASCII: a digit and a separator; binary: the scalar or list count.
       record += ascii ? 2 : static_cast<uint64_t>(size);
     }
   }
   if (!have_format) return InvalidArgumentError("PLY header: no format");
-  if (colour == Colour::kRed || colour == Colour::kGreen) {
+  if (colour == PlyColour::kRed || colour == PlyColour::kGreen) {
     return InvalidArgumentError("PLY header: vertex colour has no blue");
   }
   // PCL sizes the cloud by num_cols x num_rows when both are given (one
