@@ -1,4 +1,7 @@
-// mugshot - command-line client of mugshotd.
+// mugshot - command-line client of mugshotd. This file holds the global
+// flags, the reading of their TLS and token files, and the table of
+// subcommands; each subcommand is a Make*Command in its own file
+// (command.h).
 //
 // Exit codes: 0 success; 1 the server failed or refused a request (including
 // "not found" and "server down"); 2 usage error (bad flags, an unreadable or
