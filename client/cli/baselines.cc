@@ -1,3 +1,5 @@
+// The plain recognisers of `mugshot eval` (baselines.h): PCL's VFH on PCL's
+// normals, the colour histogram, and their chi2 distance.
 #include "baselines.h"
 
 #include <pcl/features/normal_3d.h>

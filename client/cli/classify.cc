@@ -35,8 +35,11 @@ using internal::LoadInput;
 using internal::PrintError;
 using internal::PrintServerError;
 
+// [x, y, z] in metres, each as J.
 json Vec(const mc::Vec3& v) { return json::array({J(v.x), J(v.y), J(v.z)}); }
 
+// One recognised object of a --json line: its label, geometry, boxes and
+// candidates ("unknown_reason" only when it has one).
 json ObjectJson(const mc::ObjectResult& o) {
   json candidates = json::array();
   for (const mc::Candidate& c : o.candidates) {
@@ -86,6 +89,7 @@ struct ClassifyFlags {
   std::string label_dir;
 };
 
+// The table classify prints without --json: one row per object.
 void PrintClassifyTable(const std::string& file, const mc::ClassifyResult& r) {
   std::printf("%s: %zu object%s%s, %.1f ms\n", file.c_str(), r.objects.size(),
               r.objects.size() == 1 ? "" : "s", r.plane ? " on a plane" : "",

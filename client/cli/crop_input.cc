@@ -1,3 +1,4 @@
+// Reading an object crop of the Washington RGB-D layout (crop_input.h).
 #include "crop_input.h"
 
 #include <algorithm>

@@ -1,3 +1,5 @@
+// Reading and writing the CLI's image files with libpng, libtiff and
+// turbojpeg (image_io.h).
 #include "image_io.h"
 
 #include <png.h>

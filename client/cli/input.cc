@@ -1,3 +1,5 @@
+// Reading the CLI's inputs (input.h), with the guards that check a PCD or
+// PLY header before PCL reads the file and the blob before it is converted.
 #include "input.h"
 
 #include "crop_input.h"

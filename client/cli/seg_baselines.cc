@@ -1,3 +1,5 @@
+// PCL's segmenters run beside the server by `mugshot eval --segmentation`
+// (seg_baselines.h).
 #include "seg_baselines.h"
 
 #include <pcl/filters/voxel_grid.h>

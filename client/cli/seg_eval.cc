@@ -1,3 +1,5 @@
+// `mugshot eval --segmentation` (seg_eval.h): labelled frames through the
+// server and PCL's segmenters, scored, drawn and reported, pass by pass.
 #include "seg_eval.h"
 
 #include <pcl/PCLPointCloud2.h>

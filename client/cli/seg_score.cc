@@ -1,3 +1,4 @@
+// Scoring a segmentation against per-point ground truth (seg_score.h).
 #include "seg_score.h"
 
 #include <algorithm>
