@@ -104,23 +104,19 @@ const char* StagesName(Stages s) {
   return "vfh+geometry+color";
 }
 
-bool ParseStages(const std::string& name, Stages* out) {
+std::optional<Stages> ParseStages(std::string_view name) {
   std::string lower(name);
   std::transform(lower.begin(), lower.end(), lower.begin(),
                  [](unsigned char c) { return std::tolower(c); });
-  Stages s;
   if (lower == "vfh") {
-    s = Stages::kVfh;
+    return Stages::kVfh;
   } else if (lower == "vfh+geometry" || lower == "vfh+geo") {
-    s = Stages::kVfhGeometry;
+    return Stages::kVfhGeometry;
   } else if (lower == "vfh+geometry+color" || lower == "vfh+geometry+colour" ||
              lower == "vfh+geo+color" || lower == "all") {
-    s = Stages::kVfhGeometryColor;
-  } else {
-    return false;
+    return Stages::kVfhGeometryColor;
   }
-  if (out != nullptr) *out = s;
-  return true;
+  return std::nullopt;
 }
 
 namespace internal {

@@ -129,13 +129,11 @@ double Accuracy(const ModelSet& set, Generator* gen, Stages stages,
 TEST(ClassifierTest, StagesNamesRoundTrip) {
   for (Stages s :
        {Stages::kVfh, Stages::kVfhGeometry, Stages::kVfhGeometryColor}) {
-    Stages parsed = Stages::kVfh;
-    ASSERT_TRUE(ParseStages(StagesName(s), &parsed));
-    EXPECT_EQ(parsed, s);
+    EXPECT_EQ(ParseStages(StagesName(s)), s);
   }
   EXPECT_STREQ(StagesName(Stages::kVfhGeometry), "vfh+geometry");
-  Stages unused;
-  EXPECT_FALSE(ParseStages("geometry", &unused));
+  EXPECT_EQ(ParseStages("ALL"), Stages::kVfhGeometryColor);
+  EXPECT_EQ(ParseStages("geometry"), std::nullopt);
 }
 
 TEST(ClassifierTest, EachStageResolvesTheConfusionItWasBuiltFor) {

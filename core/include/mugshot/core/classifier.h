@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -16,7 +17,10 @@ namespace mugshot {
 enum class Stages { kVfh, kVfhGeometry, kVfhGeometryColor };
 // "vfh", "vfh+geometry", "vfh+geometry+color".
 const char* StagesName(Stages s);
-bool ParseStages(const std::string& name, Stages* out);
+// The inverse of StagesName, case-insensitive, also accepting "vfh+geo",
+// "vfh+geo+color", "vfh+geometry+colour" and "all"; nullopt for anything
+// else (the same shape as ParseMetric).
+std::optional<Stages> ParseStages(std::string_view name);
 
 inline constexpr const char* kUnknownLabel = "unknown";
 
