@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "golden.h"
+#include "expect_same_view.h"
+#include "golden/v1_views.h"
 #include "mugshot/db/database.h"
 
 namespace mugshot::db {
@@ -18,45 +20,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The view make_v1_release.cc stored for `seed`, field by field.
-StoredView MakeV1View(const char* object, int seed) {
-  StoredView v;
-  v.object = object;
-  v.descriptor.vfh.assign(kVfhBins, 0.0f);
-  for (int i = 0; i < kVfhBins; ++i)
-    v.descriptor.vfh[i] = float((i * 7 + seed * 13) % 101) / 100.0f;
-  v.descriptor.color.assign(48, 0.0f);
-  for (int i = 0; i < 48; ++i) v.descriptor.color[i] = float((i + seed) % 5) / 10.0f;
-  v.descriptor.geometry = {0.1f + 0.01f * seed, 0.08f + 0.001f * seed, 0.07f, true};
-  v.descriptor.range_m = 0.9f + 0.1f * seed;
-  v.descriptor.num_points = 1000 + seed;
-  v.cluster_blob = std::string("cluster-") + char('a' + seed);
-  v.cluster_points = 10 + seed;
-  v.cluster_quantum_m = 0.001f;
-  v.plane = {0.0f, -1.0f, 0.0f, 0.5f + 0.01f * seed};
-  v.metadata = {{"source", std::string("seed-") + char('0' + seed)}};
-  v.created_unix_ms = 1765000000000 + seed;
-  return v;
-}
-
-void ExpectSame(const StoredView& want, const StoredView& got) {
-  EXPECT_EQ(got.object, want.object);
-  EXPECT_EQ(got.descriptor.vfh, want.descriptor.vfh);
-  EXPECT_EQ(got.descriptor.color, want.descriptor.color);
-  EXPECT_EQ(got.descriptor.geometry.height_m, want.descriptor.geometry.height_m);
-  EXPECT_EQ(got.descriptor.geometry.major_m, want.descriptor.geometry.major_m);
-  EXPECT_EQ(got.descriptor.geometry.minor_m, want.descriptor.geometry.minor_m);
-  EXPECT_EQ(got.descriptor.geometry.plane_known,
-            want.descriptor.geometry.plane_known);
-  EXPECT_EQ(got.descriptor.range_m, want.descriptor.range_m);
-  EXPECT_EQ(got.descriptor.num_points, want.descriptor.num_points);
-  EXPECT_EQ(got.cluster_blob, want.cluster_blob);
-  EXPECT_EQ(got.cluster_points, want.cluster_points);
-  EXPECT_EQ(got.cluster_quantum_m, want.cluster_quantum_m);
-  EXPECT_EQ(got.plane, want.plane);
-  EXPECT_EQ(got.metadata, want.metadata);
-  EXPECT_EQ(got.created_unix_ms, want.created_unix_ms);
-}
+using v1_golden::MakeV1View;
 
 class ReleaseCompatTest : public ::testing::Test {
  protected:
@@ -93,7 +57,7 @@ TEST_F(ReleaseCompatTest, V1ReleaseFileOpensWithEveryViewAndSetting) {
     auto got = (*db)->GetView(id, /*with_blob=*/true);
     ASSERT_TRUE(got.ok() && got->has_value()) << id << ": " << got.status();
     SCOPED_TRACE("view " + std::to_string(id));
-    ExpectSame(view, **got);
+    ExpectSameView(view, **got, /*with_blob=*/true);
   }
   auto deleted = (*db)->GetView(2, true);
   ASSERT_TRUE(deleted.ok());
