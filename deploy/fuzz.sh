@@ -28,13 +28,17 @@ build="${MUGSHOT_FUZZ_BUILD_DIR:-build-fuzz}"
 jobs="${MUGSHOT_FUZZ_JOBS:-2}"
 data="${MUGSHOT_DATA_DIR:-$root/../shared/data}"
 read -r -a fuzzers <<<"${MUGSHOT_FUZZERS:-fuzz_wire_depth fuzz_wire_color \
-fuzz_wire_cluster fuzz_server_request fuzz_cli_pcd fuzz_cli_ply}"
+fuzz_wire_cluster fuzz_server_request fuzz_cli_pcd fuzz_cli_ply \
+fuzz_core_degenerate}"
 
 # Longest input per fuzzer: a bit above the largest real seed (a 640x480
 # RVL frame is ~60 KB), so mutation time goes to realistic sizes.
+# fuzz_core_degenerate reads a 48-byte cloud recipe; the bytes past it are
+# ignored.
 declare -A max_len=(
   [fuzz_wire_depth]=98304 [fuzz_wire_color]=65536 [fuzz_wire_cluster]=32768
-  [fuzz_server_request]=65536 [fuzz_cli_pcd]=65536 [fuzz_cli_ply]=65536)
+  [fuzz_server_request]=65536 [fuzz_cli_pcd]=65536 [fuzz_cli_ply]=65536
+  [fuzz_core_degenerate]=64)
 seed="${MUGSHOT_FUZZ_SEED:-}"
 if [ -z "$seed" ]; then
   head_hex="$(git rev-parse --short=7 HEAD 2>/dev/null || echo 1)"

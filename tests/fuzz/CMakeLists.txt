@@ -4,8 +4,8 @@
 #  * MUGSHOT_BUILD_FUZZERS=ON (clang, see deploy/fuzz.sh): libFuzzer binaries
 #    fuzz_<name>, with ASan+UBSan, plus make_corpus, which writes the seed
 #    corpus from the real frames into the build folder. The libraries under
-#    test (mugshot::wire, mugshot::proto) get coverage instrumentation too,
-#    in this build folder only.
+#    test (mugshot::wire, mugshot::proto, mugshot::core) get coverage
+#    instrumentation too, in this build folder only.
 #  * otherwise (the normal build): fuzz_<name>_replay = the same entry point
 #    + replay_main.cc, and a CTest test that replays regressions/<name>/ (the
 #    inputs that once crashed) and the committed seeds in corpus/<name>/.
@@ -21,7 +21,7 @@ if(MUGSHOT_BUILD_FUZZERS)
                         "configure with -DCMAKE_CXX_COMPILER=clang++-14")
   endif()
   # Coverage feedback and sanitizer checks inside the code under test.
-  foreach(_t mugshot_wire mugshot_proto)
+  foreach(_t mugshot_wire mugshot_proto mugshot_core)
     target_compile_options(${_t} PRIVATE ${MUGSHOT_FUZZ_COMPILE_FLAGS})
   endforeach()
 endif()
@@ -81,6 +81,13 @@ foreach(_ext pcd ply)
     LIBS mugshot::wire pcl_io pcl_segmentation pcl_sample_consensus pcl_common PkgConfig::PNG PkgConfig::TIFF
          PkgConfig::TURBOJPEG)
 endforeach()
+
+# The core's PCL stages on clouds made to be degenerate (coincident,
+# collinear, one voxel's worth of points, NaN and Inf): their cost, not
+# their parsing, is under test, so the input is a recipe, not a cloud.
+mugshot_fuzz_target(fuzz_core_degenerate
+  SOURCES fuzz_core_degenerate.cc
+  LIBS mugshot::core)
 
 if(MUGSHOT_BUILD_FUZZERS)
   # Seed corpus generator (run by deploy/fuzz.sh); links the instrumented

@@ -295,6 +295,69 @@ def request_seeds():
                                            setattr(r.options, "k", 1000)))
     write(f, "truncated_varint", b"\x00\x0a\xff\xff\xff")
 
+def recipe(pattern, points=0, w=1, h=1, extent_log2=0, centre=(0.0, 0.0, 1.0),
+           nonfinite=0, seed=1, stages=0, cancel_after=0, objects=0,
+           organized=False, pinhole=False, colourless=False, threads=1,
+           plane_mode=0, plane=(0.0, 0.0, 0.0, 0.0)):
+    """A cloud recipe for fuzz_core_degenerate (layout: the comment at the
+    top of fuzz_core_degenerate.cc)."""
+    flags = (organized | pinhole << 1 | colourless << 2 | (threads == 2) << 3 |
+             plane_mode << 4)
+    return (struct.pack("<BBIHHB", pattern, flags, points, w - 1, h - 1,
+                        extent_log2 + 32) +
+            struct.pack("<3fBIBHB", *centre, nonfinite, seed, stages,
+                        cancel_after, objects) +
+            struct.pack("<4f", *plane))
+
+
+def core_seeds():
+    f = "fuzz_core_degenerate"
+    coincident, collinear, sheet, box, scene = range(5)
+    table = (0.0, 0.1, 1.0)
+    write(f, "empty", b"")
+    write(f, "coincident_200k", recipe(coincident, 200_000,
+                                       centre=(0.1, 0.1, 1.0)))
+    write(f, "collinear_200k_12cm", recipe(collinear, 200_000, extent_log2=-3,
+                                           centre=(0.1, 0.1, 1.0)))
+    write(f, "collinear_200k_1um", recipe(collinear, 200_000, extent_log2=-20,
+                                          centre=(0.1, 0.1, 1.0)))
+    write(f, "one_voxel_200k", recipe(box, 200_000, extent_log2=-10,
+                                      centre=(0.1, 0.1, 1.0)))
+    write(f, "sheet_200k", recipe(sheet, 200_000, extent_log2=-1,
+                                  centre=(0.0, 0.0, 1.2)))
+    # Random clouds cost the most per point (seconds at the bound under
+    # ASan); the committed ones stay small so the replay test stays quick.
+    write(f, "random_box_50k", recipe(box, 50_000, centre=(0.0, 0.0, 1.5)))
+    write(f, "plane_two_boxes_ok", recipe(scene, 60_000, extent_log2=-2,
+                                          centre=table, objects=2,
+                                          plane_mode=1))
+    write(f, "plane_five_boxes_two_threads",
+          recipe(scene, 150_000, extent_log2=-1, centre=table, objects=5,
+                 threads=2, plane_mode=1))
+    write(f, "nan_inf_half", recipe(box, 50_000, extent_log2=-2,
+                                    centre=table, nonfinite=128))
+    write(f, "all_nonfinite", recipe(coincident, 1000, nonfinite=255))
+    write(f, "qvga_random_depth", recipe(box, w=320, h=240,
+                                         centre=(0, 0, 0.5), organized=True,
+                                         pinhole=True))
+    write(f, "vga_wall", recipe(coincident, w=640, h=480, organized=True,
+                                pinhole=True, colourless=True))
+    write(f, "vga_scene_ok", recipe(scene, w=640, h=480, extent_log2=-1,
+                                    centre=table, objects=2, organized=True,
+                                    pinhole=True))
+    write(f, "vga_coincident_not_pinhole",
+          recipe(coincident, w=640, h=480, organized=True))
+    write(f, "scene_cancelled_at_first_poll",
+          recipe(scene, 60_000, extent_log2=-2, centre=table, objects=2,
+                 cancel_after=1))
+    write(f, "huge_coordinates", recipe(box, 20_000, extent_log2=15,
+                                        centre=(2e8, -2e8, 2e8)))
+    write(f, "subnanometre_sheet_far", recipe(sheet, 20_000, extent_log2=-32,
+                                              centre=(0.0, 0.0, 1e6)))
+    write(f, "degenerate_given_plane",
+          recipe(box, 5000, extent_log2=-3, plane_mode=2,
+                 plane=(-1e34, 1e34, 0.0, 1.0)))
+
 
 if __name__ == "__main__":
     depth_seeds()
@@ -303,6 +366,7 @@ if __name__ == "__main__":
     pcd_seeds()
     ply_seeds()
     request_seeds()
+    core_seeds()
     total = sum(os.path.getsize(os.path.join(d, x))
                 for d, _, files in os.walk(OUT) for x in files)
     print("hostile seeds written to %s: %d bytes" % (OUT, total))
