@@ -210,7 +210,14 @@ bool VoxelCentroids(const Cloud& in, float leaf, Cloud* out) {
       static_cast<std::int64_t>((max_p[1] - min_p[1]) * inv_leaf) + 1;
   const std::int64_t dz =
       static_cast<std::int64_t>((max_p[2] - min_p[2]) * inv_leaf) + 1;
-  if (dx * dy * dz > std::numeric_limits<std::int32_t>::max()) return false;
+  // In double: at a 5 mm leaf, a cluster spanning 30 km has dx, dy, dz of
+  // ~6e6 each, whose int64 product overflows. Exact below 2^53, so the same
+  // decision as PCL's int64 test wherever that one is defined.
+  if (static_cast<double>(dx) * static_cast<double>(dy) *
+          static_cast<double>(dz) >
+      static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
+    return false;
+  }
   int min_b[3], div_b[3];
   for (int a = 0; a < 3; ++a) {
     min_b[a] = static_cast<int>(std::floor(min_p[a] * inv_leaf));

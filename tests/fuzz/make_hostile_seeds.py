@@ -325,9 +325,10 @@ def core_seeds():
                                       centre=(0.1, 0.1, 1.0)))
     write(f, "sheet_200k", recipe(sheet, 200_000, extent_log2=-1,
                                   centre=(0.0, 0.0, 1.2)))
-    # Random clouds cost the most per point (seconds at the bound under
-    # ASan); the committed ones stay small so the replay test stays quick.
-    write(f, "random_box_50k", recipe(box, 50_000, centre=(0.0, 0.0, 1.5)))
+    # Random clouds cost the most per point (a minute at the bound under
+    # ASan); the committed ones stay small so that a fuzzing run's time goes
+    # to mutations and the replay test stays quick.
+    write(f, "random_box_20k", recipe(box, 20_000, centre=(0.0, 0.0, 1.5)))
     write(f, "plane_two_boxes_ok", recipe(scene, 60_000, extent_log2=-2,
                                           centre=table, objects=2,
                                           plane_mode=1))
@@ -337,7 +338,7 @@ def core_seeds():
     write(f, "nan_inf_half", recipe(box, 50_000, extent_log2=-2,
                                     centre=table, nonfinite=128))
     write(f, "all_nonfinite", recipe(coincident, 1000, nonfinite=255))
-    write(f, "qvga_random_depth", recipe(box, w=320, h=240,
+    write(f, "qqvga_random_depth", recipe(box, w=160, h=120,
                                          centre=(0, 0, 0.5), organized=True,
                                          pinhole=True))
     write(f, "vga_wall", recipe(coincident, w=640, h=480, organized=True,
