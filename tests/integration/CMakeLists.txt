@@ -45,6 +45,30 @@ mugshot_add_test(hostile_test
                ShutdownTest.SigtermLetsAnInFlightClassifyFinishAndExitsCleanly
                ShutdownTest.SigtermPastTheGracePeriodCancelsTheCallAndExitsCleanly)
 add_dependencies(hostile_test mugshotd)
+# Issue 17's cost property: degenerate and random inputs of growing size,
+# each answered and its worker free within its deadline plus 1 s. Every case
+# asserts wall-clock bounds, which ASan's slowdown moves, and each runs alone
+# (RUN_SERIAL): a second test's server on the same cores would be measured
+# as this one's cost.
+mugshot_add_test(cost_bound_test
+  SOURCES cost_bound_test.cc
+  LIBS mugshot::proto mugshot_health_proto mugshot::wire Eigen3::Eigen
+       gRPC::grpc++
+  LABELS integration server
+  TIMEOUT 300
+  ASAN_EXCLUDE CostBoundTest.CoincidentClustersOfGrowingSize
+               CostBoundTest.CollinearClustersOfGrowingSize
+               CostBoundTest.RandomClustersOfGrowingSize
+               CostBoundTest.RandomClustersUpToTheLargestAccepted
+               CostBoundTest.RandomDepthFramesUpToTheLargestAccepted
+               CostBoundBesideTest.AnOrdinaryFrameAnswersBesideTwoHostileOnes)
+add_dependencies(cost_bound_test mugshotd)
+set(_serial ${CMAKE_CURRENT_BINARY_DIR}/cost_bound_test_serial.cmake)
+file(WRITE ${_serial}
+  "foreach(t IN LISTS cost_bound_test_TESTS)\n"
+  "  set_tests_properties(\"\${t}\" PROPERTIES RUN_SERIAL TRUE)\n"
+  "endforeach()\n")
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${_serial})
 
 add_executable(mugshot_server_fixtures server_fixtures.cc)
 # Not mugshot::testing: that brings gtest_main, and the fixtures have their own
