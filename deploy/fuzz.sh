@@ -28,13 +28,17 @@ build="${MUGSHOT_FUZZ_BUILD_DIR:-build-fuzz}"
 jobs="${MUGSHOT_FUZZ_JOBS:-2}"
 data="${MUGSHOT_DATA_DIR:-$root/../shared/data}"
 read -r -a fuzzers <<<"${MUGSHOT_FUZZERS:-fuzz_wire_depth fuzz_wire_color \
-fuzz_wire_cluster fuzz_server_request fuzz_cli_pcd fuzz_cli_ply}"
+fuzz_wire_cluster fuzz_server_request fuzz_cli_pcd fuzz_cli_ply \
+fuzz_core_degenerate}"
 
 # Longest input per fuzzer: a bit above the largest real seed (a 640x480
 # RVL frame is ~60 KB), so mutation time goes to realistic sizes.
+# fuzz_core_degenerate reads a 48-byte cloud recipe; the bytes past it are
+# ignored.
 declare -A max_len=(
   [fuzz_wire_depth]=98304 [fuzz_wire_color]=65536 [fuzz_wire_cluster]=32768
-  [fuzz_server_request]=65536 [fuzz_cli_pcd]=65536 [fuzz_cli_ply]=65536)
+  [fuzz_server_request]=65536 [fuzz_cli_pcd]=65536 [fuzz_cli_ply]=65536
+  [fuzz_core_degenerate]=64)
 seed="${MUGSHOT_FUZZ_SEED:-}"
 if [ -z "$seed" ]; then
   head_hex="$(git rev-parse --short=7 HEAD 2>/dev/null || echo 1)"
@@ -46,6 +50,10 @@ if ! [[ "$seed" =~ ^[0-9]+$ ]] || [ "$seed" -lt 1 ]; then
 fi
 rss_limit_mb=1536   # ASan roughly doubles memory; malloc_limit follows it
 timeout_s=25        # one input; ASan+UBSan builds are ~3x slower
+# fuzz_core_degenerate's inputs reach a VGA frame of random depth through
+# segmentation and descriptors: ~70 s of ASan CPU (~5 s in the normal
+# build, whose bound tests/integration/cost_bound_test.cc checks).
+declare -A timeouts=([fuzz_core_degenerate]=150)
 
 export CCACHE_DIR="${CCACHE_DIR:-$HOME/.cache/ccache}"
 # Let clones in different folders share the cache (CI builds a fresh clone).
@@ -88,7 +96,7 @@ for f in "${fuzzers[@]}"; do
   # Old crashes first: a regression that is back fails fast and clearly.
   mapfile -t old < <(find "$regress" -type f ! -name 'README*' 2>/dev/null | sort)
   if [ ${#old[@]} -gt 0 ]; then
-    if ! "$bin" -rss_limit_mb="$rss_limit_mb" -timeout="$timeout_s" \
+    if ! "$bin" -rss_limit_mb="$rss_limit_mb" -timeout="${timeouts[$f]:-$timeout_s}" \
         "${old[@]}" >"$out/$f.replay.log" 2>&1; then
       echo "fuzz: $f: a saved regression fails again, see $out/$f.replay.log" >&2
       failed+=("$f")
@@ -103,7 +111,7 @@ for f in "${fuzzers[@]}"; do
   echo "fuzz: $f for ${secs}s, seed $seed"
   set +e
   "$bin" -seed="$seed" -max_total_time="$secs" -rss_limit_mb="$rss_limit_mb" \
-    -max_len="${max_len[$f]:-65536}" -timeout="$timeout_s" \
+    -max_len="${max_len[$f]:-65536}" -timeout="${timeouts[$f]:-$timeout_s}" \
     -print_final_stats=1 -artifact_prefix="$art/" \
     "${dirs[@]}" >"$log" 2>&1
   rc=$?

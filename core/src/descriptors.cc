@@ -4,6 +4,7 @@
 // settings' fingerprint.
 #include "mugshot/core/descriptors.h"
 
+#include <pcl/common/common.h>
 #include <pcl/filters/voxel_grid.h>
 
 #include <Eigen/Core>
@@ -137,6 +138,19 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
     // Every point, or the stride of a degenerate cloud (below).
     Cloud::Ptr surface = finite;
     if (options.voxel_leaf_m > 0.0f) {
+      // PCL's VoxelGrid, the fallback below, would convert the out-of-range
+      // voxel index of such a cloud to int; no depth sensor returns it.
+      Eigen::Vector4f lo, hi;
+      pcl::getMinMax3D(*finite, lo, hi);
+      if (!internal::VoxelIndicesFit(lo.head<3>(), hi.head<3>(),
+                                     options.voxel_leaf_m)) {
+        return InvalidArgumentError(
+            "cluster points lie too far from the sensor to voxelise at " +
+            std::to_string(options.voxel_leaf_m) + " m (farthest " +
+            std::to_string(std::max(lo.head<3>().cwiseAbs().maxCoeff(),
+                                    hi.head<3>().cwiseAbs().maxCoeff())) +
+            " m along an axis)");
+      }
       auto down = std::make_shared<Cloud>();
       if (!internal::VoxelCentroids(*finite, options.voxel_leaf_m,
                                     down.get())) {

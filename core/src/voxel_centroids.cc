@@ -12,6 +12,20 @@
 namespace mugshot {
 namespace internal {
 
+bool VoxelIndicesFit(const Eigen::Vector3f& min_p,
+                     const Eigen::Vector3f& max_p, float leaf) {
+  // The float expressions VoxelCentroids and PCL convert to int; a float
+  // converts to int only inside [-2^31, 2^31).
+  const float inv_leaf = 1.0f / leaf;
+  constexpr float kLimit = 2147483648.0f;  // 2^31, exact in float
+  for (int a = 0; a < 3; ++a) {
+    const float lo = std::floor(min_p[a] * inv_leaf);
+    const float hi = std::floor(max_p[a] * inv_leaf);
+    if (!(lo >= -kLimit && hi < kLimit)) return false;
+  }
+  return true;
+}
+
 bool VoxelCentroids(const Cloud& in, float leaf, Cloud* out) {
   if (in.empty()) return false;
   const float inv_leaf = 1.0f / leaf;  // PCL: Array4f::Ones() / leaf_size_
@@ -20,13 +34,21 @@ bool VoxelCentroids(const Cloud& in, float leaf, Cloud* out) {
     min_p = min_p.cwiseMin(p.getVector3fMap());
     max_p = max_p.cwiseMax(p.getVector3fMap());
   }
+  if (!VoxelIndicesFit(min_p, max_p, leaf)) return false;
   const std::int64_t dx =
       static_cast<std::int64_t>((max_p[0] - min_p[0]) * inv_leaf) + 1;
   const std::int64_t dy =
       static_cast<std::int64_t>((max_p[1] - min_p[1]) * inv_leaf) + 1;
   const std::int64_t dz =
       static_cast<std::int64_t>((max_p[2] - min_p[2]) * inv_leaf) + 1;
-  if (dx * dy * dz > std::numeric_limits<std::int32_t>::max()) return false;
+  // In double: at a 5 mm leaf, a cluster spanning 30 km has dx, dy, dz of
+  // ~6e6 each, whose int64 product overflows. Exact below 2^53, so the same
+  // decision as PCL's int64 test wherever that one is defined.
+  if (static_cast<double>(dx) * static_cast<double>(dy) *
+          static_cast<double>(dz) >
+      static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
+    return false;
+  }
   int min_b[3], div_b[3];
   for (int a = 0; a < 3; ++a) {
     min_b[a] = static_cast<int>(std::floor(min_p[a] * inv_leaf));

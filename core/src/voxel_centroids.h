@@ -19,5 +19,13 @@ namespace internal {
 // overflow: PCL then returns the input); the caller then uses PCL.
 bool VoxelCentroids(const Cloud& in, float leaf, Cloud* out);
 
+// Whether every voxel index of the box [min_p, max_p] at `leaf` (> 0) fits
+// an int, as VoxelCentroids and pcl::VoxelGrid compute it (floor of a
+// coordinate over the leaf). Where it does not, both would convert an
+// out-of-range float to int (undefined): a cluster 1e8 m away at a 5 mm
+// leaf. NaN bounds do not fit.
+bool VoxelIndicesFit(const Eigen::Vector3f& min_p,
+                     const Eigen::Vector3f& max_p, float leaf);
+
 }  // namespace internal
 }  // namespace mugshot
