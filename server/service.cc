@@ -244,7 +244,7 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
   if (req.cloud().has_cluster()) quantum_m = req.cloud().cluster().quantum_m();
   if (in.kind == InputKind::kScene) {
     SegmentationOptions segmentation = config_.defaults.segmentation;
-    segmentation.cancelled = std::move(cancelled);
+    segmentation.cancelled = cancelled;
     auto seg = SegmentScene(*in.cloud, segmentation);
     if (!seg.ok()) {
       if (seg.status().code() == StatusCode::kNotFound) {
@@ -263,6 +263,17 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
     cluster = DropBackground(*in.cloud, config_.defaults.segmentation);
   }
 
+  // The stages below poll no deadline of their own: a call past it stops
+  // between them rather than running the rest for nobody.
+  const auto stop_if_cancelled = [&cancelled](const char* before) {
+    if (cancelled && cancelled()) {
+      return Status(StatusCode::kDeadlineExceeded,
+                    std::string("AddView stopped before ") + before +
+                        ": the call's deadline passed or it was cancelled");
+    }
+    return OkStatus();
+  };
+  MUGSHOT_RETURN_IF_ERROR(stop_if_cancelled("encoding the view"));
   // Descriptors are computed from the canonical stored blob, not from the
   // request's floats, so that --reindex reproduces them exactly.
   wire::Points points = PointsFromCloud(*cluster);
@@ -278,9 +289,12 @@ Status MugshotService::PrepareView(const v1::AddViewRequest& req,
   MUGSHOT_ASSIGN_OR_RETURN(
       wire::Points stored,
       wire::DecodeCluster(blob, count, quantum_m, config_.limits));
+  MUGSHOT_RETURN_IF_ERROR(stop_if_cancelled("its descriptors"));
+  DescriptorOptions descriptor_options = config_.defaults.descriptors;
+  descriptor_options.cancelled = cancelled;
   MUGSHOT_ASSIGN_OR_RETURN(ViewDescriptor descriptor,
                            ComputeDescriptors(*CloudFromPoints(stored), plane,
-                                              config_.defaults.descriptors));
+                                              descriptor_options));
 
   db::StoredView& view = *out_view;
   view = db::StoredView();

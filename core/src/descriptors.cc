@@ -20,6 +20,7 @@
 #include <utility>
 #include <vector>
 
+#include "cancel.h"
 #include "descriptor_common.h"
 #include "normals.h"
 #include "vfh.h"
@@ -134,6 +135,7 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
   d.range_m = static_cast<float>(centroid.norm());
 
   try {
+    const internal::ScopedCancel cancel(options.cancelled);
     Cloud::Ptr sampled = finite;
     // Every point, or the stride of a degenerate cloud (below).
     Cloud::Ptr surface = finite;
@@ -223,6 +225,9 @@ StatusOr<ViewDescriptor> ComputeDescriptors(
       return vfh.status();
     }
     d.vfh = std::move(vfh).value();
+  } catch (const internal::Cancelled&) {
+    return Status(StatusCode::kDeadlineExceeded,
+                  "descriptors cancelled (deadline passed)");
   } catch (const std::exception& e) {
     return InternalError(std::string("descriptors: PCL threw: ") + e.what());
   }

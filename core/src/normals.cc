@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "cancel.h"
 #include "descriptor_common.h"
 
 namespace mugshot {
@@ -111,6 +112,7 @@ MUGSHOT_INLINE void ScanQueries(const NormalGrid& g, const Cloud& queries,
   }
   const VI all = lanes[0] >= 0;
   for (std::size_t q = 0; q < queries.size(); ++q) {
+    PollCancel();
     const Point& query = queries[q];
     QueryMoments& result = out[q];
     result = QueryMoments();

@@ -9,6 +9,8 @@
 #include <limits>
 #include <vector>
 
+#include "cancel.h"
+
 namespace mugshot {
 namespace internal {
 
@@ -60,6 +62,7 @@ bool VoxelCentroids(const Cloud& in, float leaf, Cloud* out) {
   std::vector<std::uint32_t> key(n), order(n), tmp(n);
   std::uint32_t max_key = 0;
   for (std::size_t i = 0; i < n; ++i) {
+    PollCancel();
     const Point& p = in[i];
     const int i0 = static_cast<int>(std::floor(p.x * inv_leaf) -
                                     static_cast<float>(min_b[0]));

@@ -378,6 +378,27 @@ TEST(ComputeDescriptorsTest, RejectsEmptyAllNaNAndTooFewPoints) {
             StatusCode::kInvalidArgument);
 }
 
+TEST(ComputeDescriptorsTest, ACancelledCallStopsWithDeadlineExceeded) {
+  const Cloud box = TestBox();
+  ASSERT_GT(box.size(), 2048u) << "fewer points than the polls' stride";
+  DescriptorOptions o;
+  int asked = 0;
+  o.cancelled = [&asked] {
+    ++asked;
+    return true;
+  };
+  const auto stopped = ComputeDescriptors(box, std::nullopt, o);
+  EXPECT_EQ(stopped.status().code(), StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(asked, 1) << "the first poll that asks stops the call";
+  // A hook that never fires changes nothing: same result as without one.
+  o.cancelled = [] { return false; };
+  const auto with_hook = ComputeDescriptors(box, std::nullopt, o);
+  const auto without = ComputeDescriptors(box, std::nullopt, DescriptorOptions());
+  ASSERT_TRUE(with_hook.ok() && without.ok()) << with_hook.status();
+  EXPECT_EQ(with_hook->vfh, without->vfh);
+  EXPECT_EQ(with_hook->color, without->color);
+}
+
 TEST(ComputeDescriptorsTest, RejectsDegeneratePlaneAndBadOptions) {
   const Cloud box = TestBox();
   DescriptorOptions o;

@@ -328,12 +328,10 @@ TEST_F(CostBoundTest, RandomClustersOfGrowingSize) {
   CheckClusters("random", RandomBox, 0.001f);
 }
 
-// Random clusters up to the largest the server accepts (5M points).
-// Disabled: AddView's cluster path (DropBackground, the stored blob's round
-// trip, ComputeDescriptors) polls no deadline, and at 5M random points it
-// keeps the ordinary worker busy past deadline + 1 s (Classify stays
-// within it). Enable it once that path stops at its deadline.
-TEST_F(CostBoundTest, DISABLED_RandomClustersUpToTheLargestAccepted) {
+// Random clusters up to the largest the server accepts (5M points): AddView's
+// cluster path stops at its deadline between its stages and inside the
+// descriptors' loops.
+TEST_F(CostBoundTest, RandomClustersUpToTheLargestAccepted) {
   CheckClusters("random", RandomBox, 0.001f, {2'560'000, 5'000'000});
 }
 

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -88,6 +89,12 @@ struct DescriptorOptions {
 
   // Canonical JSON of every field above; equal strings mean compatible views.
   std::string Fingerprint() const;
+
+  // Polled in ComputeDescriptors' long loops (the voxel centroids and the
+  // normals) on the calling thread; once it returns true the call stops
+  // with kDeadlineExceeded. Empty = never cancelled. Not part of
+  // Fingerprint(): it changes when a call ends, never its result.
+  std::function<bool()> cancelled;
 };
 
 // Computes all descriptors of one object cluster.
