@@ -3,6 +3,7 @@
 # Depends on no PCL, so the client library stays light.
 add_library(mugshot_wire
   src/codec.cc
+  src/image_codecs.cc
   src/address.cc
 )
 add_library(mugshot::wire ALIAS mugshot_wire)
