@@ -109,19 +109,6 @@ wire::Points RandomBox(std::size_t n) {
   return p;
 }
 
-// A width x height frame of uniformly random depth in 0.5-2 m.
-testing::SyntheticFrame NoiseFrame(uint32_t width, uint32_t height) {
-  testing::SyntheticFrame f;
-  f.depth.width = width;
-  f.depth.height = height;
-  f.depth.data.resize(std::size_t{width} * height);
-  std::mt19937 rng(20261224);
-  std::uniform_int_distribution<int> mm(500, 2000);
-  for (uint16_t& d : f.depth.data) d = static_cast<uint16_t>(mm(rng));
-  f.intrinsics = {525.0f * width / 640.0f, 525.0f * width / 640.0f,
-                  width / 2.0f, height / 2.0f};
-  return f;
-}
 
 // A frame with no depth at all: more than kLargeInputPoints pixels, so it
 // goes to the large-input worker, and rejected (INVALID_ARGUMENT) right
@@ -343,7 +330,7 @@ TEST_F(CostBoundTest, RandomDepthFramesUpToTheLargestAccepted) {
                                                  {2560, 1920},
                                                  {kMaxWidth, kMaxHeight}};
   for (const auto& [w, h] : sizes) {
-    const v1::Cloud cloud = FrameCloud(NoiseFrame(w, h));
+    const v1::Cloud cloud = FrameCloud(testing::RandomDepthFrame(w, h, 20261224));
     const std::string input = std::to_string(w) + "x" + std::to_string(h);
     for (const Rpc rpc : {Rpc::kClassify, Rpc::kAddView}) {
       Check("frame " + input, std::size_t{w} * h, rpc, cloud);
@@ -366,7 +353,7 @@ TEST(CostBoundBesideTest, AnOrdinaryFrameAnswersBesideTwoHostileOnes) {
                         &added)
                   .ok());
   v1::ClassifyRequest noisy;
-  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(kMaxWidth, kMaxHeight));
+  *noisy.mutable_cloud() = FrameCloud(testing::RandomDepthFrame(kMaxWidth, kMaxHeight, 20261224));
   v1::ClassifyRequest normal;
   *normal.mutable_cloud() = FrameCloud(testing::MakeSceneFrame(640, 480));
 

@@ -8,7 +8,6 @@
 #include <csignal>
 #include <chrono>
 #include <future>
-#include <random>
 #include <string>
 #include <thread>
 #include <utility>
@@ -60,20 +59,6 @@ wire::Points Degenerate(std::size_t n, bool collinear) {
     p.xyz.push_back(collinear ? 1.0f + 1e-7f * static_cast<float>(i) : 1.0f);
   }
   return p;
-}
-
-// A width x height frame of uniformly random depth in 0.5-2 m (fixed seed).
-testing::SyntheticFrame NoiseFrame(uint32_t width, uint32_t height) {
-  testing::SyntheticFrame f;
-  f.depth.width = width;
-  f.depth.height = height;
-  f.depth.data.resize(std::size_t{width} * height);
-  std::mt19937 rng(20261221);
-  std::uniform_int_distribution<int> mm(500, 2000);
-  for (uint16_t& d : f.depth.data) d = static_cast<uint16_t>(mm(rng));
-  f.intrinsics = {525.0f * width / 640.0f, 525.0f * width / 640.0f,
-                  width / 2.0f, height / 2.0f};
-  return f;
 }
 
 class HostileTest : public testing::SeededServerTest<HostileTest> {
@@ -187,7 +172,8 @@ TEST_F(HostileTest, DegenerateClustersAnswerWithinTheirDeadline) {
 // then answered soon after, not after the whole first frame.
 TEST_F(HostileTest, ALargeNoisyFrameStopsAtItsDeadline) {
   v1::ClassifyRequest noisy;
-  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(960, 720));
+  *noisy.mutable_cloud() =
+      FrameCloud(testing::RandomDepthFrame(960, 720, 20261221));
   v1::ClassifyRequest scene;
   *scene.mutable_cloud() = FrameCloud(testing::MakeSceneFrame(960, 720));
 
@@ -227,7 +213,8 @@ TEST_F(HostileTest, ALargeNoisyFrameStopsAtItsDeadline) {
 // ordinary VGA frame sent beside them is still answered at once.
 TEST_F(HostileTest, AnOrdinaryFrameIsAnsweredBesideTwoLargeHostileOnes) {
   v1::ClassifyRequest noisy;
-  *noisy.mutable_cloud() = FrameCloud(NoiseFrame(1280, 960));
+  *noisy.mutable_cloud() =
+      FrameCloud(testing::RandomDepthFrame(1280, 960, 20261221));
   std::vector<std::future<grpc::Status>> hostile;
   for (int i = 0; i < 2; ++i) {
     hostile.push_back(std::async(std::launch::async, [&] {
@@ -265,7 +252,8 @@ struct ShutdownCase {
         << error;
     v1::AddViewResponse added;
     ASSERT_TRUE(s.AddView("box", ClusterCloud(Box()), &added).ok());
-    *frame.mutable_cloud() = FrameCloud(NoiseFrame(width, height));
+    *frame.mutable_cloud() =
+        FrameCloud(testing::RandomDepthFrame(width, height, 20261221));
     const auto t0 = Clock::now();
     v1::ClassifyResponse resp;
     auto ctx = CtxFor(120.0);

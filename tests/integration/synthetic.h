@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <random>
 #include <vector>
 
 #include "mugshot/wire/codec.h"
@@ -83,6 +84,22 @@ struct SyntheticFrame {
   wire::Intrinsics intrinsics;
   float depth_unit_m = 0.001f;
 };
+
+// A width x height frame of uniformly random depth in 0.5-2 m (fixed seed),
+// no colour: the hostile tests' noisy frame, a worst case for segmentation.
+inline SyntheticFrame RandomDepthFrame(uint32_t width, uint32_t height,
+                                       uint32_t seed) {
+  SyntheticFrame f;
+  f.depth.width = width;
+  f.depth.height = height;
+  f.depth.data.resize(std::size_t{width} * height);
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> mm(500, 2000);
+  for (uint16_t& d : f.depth.data) d = static_cast<uint16_t>(mm(rng));
+  f.intrinsics = {525.0f * width / 640.0f, 525.0f * width / 640.0f,
+                  width / 2.0f, height / 2.0f};
+  return f;
+}
 
 // A width x height frame of ScenePlane() with one box (sx, h, sz) standing
 // on it at the plane origin. Depth in millimetres; pixels whose ray misses
